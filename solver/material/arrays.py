@@ -21,8 +21,8 @@ from ..card import (PB_FLOOR, Constant, DensityTable, ExponentialModulus,
 
 P_D, P_BETA, P_R, P_E, P_NU = range(5)
 (S_ALPHA, S_K, S_EV0, S_RHO_FILL, S_RHO_TH, S_HARD_KIND, S_W, S_D,
- S_E_KIND, S_E_A, S_E_B, S_PB_FLOOR) = range(12)
-N_SCALARS = 12
+ S_E_KIND, S_E_A, S_E_B, S_PB_FLOOR, S_EV_MAX) = range(13)
+N_SCALARS = 13
 HARD_TABLE, HARD_EXPONENTIAL = 0, 1
 E_TABLE, E_EXPONENTIAL = 0, 1
 
@@ -64,6 +64,8 @@ def pack(card: MaterialCard) -> MaterialArrays:
     scalars[S_RHO_FILL] = card.fill_density
     scalars[S_RHO_TH] = card.theoretical_density
     scalars[S_PB_FLOOR] = PB_FLOOR
+    # the ev_pl of theoretical density: (plastic) density rho_fill exp(ev_pl - ev_pl0)
+    scalars[S_EV_MAX] = card.ev_pl0 + math.log(card.theoretical_density / card.fill_density)
     hard = card.hardening
     if isinstance(hard, HardeningExponential):
         scalars[S_HARD_KIND] = HARD_EXPONENTIAL

@@ -27,10 +27,12 @@ import math
 import numpy as np
 from numba import njit
 
-from .arrays import HARD_EXPONENTIAL, S_ALPHA, S_EV0, S_HARD_KIND, S_K, S_RHO_FILL, S_RHO_TH, S_W
+from .arrays import HARD_EXPONENTIAL, S_ALPHA, S_EV_MAX, S_HARD_KIND, S_K, S_W
 from .codes import Status, Surface
-from .surfaces import (Q_TINY, elastic_stiffness, ellipse, hardening, invariants, point_parameters,
-                       stress_invariants)
+from .invariant import PAST_THEORETICAL, ROOT_FOUND, chain_tangent, reduced_root
+from .linalg import lu_factor, lu_solve
+from .surfaces import (Q_TINY, cap_position, elastic_stiffness, invariants, point_parameters,
+                       stress_invariants, surface_terms, yield_value)
 
 ELASTIC = int(Surface.ELASTIC)
 SHEAR = int(Surface.SHEAR)
@@ -47,112 +49,8 @@ MAX_NEWTON = 40
 MAX_HALVINGS = 12
 REL_TOL = 1.0e-11          # residual tolerance relative to the stress scale
 MAX_SUBSTEPS = 256
-#: the exponential law is refused within this relative distance of W (pb = 27.6 / D there)
-EV_W_MARGIN = 1.0e-12
-
-
-# ---------------------------------------------------------------------------
-# small dense linear algebra (no allocation)
-# ---------------------------------------------------------------------------
-@njit(cache=True)
-def lu_factor(A, piv):
-    """In-place LU with partial pivoting of A (n, n); returns False if singular."""
-    n = A.shape[0]
-    for k in range(n):
-        m = k
-        big = abs(A[k, k])
-        for i in range(k + 1, n):
-            if abs(A[i, k]) > big:
-                big = abs(A[i, k])
-                m = i
-        if big == 0.0 or not math.isfinite(big):
-            return False
-        piv[k] = m
-        if m != k:
-            for j in range(n):
-                A[k, j], A[m, j] = A[m, j], A[k, j]
-        inv = 1.0 / A[k, k]
-        for i in range(k + 1, n):
-            A[i, k] *= inv
-            f = A[i, k]
-            if f != 0.0:
-                for j in range(k + 1, n):
-                    A[i, j] -= f * A[k, j]
-    return True
-
-
-@njit(cache=True)
-def lu_solve(LU, piv, b):
-    """Solve in place LU x = b (b overwritten with x)."""
-    n = LU.shape[0]
-    for k in range(n):
-        m = piv[k]
-        if m != k:
-            b[k], b[m] = b[m], b[k]
-    for i in range(n):
-        s = b[i]
-        for j in range(i):
-            s -= LU[i, j] * b[j]
-        b[i] = s
-    for i in range(n - 1, -1, -1):
-        s = b[i]
-        for j in range(i + 1, n):
-            s -= LU[i, j] * b[j]
-        b[i] = s / LU[i, i]
-
-
-# ---------------------------------------------------------------------------
-# surfaces in the p-t plane
-# ---------------------------------------------------------------------------
-@njit(cache=True)
-def cap_position(ev, d, tanb, R, scalars, hard_x, hard_y):
-    """(pb, pa, dpa/d ev_pl); pa = (pb - R d) / (1 + R tan beta)."""
-    pb, dpb = hardening(ev, scalars, hard_x, hard_y)
-    s = 1.0 + R * tanb
-    return pb, (pb - R * d) / s, dpb / s
-
-
-@njit(cache=True)
-def yield_value(p, t, pa, d, tanb, sinb, cosb, R, alpha):
-    """> 0 outside the elastic domain (MPa): cap right of pa, arc or shear line left of it."""
-    Y = d + pa * tanb
-    if p >= pa:
-        c = 1.0 + alpha - alpha / cosb
-        x = p - pa
-        u = R * t / c
-        return math.sqrt(x * x + u * u) - R * Y
-    if alpha > 0.0:
-        rad = alpha * Y
-        if p >= pa - rad * sinb:
-            tc = (1.0 - alpha / cosb) * Y
-            x = p - pa
-            return t - (tc + math.sqrt(max(rad * rad - x * x, 0.0)))
-    return t - p * tanb - d
-
-
-@njit(cache=True)
-def surface_terms(regime, p, t, pa, d, tanb, cosb, R, alpha):
-    """Yield function and flow potential of a regime, with the partials the Newton needs.
-
-    Returns F, F_p, F_t, F_pa, G_p, G_t, G_pp, G_pt, G_tt, G_t/t (all in the
-    p-t plane; G_t/t multiplies t d2t/dsigma2).
-    """
-    c = 1.0 + alpha - alpha / cosb
-    Y = d + pa * tanb
-    x = p - pa
-    if regime == CAP:
-        B = R / c
-        g, gx, gu, gxx, gxu, guu = ellipse(x, t, 1.0, B)
-        return g - R * Y, gx, gu, -gx - R * tanb, gx, gu, gxx, gxu, guu, B * B / g
-    B = 1.0 / c
-    g, gx, gu, gxx, gxu, guu = ellipse(x, t, tanb, B)
-    if regime == TRANSITION:
-        k0 = 1.0 - alpha / cosb
-        h, hx, hu, _, _, _ = ellipse(x, t - k0 * Y, 1.0, 1.0)
-        F = h - alpha * Y
-        F_pa = -hx - hu * k0 * tanb - alpha * tanb
-        return F, hx, hu, F_pa, gx, gu, gxx, gxu, guu, B * B / g
-    return t - p * tanb - d, -tanb, 1.0, 0.0, gx, gu, gxx, gxu, guu, B * B / g
+#: substep outcomes besides a surface code
+FAILED, PAST_DENSITY = -1, -2
 
 
 # ---------------------------------------------------------------------------
@@ -223,110 +121,16 @@ def residual(regime, y, sig_tr, ev_n, D, Kb, d, tanb, cosb, R, alpha, K,
 
 
 @njit(cache=True)
-def reduced_residual(regime, ev, ev_n, p_tr, t_tr, Kb, G3, d, tanb, cosb, R, alpha,
-                     scalars, hard_x, hard_y):
-    """Yield function after a return with frozen deviatoric direction, as a function of ev_pl.
-
-    Exact for K = 1 (the flow keeps S parallel to S_trial): p = p_tr - K_bulk dev,
-    t = t_tr / (1 + 3 G B^2 dlam/G), dlam/G from dev = dlam dG/dp.  Returns
-    (f, p, t, dlam); f is monotone in ev_pl on the cap and the shear line, so
-    the root can be bracketed.  Outside the bracket (x = p - pa of the wrong
-    sign) it returns the limit t -> 0.
-    """
-    c = 1.0 + alpha - alpha / cosb
-    pb, pa, _ = cap_position(ev, d, tanb, R, scalars, hard_x, hard_y)
-    dev = ev - ev_n
-    p = p_tr - Kb * dev
-    x = p - pa
-    Y = d + pa * tanb
-    if regime == CAP:
-        B = R / c
-        if x <= 0.0:
-            return x - R * Y, p, 0.0, 0.0
-        mu = dev / x                     # dlam / Gc
-        t = t_tr / (1.0 + G3 * B * B * mu)
-        g = math.sqrt(x * x + B * B * t * t)
-        return g - R * Y, p, t, mu * g
-    B = 1.0 / c
-    if x >= 0.0:
-        t = 0.0
-        mu = np.inf
-    else:
-        mu = dev / (tanb * tanb * x)      # dlam / Gs, dev = dlam tan^2 b x / Gs
-        t = t_tr / (1.0 + G3 * B * B * mu)
-    if regime == TRANSITION:
-        k0 = 1.0 - alpha / cosb
-        f = math.sqrt(x * x + (t - k0 * Y) ** 2) - alpha * Y
-    else:
-        f = t - p * tanb - d
-    if not math.isfinite(mu):
-        return f, p, t, 0.0
-    return f, p, t, mu * math.sqrt(tanb * tanb * x * x + B * B * t * t)
-
-
-@njit(cache=True)
-def predictor(regime, y, sig_tr, ev_n, p_tr, t_tr, Kb, G, d, tanb, cosb, R, alpha,
-              scalars, hard_x, hard_y, f_tol):
-    """Starting point y for the Newton from a bracketed root of ``reduced_residual``.
-
-    Leaves y at the trial state (dlam = 0, ev_pl = ev_pl_n) when no bracket exists.
-    The root is located to |f| <= f_tol (MPa).  Returns True when the return needs ev_pl within EV_W_MARGIN of the
-    exponential law's W, i.e. the point would reach theoretical density.
-    """
-    for i in range(6):
-        y[i] = sig_tr[i]
-    y[6] = 0.0
-    y[7] = ev_n
-    if t_tr <= 0.0:
-        return False
-    pb, pa, _ = cap_position(ev_n, d, tanb, R, scalars, hard_x, hard_y)
-    x_tr = p_tr - pa
-    W = scalars[S_W] if scalars[S_HARD_KIND] == HARD_EXPONENTIAL else np.inf
-    # bracket [a, b] in ev_pl with f(a) > 0 >= f(b)
-    a = ev_n
-    if regime == CAP:
-        b = ev_n + x_tr / Kb
-        b_max = W * (1.0 - EV_W_MARGIN)
-        if b >= b_max:
-            b = b_max
-            fb = reduced_residual(regime, b, ev_n, p_tr, t_tr, Kb, 3.0 * G, d, tanb, cosb, R, alpha,
-                                  scalars, hard_x, hard_y)[0]
-            if fb > 0.0:
-                return True   # the cap would have to pass theoretical density
-    else:
-        b = ev_n + x_tr / Kb  # x_tr < 0: dilation
-    G3 = 3.0 * G
-    fa = reduced_residual(regime, a, ev_n, p_tr, t_tr, Kb, G3, d, tanb, cosb, R, alpha, scalars, hard_x, hard_y)[0]
-    fb = reduced_residual(regime, b, ev_n, p_tr, t_tr, Kb, G3, d, tanb, cosb, R, alpha, scalars, hard_x, hard_y)[0]
-    if not (fa > 0.0 and fb <= 0.0):
-        return False
-    # Illinois regula falsi: superlinear and never leaves the bracket
-    side = 0
-    for _ in range(100):
-        ev = (a * fb - b * fa) / (fb - fa)
-        f = reduced_residual(regime, ev, ev_n, p_tr, t_tr, Kb, G3, d, tanb, cosb, R, alpha,
-                             scalars, hard_x, hard_y)[0]
-        if f > 0.0:
-            a, fa = ev, f
-            if side == 1:
-                fb *= 0.5
-            side = 1
-        else:
-            b, fb = ev, f
-            if side == -1:
-                fa *= 0.5
-            side = -1
-        if abs(f) <= f_tol or abs(b - a) <= 1e-15 * (abs(ev) + 1e-3):
-            break
-    f, p, t, dlam = reduced_residual(regime, ev, ev_n, p_tr, t_tr, Kb, G3, d, tanb, cosb, R, alpha,
-                                     scalars, hard_x, hard_y)
-    scale = t / t_tr
+def radial_return(y, sig_tr, p_tr, t_tr, p, t, dlam, ev):
+    """y (8,) = (sigma, dlam, ev_pl) with sigma = -p I + (t / t_tr) S_tr (MPa): the state
+    of a return in invariant space, the trial state itself for (p, t, dlam, ev) =
+    (p_tr, t_tr, 0, ev_pl_n)."""
+    scale = t / t_tr if t_tr > 0.0 else 1.0
     for i in range(3):
         y[i] = (sig_tr[i] + p_tr) * scale - p
         y[i + 3] = sig_tr[i + 3] * scale
     y[6] = dlam
     y[7] = ev
-    return False
 
 
 @njit(cache=True)
@@ -388,14 +192,15 @@ def newton(regime, y, sig_tr, ev_n, D, Kb, d, tanb, cosb, R, alpha, K, scalars, 
 # ---------------------------------------------------------------------------
 # one substep and one point
 # ---------------------------------------------------------------------------
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def substep(sig, ev, de, D, Kb, d, tanb, sinb, cosb, R, alpha, K, scalars, hard_x, hard_y,
             M, Dn_sub, ws, ls):
-    """Advance (sig (6,), ev) by the strain increment de (6,) in place; M (7, 6) carries
-    d(sig, ev)/d(strain increment) and Dn_sub (6, 6) = D / n_substeps.  Returns the surface
-    code, -1 on failure, -2 when the point would pass theoretical density."""
-    r, J, piv, dy, ytry, y, sig_tr, rhs = ls
-    dp, dt, t_d2t, work, vwork = ws[0], ws[1], ws[2], ws[3], ws[4]
+    """Advance sig (6,) by the strain increment de (6,) in place, from ev_pl = ev; M (7, 6)
+    carries d(sig, ev)/d(strain increment) and Dn_sub (6, 6) = D / n_substeps.  Returns
+    (surface code, ev_pl), the code FAILED when no regime converges and PAST_DENSITY when
+    the point would pass theoretical density."""
+    r, J, piv, dy, ytry, y, sig_tr, rhs, J4, piv4, cols4, n_t, S_tr = ls
+    G = D[3, 3]
     for i in range(6):
         s = sig[i]
         for j in range(6):
@@ -410,7 +215,7 @@ def substep(sig, ev, de, D, Kb, d, tanb, sinb, cosb, R, alpha, K, scalars, hard_
             sig[i] = sig_tr[i]
             for k in range(6):
                 M[i, k] += Dn_sub[i, k]
-        return ELASTIC
+        return ELASTIC, ev
     ptr = p
     p_apex = -d / tanb
     if q <= Q_TINY * scale and p < p_apex:
@@ -426,9 +231,7 @@ def substep(sig, ev, de, D, Kb, d, tanb, sinb, cosb, R, alpha, K, scalars, hard_
             M[6, k] += dptr / Kb
             for i in range(6):
                 M[i, k] = 0.0
-        ev_new = ev + (ptr - p_apex) / Kb
-        ws[9][0] = ev_new
-        return APEX
+        return APEX, ev + (ptr - p_apex) / Kb
     if p >= pa:
         first, second = CAP, -1
     elif alpha > 0.0 and p >= pa - alpha * (d + pa * tanb) * sinb:
@@ -439,14 +242,24 @@ def substep(sig, ev, de, D, Kb, d, tanb, sinb, cosb, R, alpha, K, scalars, hard_
         regime = first if attempt == 0 else second
         if regime < 0:
             break
-        if predictor(regime, y, sig_tr, ev, ptr, t, Kb, D[3, 3], d, tanb, cosb, R, alpha,
-                     scalars, hard_x, hard_y, 0.01 * tol):
-            return -2
-        if not newton(regime, y, sig_tr, ev, D, Kb, d, tanb, cosb, R, alpha, K, scalars,
-                      hard_x, hard_y, tol, r, J, piv, dy, ytry, ws):
+        code, ev_r, p_r, t_r, dlam_r, f_r, pa_r, dpa_r = reduced_root(
+            regime, ev, pa, dpa, ptr, t, Kb, G, d, tanb, cosb, R, alpha, scalars, hard_x, hard_y,
+            0.01 * tol)
+        if code == PAST_THEORETICAL:
+            return PAST_DENSITY, ev
+        radial_return(y, sig_tr, ptr, t, p_r, t_r, dlam_r, ev_r)
+        # for K = 1 an invariant-space root is the exact return; otherwise (K < 1, no bracket as
+        # on the transition arc, or a root the bracket could not resolve) the tensor-space
+        # Newton starts from it
+        exact = K == 1.0 and code == ROOT_FOUND and abs(f_r) <= tol
+        if not exact and not newton(regime, y, sig_tr, ev, D, Kb, d, tanb, cosb, R, alpha, K,
+                                    scalars, hard_x, hard_y, tol, r, J, piv, dy, ytry, ws):
             continue
-        pb1, pa1, _ = cap_position(y[7], d, tanb, R, scalars, hard_x, hard_y)
-        p1, q1, t1 = stress_invariants(y[:6], K)
+        if exact:
+            pa1, p1, t1 = pa_r, p_r, t_r
+        else:
+            pb1, pa1, _ = cap_position(y[7], d, tanb, R, scalars, hard_x, hard_y)
+            p1, q1, t1 = stress_invariants(y[:6], K)
         Y1 = d + pa1 * tanb
         if y[6] < 0.0:
             continue    # a root with negative multiplier is no return
@@ -468,96 +281,46 @@ def substep(sig, ev, de, D, Kb, d, tanb, sinb, cosb, R, alpha, K, scalars, hard_
         label = regime
         if abs(p1 - pa1) <= 1.0e-9 * max(abs(Y1), 1.0) and regime != SHEAR:
             label = CORNER
-        # chain the consistent tangent: J is LU-factored at the solution
-        for k in range(6):
-            for i in range(6):
-                rhs[i] = M[i, k] + Dn_sub[i, k]
-            rhs[6] = 0.0
-            rhs[7] = Kb * M[6, k]
-            lu_solve(J, piv, rhs)
-            for i in range(6):
-                M[i, k] = rhs[i]
-            M[6, k] = rhs[7]
+        if exact:
+            if not chain_tangent(regime, p_r, t_r, dlam_r, pa_r, dpa_r, sig_tr, ptr, t, Kb, G, d, tanb,
+                                 cosb, R, alpha, Q_TINY * scale, M, Dn_sub, J4, piv4, cols4, n_t, S_tr):
+                continue
+        else:
+            # chain the consistent tangent: J is LU-factored at the solution
+            for k in range(6):
+                for i in range(6):
+                    rhs[i] = M[i, k] + Dn_sub[i, k]
+                rhs[6] = 0.0
+                rhs[7] = Kb * M[6, k]
+                lu_solve(J, piv, rhs)
+                for i in range(6):
+                    M[i, k] = rhs[i]
+                M[6, k] = rhs[7]
         for i in range(6):
             sig[i] = y[i]
-        ws[9][0] = y[7]
-        return label
-    return -1
-
-
-@njit(cache=True)
-def update_point(scalars, dens_x, dens_y, dens_n, hard_x, hard_y, de, sig_n, ev_n, rho_n,
-                 n_fixed, sig, tangent, ws, ls):
-    """Update one point.  Returns (ev_pl, surface, status, substeps); writes sig (6,), tangent (6, 6)."""
-    alpha = scalars[S_ALPHA]
-    K = scalars[S_K]
-    d, beta, R, E, nu = point_parameters(scalars, dens_x, dens_y, dens_n, rho_n)
-    tanb, sinb, cosb = math.tan(beta), math.sin(beta), math.cos(beta)
-    D = ws[10]
-    Kb, G = elastic_stiffness(E, nu, D)
-    M = ws[11]
-    Dn_sub = ws[12]
-    de_sub = ws[13]
-    evbox = ws[9]
-    n = n_fixed if n_fixed > 0 else 1
-    while True:
-        for i in range(6):
-            sig[i] = sig_n[i]
-            de_sub[i] = de[i] / n
-            for k in range(6):
-                Dn_sub[i, k] = D[i, k] / n
-        M[:, :] = 0.0
-        ev = ev_n
-        surface = ELASTIC
-        failed = False
-        for s in range(n):
-            code = substep(sig, ev, de_sub, D, Kb, d, tanb, sinb, cosb, R, alpha, K,
-                           scalars, hard_x, hard_y, M, Dn_sub, ws, ls)
-            if code == -2:
-                for i in range(6):
-                    sig[i] = sig_n[i]
-                tangent[:, :] = D
-                return ev_n, ELASTIC, THEORETICAL_DENSITY, n
-            if code < 0:
-                failed = True
-                break
-            if code != ELASTIC:
-                ev = evbox[0]
-            surface = code
-        if not failed:
-            break
-        if n_fixed > 0 or n >= MAX_SUBSTEPS:
-            for i in range(6):
-                sig[i] = sig_n[i]
-            tangent[:, :] = D
-            return ev_n, ELASTIC, NOT_CONVERGED, n
-        n *= 4
-    for i in range(6):
-        for k in range(6):
-            tangent[i, k] = M[i, k]
-    ev_max = scalars[S_EV0] + math.log(scalars[S_RHO_TH] / scalars[S_RHO_FILL])
-    if ev > ev_max:
-        return ev, surface, THEORETICAL_DENSITY, n
-    return ev, surface, OK, n
+        return label, y[7]
+    return FAILED, ev
 
 
 @njit(cache=True)
 def workspace():
     """Scratch arrays of one point update, allocated once per kernel call:
     0 dp (6,), 1 dt (6,), 2 t_d2t (6, 6), 3 tensor work (4, 3, 3), 4 vector work (5, 6),
-    5 nG (6,), 6 D nG (6,), 7 H (6, 6), 8 D H (6, 6), 9 ev_pl out (1,), 10 D (6, 6),
-    11 M (7, 6), 12 D/n (6, 6), 13 substep strain (6,)."""
+    5 nG (6,), 6 D nG (6,), 7 H (6, 6), 8 D H (6, 6), 9 D (6, 6), 10 M (7, 6),
+    11 D/n (6, 6), 12 substep strain (6,)."""
     return (np.empty(6), np.empty(6), np.empty((6, 6)), np.empty((4, 3, 3)), np.empty((5, 6)),
-            np.empty(6), np.empty(6), np.empty((6, 6)), np.empty((6, 6)), np.empty(1),
+            np.empty(6), np.empty(6), np.empty((6, 6)), np.empty((6, 6)),
             np.empty((6, 6)), np.empty((7, 6)), np.empty((6, 6)), np.empty(6))
 
 
 @njit(cache=True)
 def linear_workspace():
     """Scratch of the local Newton: r (8,), J (8, 8), pivots (8,), dy, y_try, y (8,),
-    sigma_trial (6,), rhs (8,)."""
+    sigma_trial (6,), rhs (8,); of the invariant-space tangent: J (4, 4), pivots (4,),
+    columns (3, 4), d t_tr / d sigma (6,), S_trial (6,)."""
     return (np.empty(8), np.empty((8, 8)), np.empty(8, np.int64), np.empty(8), np.empty(8),
-            np.empty(8), np.empty(6), np.empty(8))
+            np.empty(8), np.empty(6), np.empty(8), np.empty((4, 4)), np.empty(4, np.int64),
+            np.empty((3, 4)), np.empty(6), np.empty(6))
 
 
 @njit(cache=True)
@@ -568,15 +331,21 @@ def update_points(scalars, dens_x, dens_y, dens_n, hard_x, hard_y,
 
     Inputs: the packed material (see solver.material.arrays); strain_increment
     (n, 6) engineering strain; stress_n (n, 6) MPa; ev_pl_n (n,); eps_pl_n
-    (n, 6); density_n (n,) g/cm3; substeps (0 = adaptive).
+    (n, 6); density_n (n,) g/cm3; substeps (0 = adaptive: 1, retried with 4x
+    more on failure up to MAX_SUBSTEPS).
     Outputs (written): stress (n, 6) MPa, ev_pl (n,), eps_pl (n, 6), tangent
     (n, 6, 6) MPa, surface (n,) int8, status (n,) int8, n_substeps (n,) int32.
+    A point that fails keeps its state, with the elastic stiffness as tangent.
     """
     npts = strain_increment.shape[0]
     ws = workspace()
     ls = linear_workspace()
+    D, M, Dn_sub, de_sub = ws[9], ws[10], ws[11], ws[12]
     sig = np.empty(6)
-    tan = np.empty((6, 6))
+    alpha = scalars[S_ALPHA]
+    K = scalars[S_K]
+    beta_last = np.nan
+    tanb = sinb = cosb = 0.0
     for ip in range(npts):
         bad = not math.isfinite(density_n[ip]) or not math.isfinite(ev_pl_n[ip])
         for i in range(6):
@@ -590,24 +359,59 @@ def update_points(scalars, dens_x, dens_y, dens_n, hard_x, hard_y,
             status[ip] = INVALID_INPUT
             n_substeps[ip] = 0
             continue
-        ev, code, stat, nsub = update_point(scalars, dens_x, dens_y, dens_n, hard_x, hard_y,
-                                            strain_increment[ip], stress_n[ip], ev_pl_n[ip],
-                                            density_n[ip], substeps, sig, tan, ws, ls)
-        stress[ip] = sig
-        tangent[ip] = tan
-        ev_pl[ip] = ev
-        surface[ip] = code
-        status[ip] = stat
-        n_substeps[ip] = nsub
+        d, beta, R, E, nu = point_parameters(scalars, dens_x, dens_y, dens_n, density_n[ip])
+        if beta != beta_last:     # beta is often constant: skip the trigonometry
+            tanb, sinb, cosb = math.tan(beta), math.sin(beta), math.cos(beta)
+            beta_last = beta
+        Kb, G = elastic_stiffness(E, nu, D)
+        n = substeps if substeps > 0 else 1
+        while True:
+            inv_n = 1.0 / n      # n is a power of 4: the scaled increments are exact
+            for i in range(6):
+                sig[i] = stress_n[ip, i]
+                de_sub[i] = strain_increment[ip, i] * inv_n
+                for k in range(6):
+                    Dn_sub[i, k] = D[i, k] * inv_n
+                    M[i, k] = 0.0
+                M[6, i] = 0.0
+            ev = ev_pl_n[ip]
+            code = ELASTIC
+            for _ in range(n):
+                code, ev = substep(sig, ev, de_sub, D, Kb, d, tanb, sinb, cosb, R, alpha, K,
+                                   scalars, hard_x, hard_y, M, Dn_sub, ws, ls)
+                if code < 0:
+                    break
+            if code >= 0 or code == PAST_DENSITY or substeps > 0 or n >= MAX_SUBSTEPS:
+                break
+            n *= 4
+        n_substeps[ip] = n
+        if code >= 0:
+            surface[ip] = code
+            status[ip] = THEORETICAL_DENSITY if ev > scalars[S_EV_MAX] else OK
+            ev_pl[ip] = ev
+            for i in range(6):
+                stress[ip, i] = sig[i]
+                for k in range(6):
+                    tangent[ip, i, k] = M[i, k]
+        else:
+            surface[ip] = ELASTIC
+            status[ip] = THEORETICAL_DENSITY if code == PAST_DENSITY else NOT_CONVERGED
+            ev_pl[ip] = ev_pl_n[ip]
+            for i in range(6):
+                stress[ip, i] = stress_n[ip, i]
+                for k in range(6):
+                    tangent[ip, i, k] = D[i, k]
         # plastic strain increment = total - elastic (D constant over the increment)
-        d_, beta_, R_, E, nu = point_parameters(scalars, dens_x, dens_y, dens_n, density_n[ip])
+        dtr = 0.0
+        for i in range(3):
+            dtr += stress[ip, i] - stress_n[ip, i]
+        inv_E = 1.0 / E
         for i in range(6):
-            ds = sig[i] - stress_n[ip, i]
+            ds = stress[ip, i] - stress_n[ip, i]
             if i < 3:
-                tr = sig[0] + sig[1] + sig[2] - stress_n[ip, 0] - stress_n[ip, 1] - stress_n[ip, 2]
-                de_el = ((1.0 + nu) * ds - nu * tr) / E
+                de_el = ((1.0 + nu) * ds - nu * dtr) * inv_E
             else:
-                de_el = 2.0 * (1.0 + nu) * ds / E
+                de_el = 2.0 * (1.0 + nu) * ds * inv_E
             eps_pl[ip, i] = eps_pl_n[ip, i] + strain_increment[ip, i] - de_el
     return npts
 
@@ -618,7 +422,6 @@ def yield_values(scalars, dens_x, dens_y, dens_n, hard_x, hard_y, stress, ev_pl,
 
     stress (n, 6) MPa, ev_pl (n,), density (n,) g/cm3 (for the density-dependent parameters).
     """
-    ws = workspace()
     for ip in range(stress.shape[0]):
         d, beta, R, E, nu = point_parameters(scalars, dens_x, dens_y, dens_n, density[ip])
         tanb = math.tan(beta)

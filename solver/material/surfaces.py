@@ -18,8 +18,12 @@ import math
 import numpy as np
 from numba import njit
 
+from .codes import Surface
 from .arrays import (E_EXPONENTIAL, HARD_EXPONENTIAL, P_BETA, P_D, P_E, P_NU, P_R,
                      S_D, S_E_A, S_E_B, S_E_KIND, S_HARD_KIND, S_PB_FLOOR, S_RHO_TH, S_W)
+
+CAP = int(Surface.CAP)
+TRANSITION = int(Surface.TRANSITION)
 
 #: q below this fraction of the stress scale counts as hydrostatic (t and its gradient vanish).
 Q_TINY = 1.0e-13
@@ -55,7 +59,7 @@ def point_parameters(scalars, dens_x, dens_y, dens_n, density):
     return d, beta, R, E, nu
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def hardening(ev, scalars, hard_x, hard_y):
     """Cap position pb (MPa) and dpb/d ev_pl at the volumetric inelastic strain ev.
 
@@ -68,11 +72,14 @@ def hardening(ev, scalars, hard_x, hard_y):
         D = scalars[S_D]
         if ev >= W:
             return np.inf, np.inf
-        pb = -math.log1p(-ev / W) / D
+        # reciprocals of the constants keep the divisions off the chain that depends on ev,
+        # which return-mapping iterations traverse once per iteration
+        inv_D = 1.0 / D
+        pb = -math.log1p(ev * (-1.0 / W)) * inv_D
         floor = scalars[S_PB_FLOOR]
         if pb <= floor:
             return floor, 0.0
-        return pb, 1.0 / (D * (W - ev))
+        return pb, inv_D / (W - ev)
     return table_value(ev, hard_x, hard_y, hard_x.shape[0])
 
 
@@ -230,3 +237,57 @@ def ellipse(x, u, A, B):
     g3 = g * g * g
     ab = A * A * B * B
     return g, gx, gu, ab * u * u / g3, -ab * x * u / g3, ab * x * x / g3
+
+
+# ---------------------------------------------------------------------------
+# surfaces in the p-t plane
+# ---------------------------------------------------------------------------
+@njit(cache=True, inline='always')
+def cap_position(ev, d, tanb, R, scalars, hard_x, hard_y):
+    """(pb, pa, dpa/d ev_pl); pa = (pb - R d) / (1 + R tan beta)."""
+    pb, dpb = hardening(ev, scalars, hard_x, hard_y)
+    inv_s = 1.0 / (1.0 + R * tanb)
+    return pb, (pb - R * d) * inv_s, dpb * inv_s
+
+
+@njit(cache=True)
+def yield_value(p, t, pa, d, tanb, sinb, cosb, R, alpha):
+    """> 0 outside the elastic domain (MPa): cap right of pa, arc or shear line left of it."""
+    Y = d + pa * tanb
+    if p >= pa:
+        c = 1.0 + alpha - alpha / cosb
+        x = p - pa
+        u = R * t / c
+        return math.sqrt(x * x + u * u) - R * Y
+    if alpha > 0.0:
+        rad = alpha * Y
+        if p >= pa - rad * sinb:
+            tc = (1.0 - alpha / cosb) * Y
+            x = p - pa
+            return t - (tc + math.sqrt(max(rad * rad - x * x, 0.0)))
+    return t - p * tanb - d
+
+
+@njit(cache=True)
+def surface_terms(regime, p, t, pa, d, tanb, cosb, R, alpha):
+    """Yield function and flow potential of a regime, with the partials the Newton needs.
+
+    Returns F, F_p, F_t, F_pa, G_p, G_t, G_pp, G_pt, G_tt, G_t/t (all in the
+    p-t plane; G_t/t multiplies t d2t/dsigma2).
+    """
+    c = 1.0 + alpha - alpha / cosb
+    Y = d + pa * tanb
+    x = p - pa
+    if regime == CAP:
+        B = R / c
+        g, gx, gu, gxx, gxu, guu = ellipse(x, t, 1.0, B)
+        return g - R * Y, gx, gu, -gx - R * tanb, gx, gu, gxx, gxu, guu, B * B / g
+    B = 1.0 / c
+    g, gx, gu, gxx, gxu, guu = ellipse(x, t, tanb, B)
+    if regime == TRANSITION:
+        k0 = 1.0 - alpha / cosb
+        h, hx, hu, _, _, _ = ellipse(x, t - k0 * Y, 1.0, 1.0)
+        F = h - alpha * Y
+        F_pa = -hx - hu * k0 * tanb - alpha * tanb
+        return F, hx, hu, F_pa, gx, gu, gxx, gxu, guu, B * B / g
+    return t - p * tanb - d, -tanb, 1.0, 0.0, gx, gu, gxx, gxu, guu, B * B / g

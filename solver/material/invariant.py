@@ -1,0 +1,229 @@
+"""The return in invariant space: one scalar equation in ev_pl and its closed-form tangent.
+
+With the deviatoric direction frozen at that of the trial stress, the
+closest-point projection on one regime reduces to (p, t, dlam, ev_pl):
+
+    r_p  = p - p_tr + K_bulk dlam G_p           r_t  = t - t_tr + 3 G dlam G_t
+    r_F  = F(p, t, pa(ev_pl))                   r_ev = ev_pl - ev_pl_n - dlam G_p
+
+and, eliminating p, t and dlam, to one equation f(ev_pl) = 0 (``reduced_residual``).
+For K = 1 the flow keeps S parallel to S_trial, so this is the exact
+backward-Euler return, and the consistent tangent follows from the 4 x 4
+Jacobian of the system above (``chain_tangent``), with no tensor-space solve.
+For K < 1 the root is the predictor of the tensor-space Newton.
+
+Units: stresses and pressures in MPa, strains dimensionless; Kb, G the bulk and
+shear moduli (MPa) at the start of the increment.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .arrays import HARD_EXPONENTIAL, S_HARD_KIND, S_W
+from .codes import Surface
+from .linalg import lu_factor, lu_solve
+from .surfaces import cap_position, surface_terms
+
+CAP = int(Surface.CAP)
+TRANSITION = int(Surface.TRANSITION)
+
+#: the exponential law is refused within this relative distance of W (pb = 27.6 / D there)
+EV_W_MARGIN = 1.0e-12
+MAX_ROOT_ITERATIONS = 200
+
+ROOT_FOUND, NO_BRACKET, PAST_THEORETICAL = 0, 1, 2
+
+
+@njit(cache=True)
+def reduced_residual(regime, ev, pa, dpa, ev_n, p_tr, t_tr, Kb, G3, d, tanb, cosb, R, alpha):
+    """Yield function after the frozen-direction return, as a function of ev_pl.
+
+    pa, dpa: the cap's junction pa(ev_pl) (MPa) and d pa / d ev_pl there (MPa).
+    p = p_tr - K_bulk (ev - ev_n), t = t_tr / (1 + 3 G B^2 mu) with mu = dlam / G
+    from ev - ev_n = dlam dG/dp.  Returns (f, df/d ev_pl, p, t, dlam) in MPa (f, p,
+    t) and MPa per unit strain (df).  f decreases through its root on the cap and
+    the shear line, so the root can be bracketed; where x = p - pa has the wrong
+    sign for the regime it returns the limit t -> 0.
+    """
+    c = 1.0 + alpha - alpha / cosb
+    dev = ev - ev_n
+    p = p_tr - Kb * dev
+    x = p - pa
+    dx = -Kb - dpa
+    Y = d + pa * tanb
+    dY = tanb * dpa
+    if regime == CAP:
+        B2 = (R / c) ** 2
+        if x <= 0.0:
+            return x - R * Y, dx - R * dY, p, 0.0, 0.0
+        inv_x = 1.0 / x
+        mu = dev * inv_x
+        dmu = (1.0 - mu * dx) * inv_x
+        inv_den = 1.0 / (1.0 + G3 * B2 * mu)
+        t = t_tr * inv_den
+        dt = -t * G3 * B2 * dmu * inv_den
+        g = math.sqrt(x * x + B2 * t * t)
+        return g - R * Y, (x * dx + B2 * t * dt) / g - R * dY, p, t, mu * g
+    B2 = 1.0 / (c * c)
+    T = tanb * tanb
+    if x >= 0.0:
+        t = 0.0
+        dt = 0.0
+        mu = np.inf
+    else:
+        inv_Tx = 1.0 / (T * x)
+        mu = dev * inv_Tx
+        dmu = (1.0 - mu * T * dx) * inv_Tx
+        inv_den = 1.0 / (1.0 + G3 * B2 * mu)
+        t = t_tr * inv_den
+        dt = -t * G3 * B2 * dmu * inv_den
+    if regime == TRANSITION:
+        k0 = 1.0 - alpha / cosb
+        u = t - k0 * Y
+        h = math.sqrt(x * x + u * u)
+        f = h - alpha * Y
+        df = (x * dx + u * (dt - k0 * dY)) / max(h, 1.0e-300) - alpha * dY
+    else:
+        f = t - p * tanb - d
+        df = dt + Kb * tanb
+    if not math.isfinite(mu):
+        return f, df, p, t, 0.0
+    return f, df, p, t, mu * math.sqrt(T * x * x + B2 * t * t)
+
+
+@njit(cache=True)
+def reduced_root(regime, ev_n, pa_n, dpa_n, p_tr, t_tr, Kb, G, d, tanb, cosb, R, alpha,
+                 scalars, hard_x, hard_y, f_tol):
+    """Root of ``reduced_residual`` by Newton safeguarded with bisection in a bracket.
+
+    pa_n, dpa_n: pa and d pa / d ev_pl at ev_pl_n (MPa).  The bracket runs from
+    ev_pl_n, where f > 0 for a trial state outside the surface, to where p
+    returns to pa_n, capped just below the exponential law's W.  There f <= 0 on
+    the cap and the shear line (x = p - pa has changed sign, f = x - R Y or -Y
+    with Y = d + pa tan beta > 0), so only the transition and the cap at W are
+    evaluated.  The root is located to |f| <= f_tol (MPa) or to a bracket of
+    round-off width.  Returns (code, ev_pl, p, t, dlam, f, pa, dpa): code
+    ROOT_FOUND, NO_BRACKET (no return with dlam >= 0) or PAST_THEORETICAL (the
+    cap would have to pass theoretical density); f the residual left at the
+    root, which a bracket of round-off width can leave large (a trial state
+    within round-off of pa, or the exponential law's near-vertical end); pa,
+    dpa at the root.
+    """
+    G3 = 3.0 * G
+    failed = (NO_BRACKET, ev_n, p_tr, t_tr, 0.0, np.inf, pa_n, dpa_n)
+    if t_tr <= 0.0 and regime != CAP:
+        return failed
+    a = ev_n
+    b = ev_n + (p_tr - pa_n) / Kb
+    fb = -1.0
+    if regime == CAP and scalars[S_HARD_KIND] == HARD_EXPONENTIAL:
+        b_max = scalars[S_W] * (1.0 - EV_W_MARGIN)
+        if b >= b_max:
+            b = b_max
+            pb, pa, dpa = cap_position(b, d, tanb, R, scalars, hard_x, hard_y)
+            if reduced_residual(regime, b, pa, dpa, ev_n, p_tr, t_tr, Kb, G3, d, tanb, cosb, R,
+                                alpha)[0] > 0.0:
+                return (PAST_THEORETICAL, ev_n, p_tr, t_tr, 0.0, np.inf, pa_n, dpa_n)
+    elif regime == TRANSITION:
+        pb, pa, dpa = cap_position(b, d, tanb, R, scalars, hard_x, hard_y)
+        fb = reduced_residual(regime, b, pa, dpa, ev_n, p_tr, t_tr, Kb, G3, d, tanb, cosb, R, alpha)[0]
+    pa = pa_n
+    dpa = dpa_n
+    f, df, p, t, dlam = reduced_residual(regime, a, pa, dpa, ev_n, p_tr, t_tr, Kb, G3, d, tanb, cosb,
+                                         R, alpha)
+    if not (f > 0.0 and fb <= 0.0):
+        return failed
+    ev = a
+    f_last = np.inf
+    for _ in range(MAX_ROOT_ITERATIONS):
+        # a Newton step that leaves the bracket or did not halve |f| last time gives way to bisection
+        ev_next = ev - f / df if df != 0.0 else a
+        if (ev_next - a) * (ev_next - b) >= 0.0 or abs(f) > 0.5 * f_last:
+            ev_next = 0.5 * (a + b)
+        f_last = abs(f)
+        ev = ev_next
+        pb, pa, dpa = cap_position(ev, d, tanb, R, scalars, hard_x, hard_y)
+        f, df, p, t, dlam = reduced_residual(regime, ev, pa, dpa, ev_n, p_tr, t_tr, Kb, G3, d, tanb,
+                                             cosb, R, alpha)
+        if f > 0.0:
+            a = ev
+        else:
+            b = ev
+        if abs(f) <= f_tol or abs(b - a) <= 1.0e-15 * (abs(ev) + 1.0e-3):
+            break
+    return (ROOT_FOUND, ev, p, t, dlam, f, pa, dpa)
+
+
+@njit(cache=True)
+def chain_tangent(regime, p, t, dlam, pa, dpa, sig_tr, p_tr, t_tr, Kb, G, d, tanb, cosb, R, alpha,
+                  q_tiny, M, Dn_sub, J, piv, cols, n_t, S_tr):
+    """Chain the K = 1 consistent tangent through one plastic substep, in place.
+
+    M (7, 6): on entry d(sigma_n, ev_pl_n)/d(strain increment) of the substeps
+    before this one, on exit the same after it (MPa and 1).  Dn_sub (6, 6) MPa:
+    the stiffness over the substep count, d sigma_trial / d strain increment of
+    this substep.  (p, t, dlam) is the solution of the return from the trial
+    state sig_tr (6,) with invariants (p_tr, t_tr), pa and dpa = d pa / d ev_pl at it.  The solution's derivatives
+    with respect to (p_tr, t_tr, ev_pl_n) are columns of J^-1, J (4, 4) the
+    Jacobian of (r_p, r_t, r_F, r_ev) in (p, t, dlam, ev_pl); the stress is
+    sigma = -p I + (t / t_tr) S_tr.  Scratch: piv (4,) int, cols (3, 4),
+    n_t (6,), S_tr (6,).  Returns False when J is singular.
+    """
+    F, F_p, F_t, F_pa, G_p, G_t, G_pp, G_pt, G_tt, _ = surface_terms(
+        regime, p, t, pa, d, tanb, cosb, R, alpha)
+    G3 = 3.0 * G
+    J[0, 0] = 1.0 + Kb * dlam * G_pp
+    J[0, 1] = Kb * dlam * G_pt
+    J[0, 2] = Kb * G_p
+    J[0, 3] = -Kb * dlam * G_pp * dpa
+    J[1, 0] = G3 * dlam * G_pt
+    J[1, 1] = 1.0 + G3 * dlam * G_tt
+    J[1, 2] = G3 * G_t
+    J[1, 3] = -G3 * dlam * G_pt * dpa
+    J[2, 0] = F_p
+    J[2, 1] = F_t
+    J[2, 2] = 0.0
+    J[2, 3] = F_pa * dpa
+    J[3, 0] = -dlam * G_pp
+    J[3, 1] = -dlam * G_pt
+    J[3, 2] = -G_p
+    J[3, 3] = 1.0 + dlam * G_pp * dpa
+    # the hydrostatic limit of t / t_tr, read before J is factored
+    ratio_hydrostatic = 1.0 / J[1, 1]
+    if not lu_factor(J, piv):
+        return False
+    # responses to unit p_tr, t_tr and ev_pl_n (the residuals' partials are -1 there)
+    for m, unit in enumerate((0, 1, 3)):
+        for i in range(4):
+            cols[m, i] = 1.0 if i == unit else 0.0
+        lu_solve(J, piv, cols[m])
+    deviatoric = t_tr > q_tiny
+    for i in range(6):
+        S_tr[i] = sig_tr[i] + p_tr if i < 3 else sig_tr[i]
+        # d t_tr / d sigma_tr acting on a Voigt stress (shear entries count twice)
+        n_t[i] = 0.0 if not deviatoric else (1.5 if i < 3 else 3.0) * S_tr[i] / t_tr
+    ratio = t / t_tr if deviatoric else ratio_hydrostatic
+    for k in range(6):
+        dp_tr = 0.0
+        dt_tr = 0.0
+        for i in range(6):
+            ds = M[i, k] + Dn_sub[i, k]
+            if i < 3:
+                dp_tr -= ds / 3.0
+            dt_tr += n_t[i] * ds
+        dev_n = M[6, k]
+        dp = cols[0, 0] * dp_tr + cols[1, 0] * dt_tr + cols[2, 0] * dev_n
+        dt = cols[0, 1] * dp_tr + cols[1, 1] * dt_tr + cols[2, 1] * dev_n
+        dev = cols[0, 3] * dp_tr + cols[1, 3] * dt_tr + cols[2, 3] * dev_n
+        w = (dt - ratio * dt_tr) / t_tr if deviatoric else 0.0
+        for i in range(6):
+            ds = M[i, k] + Dn_sub[i, k]
+            if i < 3:
+                M[i, k] = -dp + w * S_tr[i] + ratio * (ds + dp_tr)
+            else:
+                M[i, k] = w * S_tr[i] + ratio * ds
+        M[6, k] = dev
+    return True
