@@ -5,7 +5,10 @@
 Prints: point updates per second on one core for points in cap loading
 (every point plastic on the cap), after compilation; and the time of the
 first call in a fresh process with an empty numba cache (compile) and with
-a warm one (load).  Goal: >= 1e6 updates/s.
+a warm one (load).  Goal: >= 1e6 updates/s.  Also prints the elastic share of
+the cost and the throughput with K = 0.9, which takes the tensor-space return.
+The machine's speed varies by up to 25 % between runs; the best of the repeats
+is the figure of the code, the median that of the moment.
 """
 from __future__ import annotations
 
@@ -61,7 +64,7 @@ def cap_loading(n: int):
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--points", type=int, default=100_000)
-    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--repeats", type=int, default=10)
     args = parser.parse_args()
 
     with tempfile.TemporaryDirectory() as cache:
@@ -75,18 +78,32 @@ def main() -> None:
     from solver.material import Surface, update
 
     card, de, sig, ev, eps_pl, rho = cap_loading(args.points)
-    res = update(card.arrays, de, sig, ev, eps_pl, rho)          # compile or load
+
+    def timed(arrays, de_):
+        res = update(arrays, de_, sig, ev, eps_pl, rho)          # compile or load
+        times = []
+        for _ in range(args.repeats):
+            t0 = time.perf_counter()
+            update(arrays, de_, sig, ev, eps_pl, rho)
+            times.append(time.perf_counter() - t0)
+        times = np.array(times) * 1e6 / args.points
+        return res, times
+
+    res, times = timed(card.arrays, de)
     surfaces = np.bincount(res.surface, minlength=6)
-    times = []
-    for _ in range(args.repeats):
-        t0 = time.perf_counter()
-        update(card.arrays, de, sig, ev, eps_pl, rho)
-        times.append(time.perf_counter() - t0)
-    best = min(times)
     print(f"points: {args.points}, on the cap: {surfaces[Surface.CAP]}, status ok: {(res.status == 0).sum()},"
           f" substeps used: max {res.substeps.max()}")
-    print(f"return mapping, cap loading, one core: {args.points / best:,.0f} point updates/s"
-          f" ({best * 1e6 / args.points:.2f} us per point; best of {args.repeats})")
+    print(f"return mapping, cap loading, one core: {1e6 / times.min():,.0f} point updates/s"
+          f" ({times.min():.2f} us per point; best of {args.repeats}, median {np.median(times):.2f} us)")
+    # the same points unloading (elastic): the cost of everything but the return itself
+    res, times = timed(card.arrays, -1e-3 * de)
+    assert (res.surface == Surface.ELASTIC).all()
+    print(f"  of which the elastic part (same points, unloading): {times.min():.2f} us per point")
+    # K < 1 takes the tensor-space Newton (8 unknowns) from the invariant-space root
+    k_card = card.with_values(K=0.9)
+    res, times = timed(k_card.arrays, de)
+    print(f"same points with K = 0.9 (tensor-space return): {1e6 / times.min():,.0f} point updates/s"
+          f" ({times.min():.2f} us per point), on the cap: {(res.surface == Surface.CAP).sum()}")
 
 
 if __name__ == "__main__":

@@ -24,7 +24,6 @@ from numba import njit
 
 from .arrays import HARD_EXPONENTIAL, S_HARD_KIND, S_W
 from .codes import Surface
-from .linalg import lu_factor, lu_solve
 from .surfaces import cap_position, surface_terms
 
 CAP = int(Surface.CAP)
@@ -159,66 +158,66 @@ def reduced_root(regime, ev_n, pa_n, dpa_n, p_tr, t_tr, Kb, G, d, tanb, cosb, R,
 
 @njit(cache=True)
 def chain_tangent(regime, p, t, dlam, pa, dpa, sig_tr, p_tr, t_tr, Kb, G, d, tanb, cosb, R, alpha,
-                  q_tiny, M, Dn_sub, J, piv, cols, n_t, S_tr):
+                  q_tiny, M, Dn_sub, n_t, S_tr):
     """Chain the K = 1 consistent tangent through one plastic substep, in place.
 
     M (7, 6): on entry d(sigma_n, ev_pl_n)/d(strain increment) of the substeps
     before this one, on exit the same after it (MPa and 1).  Dn_sub (6, 6) MPa:
     the stiffness over the substep count, d sigma_trial / d strain increment of
     this substep.  (p, t, dlam) is the solution of the return from the trial
-    state sig_tr (6,) with invariants (p_tr, t_tr), pa and dpa = d pa / d ev_pl at it.  The solution's derivatives
-    with respect to (p_tr, t_tr, ev_pl_n) are columns of J^-1, J (4, 4) the
-    Jacobian of (r_p, r_t, r_F, r_ev) in (p, t, dlam, ev_pl); the stress is
-    sigma = -p I + (t / t_tr) S_tr.  Scratch: piv (4,) int, cols (3, 4),
-    n_t (6,), S_tr (6,).  Returns False when J is singular.
+    state sig_tr (6,) with invariants (p_tr, t_tr); pa and dpa = d pa / d ev_pl
+    at it.  The stress is sigma = -p I + (t / t_tr) S_tr; the derivatives of
+    (p, t, ev_pl) with respect to (p_tr, t_tr, ev_pl_n) solve J dz = e with J
+    the Jacobian of (r_p, r_t, r_F, r_ev) in z = (p, t, dlam, ev_pl) (module
+    docstring), reduced by hand: r_p + K_bulk r_ev is linear, p + K_bulk ev_pl =
+    p_tr + K_bulk ev_pl_n, and G_p r_t + 3 G G_t r_ev is free of dlam, which
+    leaves 2 x 2 in (t, ev_pl).  Scratch: n_t (6,), S_tr (6,).  Returns False
+    when the system is singular.
     """
     F, F_p, F_t, F_pa, G_p, G_t, G_pp, G_pt, G_tt, _ = surface_terms(
         regime, p, t, pa, d, tanb, cosb, R, alpha)
     G3 = 3.0 * G
-    J[0, 0] = 1.0 + Kb * dlam * G_pp
-    J[0, 1] = Kb * dlam * G_pt
-    J[0, 2] = Kb * G_p
-    J[0, 3] = -Kb * dlam * G_pp * dpa
-    J[1, 0] = G3 * dlam * G_pt
-    J[1, 1] = 1.0 + G3 * dlam * G_tt
-    J[1, 2] = G3 * G_t
-    J[1, 3] = -G3 * dlam * G_pt * dpa
-    J[2, 0] = F_p
-    J[2, 1] = F_t
-    J[2, 2] = 0.0
-    J[2, 3] = F_pa * dpa
-    J[3, 0] = -dlam * G_pp
-    J[3, 1] = -dlam * G_pt
-    J[3, 2] = -G_p
-    J[3, 3] = 1.0 + dlam * G_pp * dpa
-    # the hydrostatic limit of t / t_tr, read before J is factored
-    ratio_hydrostatic = 1.0 / J[1, 1]
-    if not lu_factor(J, piv):
+    a = dpa
+    A11 = (1.0 + G3 * dlam * G_tt) * G_p - G3 * dlam * G_t * G_pt
+    A12 = G3 * (G_t * (1.0 + dlam * G_pp * (a + Kb)) - dlam * G_pt * (Kb + a) * G_p)
+    A21 = F_t
+    A22 = F_pa * a - F_p * Kb
+    det = A11 * A22 - A12 * A21
+    if det == 0.0 or not math.isfinite(det):
         return False
-    # responses to unit p_tr, t_tr and ev_pl_n (the residuals' partials are -1 there)
-    for m, unit in enumerate((0, 1, 3)):
-        for i in range(4):
-            cols[m, i] = 1.0 if i == unit else 0.0
-        lu_solve(J, piv, cols[m])
+    inv_det = 1.0 / det
+    # right-hand sides (b1, b2) of the 2 x 2 system and p + K_bulk ev_pl for unit p_tr, t_tr, ev_pl_n
+    b1_p, b2_p, c_p = G3 * dlam * (G_t * G_pp - G_p * G_pt), -F_p, 1.0
+    b1_t, b2_t, c_t = G_p, 0.0, 0.0
+    b1_e, b2_e, c_e = G3 * (G_t * (1.0 + dlam * G_pp * Kb) - G_p * dlam * G_pt * Kb), -F_p * Kb, Kb
+    dt_p = (b1_p * A22 - A12 * b2_p) * inv_det
+    dt_t = (b1_t * A22 - A12 * b2_t) * inv_det
+    dt_e = (b1_e * A22 - A12 * b2_e) * inv_det
+    dev_p = (A11 * b2_p - A21 * b1_p) * inv_det
+    dev_t = (A11 * b2_t - A21 * b1_t) * inv_det
+    dev_e = (A11 * b2_e - A21 * b1_e) * inv_det
+    dp_p, dp_t, dp_e = c_p - Kb * dev_p, c_t - Kb * dev_t, c_e - Kb * dev_e
     deviatoric = t_tr > q_tiny
+    inv_t_tr = 1.0 / t_tr if deviatoric else 0.0
     for i in range(6):
         S_tr[i] = sig_tr[i] + p_tr if i < 3 else sig_tr[i]
         # d t_tr / d sigma_tr acting on a Voigt stress (shear entries count twice)
-        n_t[i] = 0.0 if not deviatoric else (1.5 if i < 3 else 3.0) * S_tr[i] / t_tr
-    ratio = t / t_tr if deviatoric else ratio_hydrostatic
+        n_t[i] = (1.5 if i < 3 else 3.0) * S_tr[i] * inv_t_tr
+    # t / t_tr, and its limit at a hydrostatic trial state (where S_tr = 0)
+    ratio = t * inv_t_tr if deviatoric else 1.0 / (1.0 + G3 * dlam * G_tt)
     for k in range(6):
         dp_tr = 0.0
         dt_tr = 0.0
         for i in range(6):
             ds = M[i, k] + Dn_sub[i, k]
             if i < 3:
-                dp_tr -= ds / 3.0
+                dp_tr -= ds * (1.0 / 3.0)
             dt_tr += n_t[i] * ds
         dev_n = M[6, k]
-        dp = cols[0, 0] * dp_tr + cols[1, 0] * dt_tr + cols[2, 0] * dev_n
-        dt = cols[0, 1] * dp_tr + cols[1, 1] * dt_tr + cols[2, 1] * dev_n
-        dev = cols[0, 3] * dp_tr + cols[1, 3] * dt_tr + cols[2, 3] * dev_n
-        w = (dt - ratio * dt_tr) / t_tr if deviatoric else 0.0
+        dp = dp_p * dp_tr + dp_t * dt_tr + dp_e * dev_n
+        dt = dt_p * dp_tr + dt_t * dt_tr + dt_e * dev_n
+        dev = dev_p * dp_tr + dev_t * dt_tr + dev_e * dev_n
+        w = (dt - ratio * dt_tr) * inv_t_tr
         for i in range(6):
             ds = M[i, k] + Dn_sub[i, k]
             if i < 3:

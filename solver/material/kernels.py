@@ -11,6 +11,13 @@ with n_G = dG/dsigma (strain-like Voigt), Newton with a backtracking line
 search.  The consistent tangent follows from the same Jacobian:
 dy = J^-1 (d sigma_trial, 0, K_bulk d ev_pl_n), chained through the substeps.
 
+For K = 1 the flow keeps the deviatoric stress parallel to the trial's, so the
+system reduces exactly to one equation in ev_pl (``invariant``): where that
+root is bracketed and resolved, it is the return, and its tangent comes from a
+4 x 4 invariant-space Jacobian.  The tensor-space Newton above serves K < 1
+(started from the same root) and the cases the scalar root cannot take (no
+bracket, as on the transition arc, or a bracket of round-off width).
+
 Regimes are chosen from the trial state: p_trial >= pa_n goes to the cap
 (associated flow Gc), p_trial < pa_n to the shear line or the transition arc
 (flow Gs), whichever the returned point lies on; an inadmissible shear return
@@ -199,7 +206,7 @@ def substep(sig, ev, de, D, Kb, d, tanb, sinb, cosb, R, alpha, K, scalars, hard_
     carries d(sig, ev)/d(strain increment) and Dn_sub (6, 6) = D / n_substeps.  Returns
     (surface code, ev_pl), the code FAILED when no regime converges and PAST_DENSITY when
     the point would pass theoretical density."""
-    r, J, piv, dy, ytry, y, sig_tr, rhs, J4, piv4, cols4, n_t, S_tr = ls
+    r, J, piv, dy, ytry, y, sig_tr, rhs, n_t, S_tr = ls
     G = D[3, 3]
     for i in range(6):
         s = sig[i]
@@ -283,7 +290,7 @@ def substep(sig, ev, de, D, Kb, d, tanb, sinb, cosb, R, alpha, K, scalars, hard_
             label = CORNER
         if exact:
             if not chain_tangent(regime, p_r, t_r, dlam_r, pa_r, dpa_r, sig_tr, ptr, t, Kb, G, d, tanb,
-                                 cosb, R, alpha, Q_TINY * scale, M, Dn_sub, J4, piv4, cols4, n_t, S_tr):
+                                 cosb, R, alpha, Q_TINY * scale, M, Dn_sub, n_t, S_tr):
                 continue
         else:
             # chain the consistent tangent: J is LU-factored at the solution
@@ -316,11 +323,10 @@ def workspace():
 @njit(cache=True)
 def linear_workspace():
     """Scratch of the local Newton: r (8,), J (8, 8), pivots (8,), dy, y_try, y (8,),
-    sigma_trial (6,), rhs (8,); of the invariant-space tangent: J (4, 4), pivots (4,),
-    columns (3, 4), d t_tr / d sigma (6,), S_trial (6,)."""
+    sigma_trial (6,), rhs (8,); of the invariant-space tangent: d t_tr / d sigma (6,),
+    S_trial (6,)."""
     return (np.empty(8), np.empty((8, 8)), np.empty(8, np.int64), np.empty(8), np.empty(8),
-            np.empty(8), np.empty(6), np.empty(8), np.empty((4, 4)), np.empty(4, np.int64),
-            np.empty((3, 4)), np.empty(6), np.empty(6))
+            np.empty(8), np.empty(6), np.empty(8), np.empty(6), np.empty(6))
 
 
 @njit(cache=True)
