@@ -168,6 +168,7 @@ def test_proposals_are_rounded_canonically():
         for v, q in zip(e["point"], (1e-6, 1e-7)):       # decimal quantum <= 1e-6 of each range
             assert abs(v / q - round(v / q)) < 1e-6
         assert e["key"] == f"R={e['point'][0]!r},alpha={e['point'][1]!r}"
+        assert opt.evaluation(e["key"]) is e          # the public lookup by key
 
 
 def sequence(f, tmp_path=None, resume_at=None, **settings):

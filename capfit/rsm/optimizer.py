@@ -148,6 +148,10 @@ class Optimizer(BoxWilson):
     def n_evaluations(self) -> int:
         return len(self.state["evaluations"])
 
+    def evaluation(self, key: str) -> dict:
+        """The evaluation record told under ``key`` (see :meth:`keys`): point, values, status."""
+        return self._index[key]
+
     def ask(self) -> list[dict]:
         """The pending batch: list of {name: value} (natural, rounded); [] when done."""
         return [dict(zip(self.names, p)) for p in self.state["pending"]]

@@ -63,7 +63,7 @@ def map_region():
     if lf is None or meas is None:
         return None
     reg = Region(np.array(lf["centre"]), np.array(lf["half"]))
-    evs = [opt._index[k] for k in lf["keys"]]
+    evs = [opt.evaluation(k) for k in lf["keys"]]
     sims = np.array([e["values"]["sim"] for e in evs], float)
     m = np.array([[np.nan if v is None else v for v in row] for row in meas], float)
     mean = np.nanmean(m, axis=0)
