@@ -23,7 +23,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .element import element_bmatrix, geometric_stiffness, gradients, hourglass
+from .element import element_bmatrix, element_nodes, geometric_stiffness, gradients, hourglass
 from .kinematics import midpoint_gradient, rotate, strain_rotation
 
 
@@ -89,9 +89,7 @@ def kinematics_pass(x_n, x_1, elements, stress_n, eps_pl_n, de, stress_rot, eps_
         strain_rotation(G, dth, de[e], dR)
         rotate(dR, stress_n[e], False, stress_rot[e])
         rotate(dR, eps_pl_n[e], True, eps_rot[e])
-        for a in range(4):
-            xe[a, 0] = x_1[elements[e, a], 0]
-            xe[a, 1] = x_1[elements[e, a], 1]
+        element_nodes(x_1, elements, e, xe)
         V_end[e], _ = gradients(xe, b_end[e, 0], b_end[e, 1], b_end[e, 2])
 
 
@@ -133,9 +131,7 @@ def assemble(x_n, x_1, elements, b_end, b_mid, V_end, grad, stress, tangent, str
             for k in range(4):
                 s += B1[k, a] * stress[e, k]
             fe[a] = V * s
-        for a in range(4):
-            xe[a, 0] = x_1[elements[e, a], 0]
-            xe[a, 1] = x_1[elements[e, a], 1]
+        element_nodes(x_1, elements, e, xe)
         khg = hourglass(xe, b_end[e, 0], b_end[e, 1], V, E_n[e], nu_n[e], gam)
         for c in range(2):
             q = 0.0

@@ -135,6 +135,14 @@ def element_bmatrix(br, bz, bh, B):
         B[3, 2 * a + 1] = br[a]
 
 
+@njit(cache=True, inline='always')
+def element_nodes(nodes, elements, e, xe):
+    """Gather the (r, z) coordinates (mm) of element e's 4 nodes from nodes (n_nodes, 2) into xe (4, 2)."""
+    for a in range(4):
+        xe[a, 0] = nodes[elements[e, a], 0]
+        xe[a, 1] = nodes[elements[e, a], 1]
+
+
 @njit(cache=True)
 def volumes(nodes, elements):
     """Element volumes V (n_el,) mm3 (360 degrees) and min det J (n_el,) mm2 of a configuration."""
@@ -146,9 +154,7 @@ def volumes(nodes, elements):
     bz = np.empty(4)
     bh = np.empty(4)
     for e in range(n):
-        for a in range(4):
-            xe[a, 0] = nodes[elements[e, a], 0]
-            xe[a, 1] = nodes[elements[e, a], 1]
+        element_nodes(nodes, elements, e, xe)
         V[e], jmin[e] = gradients(xe, br, bz, bh)
     return V, jmin
 
@@ -163,9 +169,7 @@ def jacobians(nodes, elements):
     dxi = np.empty(4)
     deta = np.empty(4)
     for e in range(n):
-        for a in range(4):
-            xe[a, 0] = nodes[elements[e, a], 0]
-            xe[a, 1] = nodes[elements[e, a], 1]
+        element_nodes(nodes, elements, e, xe)
         for g in range(4):
             j11, j12, j21, j22, _ = gauss_point(xe, g, N, dxi, deta)
             out[e, g] = j11 * j22 - j12 * j21
