@@ -40,20 +40,24 @@ def strength():
     return rows
 
 
+def compacted_density(pb):
+    """Plastic density (g/cm3) once the cap has reached pb (MPa): Equation 12 from fill."""
+    ev = W * (1 - math.exp(-D * pb))
+    return RHO0 * math.exp(ev - EV0)
+
+
 def isostatic():
     rows = ["pressure_MPa,density_g_cm3"]
     for p in range(50, 701, 50):
-        ev = W * (1 - math.exp(-D * p))
-        rows.append(f"{p},{RHO0 * math.exp(ev - EV0)!r}")
+        rows.append(f"{p},{compacted_density(p)!r}")
     return rows
 
 
 def closed_die():
     rows = ["axial_stress_MPa,density_g_cm3"]
     for p in range(50, 701, 50):
-        ev = W * (1 - math.exp(-D * p))
         sz, _ = closed_die_stresses(float(p), 26.2, 77.1, 0.88, 0.05)
-        rows.append(f"{float(sz)!r},{RHO0 * math.exp(ev - EV0)!r}")
+        rows.append(f"{float(sz)!r},{compacted_density(p)!r}")
     return rows
 
 
