@@ -32,7 +32,7 @@ include: "workflow/rules/studies.smk"
 localrules:
     all,
     compare,
-    rsm_round,
+    calibration_step,
     calibration,
     material_card,
     verification,

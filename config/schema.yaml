@@ -100,12 +100,40 @@ properties:
         propertyNames: {enum: [d, beta, R, alpha, K, ev_pl0]}
         additionalProperties: {type: number}
         default: {}
-      objective:
-        enum: [ssr, r]
-        default: ssr
+      method:
+        enum: [gauss_newton, rsm]
+        default: gauss_newton
         description: >
-          ssr: least squares (minimise the sum of squared density differences, g2/cm6);
-          r: the seed's (maximise Pearson r subject to RMSE <= rmse_max).  See docs/identifiability.md.
+          gauss_newton: trust-region Gauss-Newton on finite-difference FE sensitivities, weighted least
+          squares with the map's bias profiled out, linearised 95 % intervals (docs/estimation.md);
+          rsm: the seed's Box-Wilson sequential response surfaces (docs/optimiser.md).
+      objective:
+        enum: [wls, ssr, r]
+        default: wls
+        description: >
+          wls (gauss_newton only): weighted least squares, specimen-mean photos weighted by their number
+          of specimens, with a profiled bias; ssr (rsm): least squares of the photo differences, g2/cm6;
+          r (rsm): the seed's, maximise Pearson r subject to RMSE <= rmse_max.
+      precision:
+        type: object
+        description: >
+          Largest acceptable 95 % half-width per calibrated parameter, e.g. {R: 0.03, alpha: 0.01}; a
+          parameter whose interval is wider (or leaves its bounds) is reported not identifiable.
+        propertyNames: {enum: [d, beta, R, alpha, K, ev_pl0]}
+        additionalProperties: {type: number, exclusiveMinimum: 0}
+        default: {}
+      offset:
+        type: boolean
+        default: true
+        description: "gauss_newton: profile a measurement bias of the map out of the fit (false: trust its level)"
+      fd_step: {type: number, exclusiveMinimum: 0, maximum: 0.1, default: 0.01,
+                description: "gauss_newton: forward-difference step, fraction of each bound range"}
+      trust_radius: {type: number, exclusiveMinimum: 0, maximum: 1, default: 0.25,
+                     description: "gauss_newton: initial trust-region half-width, fraction of each bound range"}
+      chi2_tol: {type: number, exclusiveMinimum: 0, default: 0.01,
+                 description: "gauss_newton: stop when the next step predicts a chi2 decrease below this many residual variances"}
+      max_evaluations: {type: integer, minimum: 2, maximum: 500,
+                        description: "gauss_newton: most FE evaluations (default 8 steps of k + 1 runs)"}
       rmse_max:
         type: number
         exclusiveMinimum: 0
@@ -136,7 +164,7 @@ properties:
       maxdes: {type: integer, minimum: 3, maximum: 500,
                description: "MAXDES: most FE evaluations (default 25 for two parameters, scaled with their number)"}
       max_rounds: {type: integer, minimum: 1, maximum: 200, default: 60,
-                   description: most optimiser rounds (Snakemake checkpoints) the workflow walks}
+                   description: most optimiser rounds or steps (Snakemake checkpoints) the workflow walks}
       region_half: {type: number, exclusiveMinimum: 0, maximum: 0.5, default: 0.1,
                     description: initial half-width of the region of interest, fraction of each bound range}
       n_boot: {type: integer, minimum: 100, maximum: 100000, default: 2000,

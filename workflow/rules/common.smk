@@ -16,6 +16,32 @@ CAL = config["calibration"]
 NAMES = list(CAL["parameters"])    # calibrated parameters, in config order
 FIXED = {k: float(v) for k, v in CAL.get("fixed", {}).items()}
 OVERRIDDEN = sorted(set(NAMES) | set(FIXED))
+METHOD = CAL["method"]
+
+
+def check_calibration_config(cal):
+    """Refuse, before any work, what the schema cannot express (named by its config key)."""
+    both = sorted(set(cal["parameters"]) & set(cal.get("fixed", {})))
+    if both:
+        raise ValueError(f"config calibration: {', '.join(both)} both in calibration.parameters and in "
+                         "calibration.fixed; a parameter is either calibrated or fixed")
+    for n, q in cal["parameters"].items():
+        if not q["lower"] < q["upper"]:
+            raise ValueError(f"config calibration.parameters.{n}: lower ({q['lower']}) must be < upper ({q['upper']})")
+        if not q["lower"] <= q["start"] <= q["upper"]:
+            raise ValueError(f"config calibration.parameters.{n}.start = {q['start']} lies outside "
+                             f"[{q['lower']}, {q['upper']}]")
+    allowed = {"gauss_newton": ["wls"], "rsm": ["ssr", "r"]}[cal["method"]]
+    if cal["objective"] not in allowed:
+        raise ValueError(f"config calibration.objective = {cal['objective']!r} does not go with method "
+                         f"{cal['method']!r}; allowed: {', '.join(allowed)}")
+    extra = sorted(set(cal.get("precision", {})) - set(cal["parameters"]))
+    if extra:
+        raise ValueError(f"config calibration.precision names {', '.join(extra)}, which are not calibrated "
+                         f"(calibration.parameters: {', '.join(cal['parameters'])})")
+
+
+check_calibration_config(CAL)
 
 
 def sha256_of(paths, root=None):
@@ -154,8 +180,16 @@ def measure_args(wc, input):
     return f"{input.folder}/manifest.csv --case {input.folder}/case.yaml"
 
 
-# ---- optimiser rounds ---------------------------------------------------------------------------
+# ---- optimiser steps ----------------------------------------------------------------------------
+STEP = f"{OUT}/calibration/steps/step_{{k}}.json"   # one checkpoint per step (GN) or round (RSM)
+
+
 def optimiser_settings():
+    if METHOD == "gauss_newton":
+        s = {k: CAL[k] for k in ("fd_step", "trust_radius", "chi2_tol", "offset") if k in CAL}
+        if "max_evaluations" in CAL:
+            s["max_evaluations"] = CAL["max_evaluations"]
+        return s
     s = {k: CAL[k] for k in ("absobj", "dvconv", "region_half") if k in CAL}
     if "maxdes" in CAL:
         s["maxdes"] = CAL["maxdes"]
@@ -165,16 +199,16 @@ def optimiser_settings():
     return s
 
 
-def round_state(k):
-    with open(checkpoints.rsm_round.get(k=k).output[0]) as fh:
+def step_state(k):
+    with open(checkpoints.calibration_step.get(k=k).output[0]) as fh:
         return json.load(fh)
 
 
-def round_inputs(wc):
+def step_inputs(wc):
     k = int(wc.k)
     inputs = {"map": f"{OUT}/calibration/map.nc"}
     if k > 0:
-        prev = checkpoints.rsm_round.get(k=k - 1).output[0]
+        prev = checkpoints.calibration_step.get(k=k - 1).output[0]
         with open(prev) as fh:
             state = json.load(fh)
         names = [p["name"] for p in state["parameters"]]
@@ -183,17 +217,17 @@ def round_inputs(wc):
     return inputs
 
 
-def final_round(wc):
-    """The state of the round where the optimiser stopped (a bounded walk over the checkpoints)."""
+def final_step(wc):
+    """The state of the step where the optimiser stopped (a bounded walk over the checkpoints)."""
     for k in range(CAL["max_rounds"]):
-        if round_state(k)["done"]:
-            return f"{OUT}/calibration/rsm/round_{k}.json"
+        if step_state(k)["done"]:
+            return STEP.format(k=k)
     raise ValueError(f"config calibration.max_rounds = {CAL['max_rounds']}: the optimiser has not stopped; "
-                     "raise max_rounds or lower maxdes")
+                     "raise max_rounds or lower maxdes / max_evaluations")
 
 
 def evaluated_compares(wc):
-    with open(final_round(wc)) as fh:
+    with open(final_step(wc)) as fh:
         state = json.load(fh)
     names = [p["name"] for p in state["parameters"]]
     return [compare_path("calibration", dict(zip(names, e["point"]))) for e in state["evaluations"]]

@@ -1,28 +1,30 @@
-# Sequential response surfaces: one checkpoint per round drives the optimiser's ask/tell state.
+# The search: one checkpoint per step (Gauss-Newton) or round (response surfaces) drives the
+# optimiser's ask/tell state; each step's FE runs are separate jobs.
 
 
-checkpoint rsm_round:
+checkpoint calibration_step:
     input:
-        unpack(round_inputs),
+        unpack(step_inputs),
     output:
-        f"{OUT}/calibration/rsm/round_{{k}}.json",
+        STEP,
     params:
+        method=METHOD,
         bounds={n: (p["lower"], p["upper"]) for n, p in CAL["parameters"].items()},
         start={n: p["start"] for n, p in CAL["parameters"].items()},
         settings=optimiser_settings(),
     log:
-        f"{OUT}/logs/rsm/round_{{k}}.log",
+        f"{OUT}/logs/steps/step_{{k}}.log",
     benchmark:
-        f"{OUT}/benchmarks/rsm_round/round_{{k}}.tsv"
+        f"{OUT}/benchmarks/calibration_step/step_{{k}}.tsv"
     conda:
         "../../envs/capfit.yaml"
     script:
-        "../scripts/rsm_round.py"
+        "../scripts/calibration_step.py"
 
 
 checkpoint calibration:
     input:
-        state=final_round,
+        state=final_step,
         compares=evaluated_compares,
         checksums=input_checksums,
     output:
@@ -36,6 +38,7 @@ checkpoint calibration:
         case=CASE,
         fixed=FIXED,
         n_boot=CAL["n_boot"],
+        precision=CAL["precision"],
     log:
         f"{OUT}/logs/calibration.log",
     conda:

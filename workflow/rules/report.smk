@@ -19,7 +19,7 @@ rule verification:
 
 rule plots:
     input:
-        state=final_round,
+        state=final_step,
         cal_map=f"{OUT}/calibration/map.nc",
         cal_compare=best_compare("calibration"),
         ver_map=f"{OUT}/verification/map.nc",

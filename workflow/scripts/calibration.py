@@ -9,13 +9,14 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from capfit.rsm.optimizer import Optimizer
+from capfit.estimate.gauss_newton import GaussNewton
+from capfit.estimate.loading import load_optimiser
+from capfit.estimate.report import calibration_entries
 from capfit.workflow_io import point_string, write_atomic
 
 sm = snakemake  # noqa: F821  (injected by Snakemake)
 p = sm.params
-opt = Optimizer.from_state(sm.input.state)
-region = opt.confidence_region(level=0.95, n_boot=p.n_boot, seed=0)
+opt = load_optimiser(sm.input.state)
 best = opt.best()
 names = opt.names
 lo = {q["name"]: q["lower"] for q in opt.state["parameters"]}
@@ -28,6 +29,9 @@ def sha256(path):
         for block in iter(lambda: fh.read(1 << 20), b""):
             h.update(block)
     return h.hexdigest()
+
+
+GN = isinstance(opt, GaussNewton)
 
 
 def identifiability(beale):
@@ -72,56 +76,70 @@ def map_region():
     return gauss_newton_region(x, sims, mean, reg, z0, 0.95)
 
 
-beale, boot = region.get("beale"), region.get("bootstrap")
-if beale is None and best is not None:
-    beale = map_region()
-unident = identifiability(beale)
-params = {}
-for i, n in enumerate(names):
-    entry = {"best_evaluated": best["point"][n] if best else None, "bounds": [lo[n], hi[n]]}
+def rsm_entries():
+    """The response-surface path: Beale region of the map surrogate or bootstrap of r."""
+    region = opt.confidence_region(level=0.95, n_boot=p.n_boot, seed=0)
+    beale, boot = region.get("beale"), region.get("bootstrap")
+    if beale is None and best is not None:
+        beale = map_region()
+    unident = identifiability(beale)
+    params = {}
+    for i, n in enumerate(names):
+        entry = {"best_evaluated": best["point"][n] if best else None, "bounds": [lo[n], hi[n]]}
+        if beale and beale.get("identifiable"):
+            h = float(beale["half_width"][i])
+            entry["map_region_95"] = [float(beale["centre"][i]) - h, float(beale["centre"][i]) + h]
+        if boot and boot["interval"][1][i] > boot["interval"][0][i]:
+            # a collapsed bootstrap (all optima on one face of the final region) is no interval
+            entry["bootstrap_95"] = [boot["interval"][0][i], boot["interval"][1][i]]
+        # the reported interval: the least-squares (Beale) region for the ssr objective, the
+        # bootstrap of the measurement for r (whose optimum the Beale region does not describe)
+        entry["interval_95"] = entry.get("bootstrap_95" if opt.state["settings"]["objective"] == "r"
+                                         else "map_region_95")
+        if unident[n]:
+            entry.update(value=None, identifiable=False, reason=unident[n],
+                         advice=f"fix {n} (calibration.fixed: {{{n}: VALUE}}) and calibrate the others alone")
+        elif beale is None:
+            entry.update(value=best["point"][n] if best else None, identifiable=None,
+                         reason="not assessed: no second-order model around the optimum (see warnings)")
+        else:
+            entry.update(value=best["point"][n] if best else None, identifiable=True)
+        params[n] = entry
+    correlation = None
     if beale and beale.get("identifiable"):
-        h = float(beale["half_width"][i])
-        entry["map_region_95"] = [float(beale["centre"][i]) - h, float(beale["centre"][i]) + h]
-    if boot and boot["interval"][1][i] > boot["interval"][0][i]:
-        # a collapsed bootstrap (all optima on one face of the final region) is no interval
-        entry["bootstrap_95"] = [boot["interval"][0][i], boot["interval"][1][i]]
-    # the reported interval: the least-squares (Beale) region for the ssr objective, the
-    # bootstrap of the measurement for r (whose optimum the Beale region does not describe)
-    entry["interval_95"] = entry.get("bootstrap_95" if opt.state["settings"]["objective"] == "r"
-                                     else "map_region_95")
-    if unident[n]:
-        entry.update(value=None, identifiable=False, reason=unident[n],
-                     advice=f"fix {n} (calibration.fixed: {{{n}: VALUE}}) and calibrate the others alone")
-    elif beale is None:
-        entry.update(value=best["point"][n] if best else None, identifiable=None,
-                     reason="not assessed: no second-order model around the optimum (see warnings)")
-    else:
-        entry.update(value=best["point"][n] if best else None, identifiable=True)
-    params[n] = entry
-correlation = None
-if beale and beale.get("identifiable"):
-    correlation = beale["correlation"]
-elif boot and all("bootstrap_95" in params[n] for n in names):
-    correlation = boot["correlation"]
+        correlation = beale["correlation"]
+    elif boot and all("bootstrap_95" in params[n] for n in names):
+        correlation = boot["correlation"]
+    return {"parameters": params, "correlation": correlation, "warnings": region["warnings"]}
+
+
+entries = calibration_entries(opt, p.precision) if GN else rsm_entries()
 values = best["values"] if best else {}
 rounds = int(Path(sm.input.state).stem.split("_")[-1])
 inputs = {str(f): sha256(f) for f in sm.input.checksums}
 versions = {pkg: metadata.version(pkg) for pkg in ("dpc-capfit", "numpy", "scipy", "numba", "xarray", "snakemake")}
 doc = {
     "case": p.case,
-    "parameters": params,
+    "parameters": entries["parameters"],
     "fixed": dict(p.fixed),
-    "correlation": {"names": names, "matrix": correlation},
-    "objective": opt.state["settings"]["objective"],
+    "correlation": {"names": names, "matrix": entries["correlation"]},
+    "method": "gauss_newton" if GN else "rsm",
+    "objective": "wls" if GN else opt.state["settings"]["objective"],
     "at_best": {k: values.get(k) for k in ("r", "ssr", "rmse", "bias", "n")},
     "run_key": point_string({**(best["point"] if best else {}), **p.fixed}),
     "fe_evaluations": opt.n_evaluations,
     "fe_failed": sum(e["status"] != "ok" for e in opt.state["evaluations"]),
     "rounds": rounds,
     "stopping_reason": opt.stopping_reason,
-    "warnings": region["warnings"],
+    "warnings": entries["warnings"],
     "provenance": {"software": versions, "inputs_sha256": inputs},
 }
+if GN:
+    doc["determined"] = entries["determined"]
+    doc["measurement_bias"] = entries["offset"]
+    doc["fit"] = entries["fit"]
+    doc["precision"] = dict(p.precision)
+    doc["at_best"]["wls"] = values.get("wls")
 
 
 def clean(obj):
@@ -141,9 +159,9 @@ def clean(obj):
 write_atomic(sm.output.calibration, yaml.safe_dump(clean(doc), sort_keys=False))
 buf = io.StringIO()
 w = csv.writer(buf, lineterminator="\n")
-w.writerow(["evaluation", "round", *names, "status", "r", "ssr", "rmse", "bias", "reason"])
+w.writerow(["evaluation", "round", *names, "status", "r", "ssr", "rmse", "bias", "wls", "reason"])
 for i, e in enumerate(opt.state["evaluations"], start=1):
     v = e["values"]
     w.writerow([i, e["round"], *[repr(x) for x in e["point"]], e["status"],
-                *[v.get(k, "") if v.get(k) is not None else "" for k in ("r", "ssr", "rmse", "bias")], e["reason"]])
+                *[v.get(k, "") if v.get(k) is not None else "" for k in ("r", "ssr", "rmse", "bias", "wls")], e["reason"]])
 write_atomic(sm.output.evaluations, buf.getvalue())

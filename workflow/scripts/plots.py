@@ -15,7 +15,7 @@ import numpy as np  # noqa: E402
 import xarray as xr  # noqa: E402
 from matplotlib.patches import Rectangle  # noqa: E402
 
-from capfit.rsm.optimizer import Optimizer  # noqa: E402
+from capfit.estimate.loading import load_optimiser  # noqa: E402
 
 sm = snakemake  # noqa: F821  (injected by Snakemake)
 
@@ -55,9 +55,9 @@ def map_panels(map_path, compare_path, out, title):
 
 
 def search_plots(state_path, surface_out, objective_out):
-    opt = Optimizer.from_state(state_path)
+    opt = load_optimiser(state_path)
     names, evs = opt.names, opt.state["evaluations"]
-    obj = opt.state["settings"]["objective"]
+    obj = opt.state["settings"].get("objective", "wls")    # Gauss-Newton: weighted least squares
     pts = np.array([e["point"] for e in evs], float)
     ok = np.array([e["status"] == "ok" for e in evs])
     val = np.array([e["values"].get(obj, np.nan) if e["status"] == "ok" else np.nan for e in evs], float)
@@ -66,7 +66,7 @@ def search_plots(state_path, surface_out, objective_out):
     x = pts[:, 0]
     y = pts[:, 1] if len(names) > 1 else val
     ax.plot(x, y, "-", color="0.7", lw=0.8, zorder=1)
-    s = ax.scatter(x[ok], y[ok], c=val[ok], cmap="viridis_r" if obj == "ssr" else "viridis", zorder=2)
+    s = ax.scatter(x[ok], y[ok], c=val[ok], cmap="viridis" if obj == "r" else "viridis_r", zorder=2)
     ax.scatter(x[~ok], y[~ok], marker="x", color="red", label="failed FE run", zorder=3)
     if best:
         bx = best["point"][names[0]]
@@ -88,7 +88,7 @@ def search_plots(state_path, surface_out, objective_out):
     n = np.arange(1, len(evs) + 1)
     ax.plot(n[ok], val[ok], "o-")
     ax.plot(n[~ok], np.full((~ok).sum(), np.nanmax(val) if ok.any() else 0), "rx", label="failed")
-    running = np.fmin.accumulate(np.where(ok, val, np.inf)) if obj == "ssr" else \
+    running = np.fmin.accumulate(np.where(ok, val, np.inf)) if obj != "r" else \
         np.fmax.accumulate(np.where(ok, val, -np.inf))
     ax.step(n, running, where="post", color="k", lw=0.8, label="best so far")
     ax.set_xlabel("FE evaluation")

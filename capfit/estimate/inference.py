@@ -1,0 +1,103 @@
+"""Uncertainty of a Gauss-Newton estimate: covariance, 95 % intervals, identifiability.
+
+At the estimate x with weighted residuals r (n,) and sensitivities J (n, k) (bias
+profiled out, :mod:`.observables`), the residual variance is s^2 = |r|^2 / (n - k - m)
+(m nuisance parameters) and the covariance s^2 (J^T J)^-1.  The 95 % intervals are
+x_i +- t(0.975, n - k - m) SE_i: the linearised (Wald) interval, which is the profile-
+likelihood interval of the model linearised at x; the estimate is its centre by
+construction.  A parameter is identifiable when its interval lies inside its bounds and
+its half-width is at most ``precision[name]`` (when given).  The eigen-directions of the
+covariance give the combinations the data do determine.
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy import stats
+
+#: eigenvalues of J^T J below this fraction of the largest count as zero (no information)
+RANK_TOL = 1e-12
+
+
+def _combination_text(names, c, half) -> str:
+    terms = []
+    for i, (n, v) in enumerate(zip(names, c)):
+        if abs(v) < 5e-3:
+            continue
+        mag = "" if abs(abs(v) - 1) < 5e-4 else f"{abs(v):.3g} "
+        sign = ("-" if v < 0 else "") if not terms else (" - " if v < 0 else " + ")
+        terms.append(f"{sign}{mag}{n}")
+    return f"the data determine {''.join(terms)} to ±{half:.3g}"
+
+
+def summarise(x, residual, jacobian, names, bounds, precision=None, level=0.95,
+              n_nuisance=1, offset_info=None) -> dict:
+    """Inference at the estimate.
+
+    x (k,) natural units; residual (n,); jacobian (n, k) d residual / d x; bounds [(lo, hi)]*k;
+    precision {name: largest acceptable 95 % half-width}; offset_info (weights (n,),
+    raw sensitivities (n, k), bias) to report the profiled bias with its standard error.
+    """
+    x = np.asarray(x, float)
+    r = np.asarray(residual, float)
+    J = np.asarray(jacobian, float).reshape(r.size, -1)
+    k = x.size
+    precision = dict(precision or {})
+    dof = r.size - k - n_nuisance
+    out = {"names": list(names), "n": int(r.size), "dof": int(dof), "chi2": float(r @ r), "level": level}
+    if dof <= 0:
+        out["warning"] = f"{r.size} residuals leave no degrees of freedom for {k} parameters"
+        out["identifiable"] = {n: False for n in names}
+        return out
+    s2 = float(r @ r) / dof
+    tq = float(stats.t.ppf(0.5 + level / 2, dof))
+    lam, V = np.linalg.eigh(J.T @ J)
+    null = lam <= RANK_TOL * max(lam.max(), 1e-300)
+    inv = np.where(null, np.inf, 1.0 / np.where(null, 1.0, lam))
+    with np.errstate(invalid="ignore"):
+        var = np.array([np.sum(np.where(np.abs(V[i]) > 1e-9, V[i] ** 2 * inv, 0.0)) for i in range(k)]) * s2
+        cov = (V * np.where(null, 0.0, inv)) @ V.T * s2
+    se = np.sqrt(var)
+    half = tq * se
+    lo, hi = np.array([b[0] for b in bounds], float), np.array([b[1] for b in bounds], float)
+    out.update(residual_variance=s2, t_quantile=tq, estimate=dict(zip(names, x.tolist())),
+               se=dict(zip(names, se.tolist())))
+    out["interval"] = {n: [float(x[i] - half[i]), float(x[i] + half[i])] for i, n in enumerate(names)}
+    finite = np.isfinite(se)
+    d = np.where(finite, se, 1.0)
+    out["correlation"] = (cov / np.outer(d, d)).tolist() if finite.all() else None
+    out["covariance"] = cov.tolist() if finite.all() else None
+    ident, reasons = {}, {}
+    for i, n in enumerate(names):
+        if not finite[i]:
+            ident[n], reasons[n] = False, "the data carry no information on it (a flat direction of the fit)"
+        elif x[i] - half[i] < lo[i] or x[i] + half[i] > hi[i]:
+            ident[n], reasons[n] = False, (f"its 95 % interval [{x[i] - half[i]:.4g}, {x[i] + half[i]:.4g}] "
+                                           f"leaves the bounds [{lo[i]:g}, {hi[i]:g}]")
+        elif n in precision and half[i] > precision[n]:
+            ident[n], reasons[n] = False, (f"its 95 % half-width {half[i]:.3g} exceeds the required "
+                                           f"precision {precision[n]:g}")
+        else:
+            ident[n], reasons[n] = True, None
+    out["identifiable"], out["reason"] = ident, reasons
+    # combinations: eigen-directions of the information, scaled to the bound ranges for choosing
+    # the leading parameter, best determined first
+    span = hi - lo
+    combos = []
+    if k > 1:
+        for j in np.argsort(-lam):
+            if null[j]:
+                continue
+            v = V[:, j]
+            lead = int(np.argmax(np.abs(v) * span))
+            c = v / v[lead]
+            h = tq * np.sqrt(s2 / lam[j]) / abs(v[lead])
+            combos.append({"coefficients": dict(zip(names, c.tolist())), "half_width_95": float(h),
+                           "text": _combination_text(names, c, h)})
+    out["determined"] = combos
+    if offset_info is not None:
+        w, raw, bias = offset_info
+        w = np.asarray(w, float)
+        g = -(w[:, None] * np.asarray(raw, float)).sum(axis=0) / w.sum()
+        vb = s2 / w.sum() + (float(g @ cov @ g) if finite.all() else np.inf)
+        out["offset"] = {"value": float(bias), "se": float(np.sqrt(vb))}
+    return out

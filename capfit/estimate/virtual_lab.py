@@ -1,0 +1,86 @@
+"""An in-process virtual lab: FE maps at photo footprints and Gaussian measurement noise.
+
+For studies of the estimator itself (recovery, coverage: tests/ and bench/), where the
+image synthesis and analysis of the workflow's virtual experiment (``capfit synth`` +
+``capfit measure``) would only add run time: a measured map is the truth run's area
+average over each photo's footprint, plus a bias shared by all photos of a specimen
+and independent Gaussian photo noise, both seeded.
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class PhotoPlan:
+    """A grid of photos: region r, z (mm), photo size (mm), both centred in their cells."""
+
+    r: tuple[float, float]
+    z: tuple[float, float]
+    photo: tuple[float, float]
+
+    def footprints(self):
+        nr = int(round((self.r[1] - self.r[0]) / self.photo[0]))
+        nz = int(round((self.z[1] - self.z[0]) / self.photo[1]))
+        rc = self.r[0] + (np.arange(nr) + 0.5) * (self.r[1] - self.r[0]) / nr
+        zc = self.z[0] + (np.arange(nz) + 0.5) * (self.z[1] - self.z[0]) / nz
+        R, Z = np.meshgrid(rc, zc, indexing="ij")
+        w = np.full(R.size, (self.r[1] - self.r[0]) / nr)
+        h = np.full(R.size, (self.z[1] - self.z[0]) / nz)
+        return R.ravel(), Z.ravel(), w, h
+
+
+class FEMap:
+    """f(theta): the FE density averaged over each photo of ``plan`` for case_path at values."""
+
+    def __init__(self, case_path: str | Path, plan: PhotoPlan, mesh_size: float | None = None,
+                 fixed: dict | None = None):
+        from solver.fe.case import load_case
+
+        case = load_case(case_path)
+        if mesh_size is not None:
+            case = dataclasses.replace(case, mesh=dataclasses.replace(case.mesh, size=float(mesh_size)))
+        self.case, self.plan, self.fixed = case, plan, dict(fixed or {})
+        self.runs = 0
+
+    def __call__(self, values: dict):
+        """Simulated map (P,) or None when the FE run does not converge."""
+        from capfit.compare import area_average
+        from solver.fe.mesh import build_mesh
+        from solver.fe.result import to_dataset
+        from solver.fe.solve import solve
+
+        case = dataclasses.replace(self.case, material=self.case.material.with_values(**{**self.fixed, **values}))
+        mesh = build_mesh(case)
+        sol = solve(case, mesh)
+        self.runs += 1
+        if sol.status != "converged":
+            return None
+        ds = to_dataset(case, mesh, sol)
+        return area_average(ds, *self.plan.footprints())
+
+
+def noisy_map(truth, specimens: int, photo_sigma: float, specimen_sigma: float, bias: float,
+              seed: int) -> np.ndarray:
+    """(specimens, P) measured densities: truth + bias + specimen offset + photo noise (g/cm3)."""
+    rng = np.random.default_rng(seed)
+    truth = np.asarray(truth, float)
+    spec = rng.normal(0.0, specimen_sigma, size=(specimens, 1))
+    return truth[None, :] + bias + spec + rng.normal(0.0, photo_sigma, size=(specimens, truth.size))
+
+
+def calibrate(model, measurement, parameters: dict, start: dict, precision=None, **settings) -> dict:
+    """Run the Gauss-Newton search to the end with ``model`` (values -> map or None) in process."""
+    from .gauss_newton import GaussNewton
+
+    opt = GaussNewton.create(parameters, start, measurement, **settings)
+    while not opt.done:
+        opt.tell([None if (s := model(p)) is None else {"sim": s.tolist()} for p in opt.ask()])
+    out = opt.summary(precision=precision) or {}
+    out["evaluations"] = opt.n_evaluations
+    out["log"] = opt.state["log"]
+    return out

@@ -1,0 +1,162 @@
+"""The Gauss-Newton estimator on analytic models: residuals, the search, intervals, coverage."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy import optimize, stats
+
+from capfit.estimate import GaussNewton, MapObservable
+from capfit.estimate.inference import summarise
+
+T = np.linspace(0.0, 1.0, 40)          # "photo positions"
+BOUNDS = {"a": (0.1, 3.0), "b": (-1.0, 1.0)}
+
+
+def model(p):
+    """A nonlinear map: an exponential profile whose rate and slope are the parameters."""
+    return 6.0 + 0.4 * np.exp(-p["a"] * T) + 0.2 * p["b"] * T ** 2
+
+
+def measured(truth, seed, sigma=0.01, specimens=3, bias=0.03):
+    rng = np.random.default_rng(seed)
+    return model(truth)[None, :] + bias + rng.normal(0, sigma, (specimens, T.size))
+
+
+def run(meas, f=model, start=None, **settings):
+    opt = GaussNewton.create(BOUNDS, start or {"a": 0.5, "b": 0.0}, meas, **settings)
+    while not opt.done:
+        opt.tell([None if (s := f(p)) is None else {"sim": s.tolist()} for p in opt.ask()])
+    return opt
+
+
+def test_profiled_bias_and_jacobian():
+    rng = np.random.default_rng(1)
+    meas = rng.normal(6.5, 0.02, (3, 30))
+    meas[1, 4] = np.nan                      # a missing photo of one specimen: weight 2
+    obs = MapObservable(meas)
+    sim = rng.normal(6.4, 0.05, 30)
+    r = obs.residual(sim)
+    # the profiled bias makes the weighted residual orthogonal to the constant
+    assert abs(float(np.sqrt(obs.count) @ r)) < 1e-12
+    assert obs.count[4] == 2
+    dsim = rng.normal(0, 1, (30, 2))
+    J = obs.jacobian(dsim)
+    for j in range(2):
+        h = 1e-6
+        fd = (obs.residual(sim + h * dsim[:, j]) - obs.residual(sim - h * dsim[:, j])) / (2 * h)
+        np.testing.assert_allclose(J[:, j], fd, atol=1e-8)
+    # pure error: pooled within-photo variance with sum(n_i - 1) degrees of freedom
+    dev = meas - np.nanmean(meas, axis=0)
+    assert obs.pure_error_dof == 3 * 30 - 30 - 1
+    assert obs.pure_error_var == pytest.approx(np.nansum(dev ** 2) / obs.pure_error_dof)
+
+
+def test_search_reaches_the_least_squares_optimum():
+    truth = {"a": 1.7, "b": -0.4}
+    meas = measured(truth, seed=3)
+    opt = run(meas)
+    assert opt.stopping_reason.startswith("CONVERGED"), opt.state["log"]
+    obs = opt.observable
+
+    def res(x):
+        return obs.residual(model({"a": x[0], "b": x[1]}))
+
+    ref = optimize.least_squares(res, [0.5, 0.0], xtol=1e-14, ftol=1e-14).x
+    summ = opt.summary()
+    est = np.array([summ["estimate"]["a"], summ["estimate"]["b"]])
+    se = np.array([summ["se"]["a"], summ["se"]["b"]])
+    assert np.all(np.abs(est - ref) < 0.1 * se), (est, ref, se)
+    assert summ["offset"]["value"] == pytest.approx(0.03, abs=4 * summ["offset"]["se"])
+    assert opt.n_evaluations <= 15
+
+
+def test_interval_coverage_at_nominal_rate():
+    """200 seeded replicates: the 95 % intervals of both parameters cover the truth at 95 %
+    within the binomial spread (99 % two-sided range of 200 trials)."""
+    truth = {"a": 1.2, "b": 0.5}
+    hits = np.zeros(2)
+    n = 200
+    for seed in range(n):
+        summ = run(measured(truth, seed=100 + seed)).summary()
+        for i, name in enumerate("ab"):
+            lo, hi = summ["interval"][name]
+            assert lo <= summ["estimate"][name] <= hi
+            hits[i] += lo <= truth[name] <= hi
+    lo_ok, hi_ok = stats.binom.ppf([0.005, 0.995], n, 0.95)
+    assert np.all((hits >= lo_ok) & (hits <= hi_ok)), hits / n
+
+
+def test_confounded_parameters_are_reported_with_the_combination_they_determine():
+    def f(p):                               # only a + 2 b matters
+        return 6.0 + 0.3 * np.exp(-(p["a"] + 2 * p["b"]) * T)
+
+    truth = {"a": 1.0, "b": 0.3}
+    meas = f(truth)[None, :] + np.random.default_rng(5).normal(0, 0.005, (3, T.size))
+    opt = run(meas, f=f, start={"a": 0.5, "b": 0.0})
+    summ = opt.summary(precision={"a": 0.05, "b": 0.05})
+    assert summ["identifiable"] == {"a": False, "b": False}
+    best = summ["determined"][0]
+    c = best["coefficients"]
+    # the search slides along the flat valley to a bound, where a has only a forward difference
+    assert c["b"] / c["a"] == pytest.approx(2.0, rel=0.03)
+    # led by the parameter that moves most in bound-range units (b: 2 x 2 > a: 1 x 2.9)
+    assert best["text"].startswith("the data determine 0.5"), best["text"]
+    assert summ["determined"][1]["half_width_95"] > 50 * best["half_width_95"]
+    a, b = summ["estimate"]["a"], summ["estimate"]["b"]
+    assert abs(0.5 * a + b - 0.8) <= best["half_width_95"] * 1.5
+
+
+def test_precision_decides_identifiability():
+    meas = measured({"a": 1.7, "b": -0.4}, seed=3)
+    opt = run(meas)
+    loose = opt.summary(precision={"a": 1.0, "b": 1.0})
+    half_a = loose["interval"]["a"][1] - loose["estimate"]["a"]
+    tight = opt.summary(precision={"a": 0.5 * half_a})
+    assert loose["identifiable"]["a"] and not tight["identifiable"]["a"]
+    assert "exceeds the required precision" in tight["reason"]["a"]
+
+
+def test_state_round_trip_is_exact(tmp_path):
+    meas = measured({"a": 1.7, "b": -0.4}, seed=4)
+    ref = run(meas)
+    opt = GaussNewton.create(BOUNDS, {"a": 0.5, "b": 0.0}, meas)
+    while not opt.done:
+        pts = opt.ask()
+        opt.save(tmp_path / "s.json")
+        opt = GaussNewton.from_state(tmp_path / "s.json")
+        opt.tell([{"sim": model(p).tolist()} for p in pts])
+    assert opt.state == ref.state
+
+
+def test_failed_runs_are_recorded_and_the_search_goes_on():
+    meas = measured({"a": 1.7, "b": -0.4}, seed=3)
+    fails = lambda p: None if p["a"] > 1.2 and p["a"] < 1.5 else model(p)   # noqa: E731
+    opt = run(meas, f=fails)
+    failed = [e for e in opt.state["evaluations"] if e["status"] == "failed"]
+    assert failed and opt.best() is not None
+    assert all("fe" not in e["values"] for e in failed)
+    start_fails = run(meas, f=lambda p: None)
+    assert start_fails.done and "start point's FE run failed" in start_fails.stopping_reason
+    assert start_fails.summary() is None
+
+
+@pytest.mark.parametrize("kw, message", [
+    ({"parameters": {"a": (1.0, 0.5)}}, "lower < upper"),
+    ({"start": {"a": 5.0}}, "outside the bounds"),
+    ({"start": {"b": 0.0}}, "exactly the parameters"),
+    ({"measurement": np.full((2, 2), 6.0)}, "2 photos cannot determine"),
+    ({"measurement": np.full((2, 8), np.nan)}, "no finite density"),
+    ({"fd_step": 0.5}, "fd_step"),
+    ({"bogus": 1}, "unknown Gauss-Newton settings"),
+])
+def test_bad_inputs_are_refused(kw, message):
+    args = {"parameters": {"a": (0.1, 3.0)}, "start": {"a": 0.5}, "measurement": np.full((2, 8), 6.0)}
+    settings = {k: v for k, v in kw.items() if k not in args}
+    args.update({k: v for k, v in kw.items() if k in args})
+    with pytest.raises(ValueError, match=message):
+        GaussNewton.create(args["parameters"], args["start"], args["measurement"], **settings)
+
+
+def test_summarise_without_degrees_of_freedom():
+    out = summarise([1.0], np.zeros(2), np.ones((2, 1)), ["a"], [(0, 2)], n_nuisance=1)
+    assert out["identifiable"] == {"a": False} and "no degrees of freedom" in out["warning"]
