@@ -19,16 +19,12 @@ calibration:
   parameters:
     R: {lower: 0.01, upper: 1.5, start: 0.3}
     alpha: {lower: 0.01, upper: 0.22, start: 0.05}
-  # The seed's objective: maximise Pearson r subject to RMSE <= rmse_max.  r ignores the map's
-  # offset, which photo analysis biases (docs/identifiability.md: least squares moves R by
-  # +0.2 on the demo's +0.02 g/cm3 segmentation bias; r recovers it).  r saturates near 1 on
-  # smooth maps, so ABSOBJ is 1e-4 in r units.
-  objective: r
-  rmse_max: 0.1
-  absobj: 1.0e-4
-  # R and alpha act on the map along nearly one direction (correlation -0.998): the joint
-  # calibration reports them unidentifiable; to calibrate R alone, fix alpha:
-  # fixed: {alpha: 0.09}
+  # Weighted least squares with the map's bias profiled out, searched by Gauss-Newton
+  # (docs/estimation.md).  A parameter is reported identifiable when its 95 % interval lies
+  # inside its bounds and is no wider than +- precision; otherwise the report says which
+  # combination the data determine.  The map alone hardly separates R from alpha: to
+  # calibrate R alone, fix alpha (fixed: {alpha: VALUE}) and drop it from the parameters.
+  precision: {R: 0.03, alpha: 0.01}
 
 verification:
   fe_case: config/cases/hub.yaml

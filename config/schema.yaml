@@ -126,6 +126,13 @@ properties:
         type: boolean
         default: true
         description: "gauss_newton: profile a measurement bias of the map out of the fit (false: trust its level)"
+      scale:
+        type: boolean
+        default: true
+        description: >
+          gauss_newton: the map's bias is affine, b + c rho (a pore fraction misjudged in proportion, as by
+          a biased threshold); false: a constant offset only (docs/estimation.md: the image analysis of
+          the virtual experiment biases R by 3-5 standard errors under the constant-offset model)
       fd_step: {type: number, exclusiveMinimum: 0, maximum: 0.1, default: 0.01,
                 description: "gauss_newton: forward-difference step, fraction of each bound range"}
       trust_radius: {type: number, exclusiveMinimum: 0, maximum: 1, default: 0.25,

@@ -9,6 +9,7 @@ from capfit.estimate import GaussNewton, MapObservable
 from capfit.estimate.inference import summarise
 
 T = np.linspace(0.0, 1.0, 40)          # "photo positions"
+# the offset-only bias model throughout (the affine one is exercised on FE: test_estimate_recovery)
 BOUNDS = {"a": (0.1, 3.0), "b": (-1.0, 1.0)}
 
 
@@ -22,8 +23,8 @@ def measured(truth, seed, sigma=0.01, specimens=3, bias=0.03):
     return model(truth)[None, :] + bias + rng.normal(0, sigma, (specimens, T.size))
 
 
-def run(meas, f=model, start=None, **settings):
-    opt = GaussNewton.create(BOUNDS, start or {"a": 0.5, "b": 0.0}, meas, **settings)
+def run(meas, f=model, start=None, scale=False, **settings):
+    opt = GaussNewton.create(BOUNDS, start or {"a": 0.5, "b": 0.0}, meas, scale=scale, **settings)
     while not opt.done:
         opt.tell([None if (s := f(p)) is None else {"sim": s.tolist()} for p in opt.ask()])
     return opt
@@ -40,7 +41,7 @@ def test_profiled_bias_and_jacobian():
     assert abs(float(np.sqrt(obs.count) @ r)) < 1e-12
     assert obs.count[4] == 2
     dsim = rng.normal(0, 1, (30, 2))
-    J = obs.jacobian(dsim)
+    J = obs.jacobian(dsim, sim)
     for j in range(2):
         h = 1e-6
         fd = (obs.residual(sim + h * dsim[:, j]) - obs.residual(sim - h * dsim[:, j])) / (2 * h)
@@ -119,7 +120,7 @@ def test_precision_decides_identifiability():
 def test_state_round_trip_is_exact(tmp_path):
     meas = measured({"a": 1.7, "b": -0.4}, seed=4)
     ref = run(meas)
-    opt = GaussNewton.create(BOUNDS, {"a": 0.5, "b": 0.0}, meas)
+    opt = GaussNewton.create(BOUNDS, {"a": 0.5, "b": 0.0}, meas, scale=False)
     while not opt.done:
         pts = opt.ask()
         opt.save(tmp_path / "s.json")

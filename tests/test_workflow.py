@@ -77,13 +77,14 @@ def test_end_to_end_recovers_R(coarse):
     assert cal["fixed"] == {"alpha": 0.09}
     assert R["identifiable"] is True
     lo, hi = R["interval_95"]
-    # the coarse case's few large photos leave R uncertain to about +-0.1 (95 %): the check is
-    # that the truth lies in the reported region, that the region is that tight, and that the
-    # estimate is inside it (docs/identifiability.md for the default case's precision)
+    # the coarse case's 27 large photos, with the map's affine bias profiled out, leave R
+    # uncertain to about +-0.08 (95 %): the truth lies in the reported interval, the interval
+    # meets the config's precision (+-0.1), and the estimate is inside it
     assert lo <= TRUE_R <= hi, R
-    assert hi - lo <= 0.3, R
+    assert hi - lo <= 0.2, R
     assert lo <= R["value"] <= hi, R
-    assert cal["fe_failed"] == 0 and cal["fe_evaluations"] >= 3
+    assert cal["method"] == "gauss_newton" and cal["stopping_reason"].startswith("CONVERGED")
+    assert cal["fe_failed"] == 0 and 3 <= cal["fe_evaluations"] <= 12
     rows = (wd / "results/coarse/evaluations.csv").read_text().strip().splitlines()
     assert len(rows) - 1 == cal["fe_evaluations"]
     ver = yaml.safe_load((wd / "results/coarse/verification.yaml").read_text())

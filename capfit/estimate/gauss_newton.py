@@ -37,7 +37,7 @@ __all__ = ["GaussNewton", "DEFAULTS", "FORMAT", "default_max_evaluations"]
 
 FORMAT = "capfit.gauss_newton.state/1"
 DEFAULTS = {"fd_step": 0.01, "trust_radius": 0.25, "chi2_tol": 0.01, "max_evaluations": None,
-            "round_rel": 1e-6, "offset": True, "central_at_estimate": True}
+            "round_rel": 1e-6, "offset": True, "scale": True, "central_at_estimate": True}
 
 
 def default_max_evaluations(k: int) -> int:
@@ -105,7 +105,7 @@ class GaussNewton:
             raise ValueError(f"chi2_tol must be > 0, got {s['chi2_tol']}")
         if s["max_evaluations"] is None:
             s["max_evaluations"] = default_max_evaluations(len(names))
-        obs = MapObservable(measurement, offset=s["offset"])   # validates the measurement
+        obs = MapObservable(measurement, offset=s["offset"], scale=s["scale"])   # validates it
         if obs.n <= len(names) + obs.n_nuisance:
             raise ValueError(f"{obs.n} photos cannot determine {len(names)} parameters"
                              + (" and a bias" if obs.offset else ""))
@@ -156,7 +156,8 @@ class GaussNewton:
     @property
     def observable(self) -> MapObservable:
         m = np.array([[np.nan if v is None else v for v in row] for row in self.state["measurement"]["map"]], float)
-        return MapObservable(m, offset=self.state["settings"]["offset"])
+        st = self.state["settings"]
+        return MapObservable(m, offset=st["offset"], scale=st["scale"])
 
     def evaluation(self, key: str) -> dict:
         return self._index[key]
@@ -196,7 +197,8 @@ class GaussNewton:
         obs = self.observable
         out = summarise(c["point"], r, J, self.names, list(zip(lo, hi)), precision=precision, level=level,
                         n_nuisance=obs.n_nuisance,
-                        offset_info=(obs.count, obs._sim(raw), obs.bias(sim0)) if obs.offset else None)
+                        offset_info=(obs.count, obs._sim(raw), obs.bias(sim0))
+                        if obs.offset and not obs.scale else None)
         out["pure_error_variance"] = obs.pure_error_var
         out["pure_error_dof"] = obs.pure_error_dof
         out["stopping_reason"] = self.stopping_reason
@@ -286,7 +288,7 @@ class GaussNewton:
         obs = self.observable
         res = obs.residual(sim)
         values["wls"] = float(res @ res)
-        values["offset"] = obs.bias(sim)
+        values["offset"], values["scale"] = obs.nuisance(sim)
         return {**rec, "status": "ok", "reason": "", "values": values}
 
     def _fd_points(self, x) -> list[list[float]]:
@@ -337,7 +339,7 @@ class GaussNewton:
             else:
                 cols.append((sim - sim0) / (q[j] - point[j]))
         raw = np.column_stack(cols)
-        return r0, obs.jacobian(raw), raw, sim0
+        return r0, obs.jacobian(raw, sim0), raw, sim0
 
     def _dof(self) -> int:
         obs = self.observable

@@ -6,7 +6,11 @@ A density map measured on ``S`` specimens at ``P`` photos is modelled as
 
 with ``f_i`` the FE density averaged over photo i's footprint and ``b`` the map's
 measurement bias (segmentation, polishing, calibration of the image analysis),
-a nuisance offset shared by every photo.  The specimen mean of photo i has
+a nuisance offset shared by every photo.  With ``scale`` the bias is affine,
+``b + c f_i`` (a pore fraction misjudged in proportion, as a biased threshold does);
+``b`` and ``c`` are then profiled by variable projection (Golub and Pereyra 1973) with
+Kaufman's (1975) Jacobian ``(1 + c) (I - H) W^1/2 df``, H the weighted hat matrix of
+``[1, f]``.  The specimen mean of photo i has
 variance ``sigma^2 / n_i`` (n_i specimens with a finite value), so the weights are
 ``n_i``; ``b`` is profiled out (its least-squares value for every theta), which is the
 same as projecting the weighted residuals and sensitivities onto the complement of
@@ -23,12 +27,12 @@ class MapObservable:
     """A measured map: ``by_specimen`` (S, P) densities at the photos used (NaN = missing).
 
     ``offset``: profile a measurement bias b out of the fit (default); False trusts the map's
-    absolute level.
+    absolute level.  ``scale``: also profile a proportional bias c f.
     """
 
     kind = "map"
 
-    def __init__(self, by_specimen, offset: bool = True):
+    def __init__(self, by_specimen, offset: bool = True, scale: bool = False):
         m = np.atleast_2d(np.asarray(by_specimen, dtype=float))
         if m.ndim != 2:
             raise ValueError(f"map measurement must be a (specimen, photo) array, got shape {m.shape}")
@@ -39,7 +43,8 @@ class MapObservable:
         self.count = count[self.used].astype(float)
         mm = m[:, self.used]
         self.mean = np.nanmean(mm, axis=0)
-        self.offset = bool(offset)
+        self.scale = bool(scale)
+        self.offset = bool(offset) or self.scale
         dev = np.where(np.isfinite(mm), mm - self.mean, 0.0)
         self.pure_error_dof = int((self.count - 1).sum())
         self.pure_error_var = float((dev ** 2).sum() / self.pure_error_dof) if self.pure_error_dof else None
@@ -52,7 +57,7 @@ class MapObservable:
 
     @property
     def n_nuisance(self) -> int:
-        return int(self.offset)
+        return int(self.offset) + int(self.scale)
 
     def _sim(self, sim) -> np.ndarray:
         s = np.asarray(sim, dtype=float)
@@ -60,21 +65,32 @@ class MapObservable:
             raise ValueError(f"simulated map has {s.shape[0]} photos, the measurement {self.used.size}")
         return s[self.used]
 
-    def bias(self, sim) -> float:
-        """The profiled measurement bias b (g/cm3): weighted mean of measured - simulated."""
+    def _basis(self, sim) -> np.ndarray:
+        """(P_used, m) weighted nuisance columns: 1 and, with scale, the simulated map."""
+        cols = [np.ones(self.n)] + ([self._sim(sim)] if self.scale else [])
+        return self._sw[:, None] * np.column_stack(cols)
+
+    def nuisance(self, sim) -> tuple[float, float]:
+        """Profiled (b, c) of measured ~ f + b + c f (g/cm3, -); (0, 0) without bias."""
         if not self.offset:
-            return 0.0
-        d = self.mean - self._sim(sim)
-        return float((self.count * d).sum() / self.count.sum())
+            return 0.0, 0.0
+        coef = np.linalg.lstsq(self._basis(sim), self._sw * (self.mean - self._sim(sim)), rcond=None)[0]
+        return float(coef[0]), (float(coef[1]) if self.scale else 0.0)
+
+    def bias(self, sim) -> float:
+        """The profiled offset b (g/cm3)."""
+        return self.nuisance(sim)[0]
 
     def residual(self, sim) -> np.ndarray:
-        """Weighted residuals sqrt(n_i) (f_i + b - m_i), b profiled: shape (P_used,), g/cm3."""
-        return self._sw * (self._sim(sim) + self.bias(sim) - self.mean)
+        """Weighted residuals sqrt(n_i) ((1 + c) f_i + b - m_i), b, c profiled: (P_used,), g/cm3."""
+        b, c = self.nuisance(sim)
+        return self._sw * ((1 + c) * self._sim(sim) + b - self.mean)
 
-    def jacobian(self, dsim) -> np.ndarray:
-        """Weighted, offset-projected sensitivities: dsim (P, k) d f / d theta -> (P_used, k)."""
+    def jacobian(self, dsim, sim) -> np.ndarray:
+        """Weighted, nuisance-projected sensitivities: dsim (P, k) df/dtheta at sim -> (P_used, k)."""
         d = self._sim(dsim)
-        d = d.reshape(d.shape[0], -1)
-        if self.offset:
-            d = d - (self.count[:, None] * d).sum(axis=0) / self.count.sum()
-        return self._sw[:, None] * d
+        d = self._sw[:, None] * d.reshape(d.shape[0], -1)
+        if not self.offset:
+            return d
+        B = self._basis(sim)
+        return (1 + self.nuisance(sim)[1]) * (d - B @ np.linalg.lstsq(B, d, rcond=None)[0])

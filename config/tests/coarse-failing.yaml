@@ -21,6 +21,7 @@ calibration:
   parameters:
     R: {lower: 0.01, upper: 1.5, start: 0.5}
   fixed: {alpha: 0.09}                     # the switch the identifiability study calls for
+  method: rsm                              # the seed's search, with its r objective
   objective: r
   rmse_max: 0.1
   absobj: 1.0e-5

@@ -19,12 +19,8 @@ calibration:
     order: 2
   parameters:
     R: {lower: 0.01, upper: 1.5, start: 0.5}
-  fixed: {alpha: 0.09}                     # the switch the identifiability study calls for
-  objective: r
-  rmse_max: 0.1
-  absobj: 1.0e-5
-  maxdes: 12
-  n_boot: 200
+  fixed: {alpha: 0.09}                     # the map alone cannot separate R and alpha
+  precision: {R: 0.1}                      # 95 % half-width the coarse case must reach
 
 verification:
   fe_case: config/tests/hub-coarse.yaml

@@ -186,7 +186,7 @@ STEP = f"{OUT}/calibration/steps/step_{{k}}.json"   # one checkpoint per step (G
 
 def optimiser_settings():
     if METHOD == "gauss_newton":
-        s = {k: CAL[k] for k in ("fd_step", "trust_radius", "chi2_tol", "offset") if k in CAL}
+        s = {k: CAL[k] for k in ("fd_step", "trust_radius", "chi2_tol", "offset", "scale") if k in CAL}
         if "max_evaluations" in CAL:
             s["max_evaluations"] = CAL["max_evaluations"]
         return s
