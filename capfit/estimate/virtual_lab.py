@@ -65,12 +65,14 @@ class FEMap:
 
 
 def noisy_map(truth, specimens: int, photo_sigma: float, specimen_sigma: float, bias: float,
-              seed: int) -> np.ndarray:
-    """(specimens, P) measured densities: truth + bias + specimen offset + photo noise (g/cm3)."""
+              seed: int, porosity_error: float = 0.0, theoretical_density: float = 7.85) -> np.ndarray:
+    """(specimens, P) measured densities (g/cm3): truth + bias + specimen offset + photo noise, with
+    the pore fraction misjudged by the factor 1 + porosity_error (a biased threshold)."""
     rng = np.random.default_rng(seed)
     truth = np.asarray(truth, float)
+    seen = truth - porosity_error * (theoretical_density - truth)
     spec = rng.normal(0.0, specimen_sigma, size=(specimens, 1))
-    return truth[None, :] + bias + spec + rng.normal(0.0, photo_sigma, size=(specimens, truth.size))
+    return seen[None, :] + bias + spec + rng.normal(0.0, photo_sigma, size=(specimens, truth.size))
 
 
 def calibrate(model, measurement, parameters: dict, start: dict, precision=None, **settings) -> dict:

@@ -1,0 +1,69 @@
+"""Coverage of the Gauss-Newton 95 % intervals over seeded virtual-lab replicates.
+
+    python bench/study_coverage.py [--replicates 40] [--joint]
+
+Truth run on a finer mesh (0.45 mm) than the calibration (the coarse ring, 0.7 mm);
+each replicate's map: 3 specimens, photo noise 0.015 g/cm3, specimen offsets 0.005,
+bias +0.02 g/cm3 and a pore fraction misjudged by 3 % (capfit.estimate.virtual_lab).
+Truths are drawn per replicate (seeded) from R 0.4-1.0 (alpha 0.03-0.13 with --joint;
+alpha fixed at its truth otherwise).  Prints each replicate and the coverage with its
+binomial 95 % range.
+"""
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+from scipy import stats
+
+from capfit.estimate.virtual_lab import FEMap, PhotoPlan, calibrate, noisy_map
+
+CASE = "config/tests/ring-coarse.yaml"
+PLAN = PhotoPlan((7.35, 11.2), (15.5, 23.25), (0.77, 0.775))
+BOUNDS = {"R": (0.01, 1.5), "alpha": (0.01, 0.22)}
+START = {"R": 0.3, "alpha": 0.05}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--replicates", type=int, default=40)
+    ap.add_argument("--joint", action="store_true", help="calibrate R and alpha together")
+    args = ap.parse_args()
+    rng = np.random.default_rng(2026)
+    names = ["R", "alpha"] if args.joint else ["R"]
+    hits = {n: [] for n in names}
+    ident_hits = {n: [] for n in names}
+    evals = []
+    t0 = time.perf_counter()
+    for i in range(args.replicates):
+        truth = {"R": round(float(rng.uniform(0.4, 1.0)), 3), "alpha": round(float(rng.uniform(0.03, 0.13)), 3)}
+        sim = FEMap(CASE, PLAN, mesh_size=0.45)(truth)
+        meas = noisy_map(sim, 3, 0.015, 0.005, 0.02, seed=1000 + i, porosity_error=0.03)
+        fixed = {} if args.joint else {"alpha": truth["alpha"]}
+        model = FEMap(CASE, PLAN, fixed=fixed)
+        out = calibrate(model, meas, {n: BOUNDS[n] for n in names}, {n: START[n] for n in names})
+        evals.append(out["evaluations"])
+        row = []
+        for n in names:
+            lo, hi = out["interval"][n]
+            assert lo <= out["estimate"][n] <= hi
+            hit = lo <= truth[n] <= hi
+            hits[n].append(hit)
+            if out["identifiable"][n]:
+                ident_hits[n].append(hit)
+            row.append(f"{n} {truth[n]:.3f} -> {out['estimate'][n]:.4f} [{lo:.4f}, {hi:.4f}] "
+                       f"{'covered' if hit else 'MISSED'}{'' if out['identifiable'][n] else ' (not identifiable)'}")
+        print(f"{i:3d}  " + "; ".join(row) + f"; {out['evaluations']} FE runs", flush=True)
+    n = args.replicates
+    lo_b, hi_b = stats.binom.ppf([0.025, 0.975], n, 0.95) / n
+    print(f"\n{n} replicates, {time.perf_counter() - t0:.0f} s; FE runs per calibration: median "
+          f"{int(np.median(evals))}, max {max(evals)}")
+    for nm in names:
+        print(f"coverage of {nm}: {np.mean(hits[nm]):.3f} (all intervals), "
+              f"{np.mean(ident_hits[nm]) if ident_hits[nm] else float('nan'):.3f} over the "
+              f"{len(ident_hits[nm])} called identifiable; binomial 95 % range at 0.95: [{lo_b:.3f}, {hi_b:.3f}]")
+
+
+if __name__ == "__main__":
+    main()
