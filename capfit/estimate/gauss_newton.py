@@ -31,6 +31,7 @@ from collections.abc import Mapping
 import numpy as np
 from scipy.optimize import lsq_linear
 
+from ..rsm.strategy import _plain, point_key
 from .observables import MapObservable
 
 __all__ = ["GaussNewton", "DEFAULTS", "FORMAT", "default_max_evaluations"]
@@ -43,25 +44,6 @@ DEFAULTS = {"fd_step": 0.01, "trust_radius": 0.25, "chi2_tol": 0.01, "max_evalua
 def default_max_evaluations(k: int) -> int:
     """Eight steps of k + 1 runs."""
     return 8 * (k + 1)
-
-
-def point_key(names, values) -> str:
-    return ",".join(f"{n}={float(v)!r}" for n, v in zip(names, values))
-
-
-def _plain(obj):
-    """JSON-plain copy (numpy -> Python, non-finite floats -> None)."""
-    if isinstance(obj, Mapping):
-        return {str(k): _plain(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple, np.ndarray)):
-        return [_plain(v) for v in obj]
-    if isinstance(obj, (bool, np.bool_)):
-        return bool(obj)
-    if isinstance(obj, (int, np.integer)):
-        return int(obj)
-    if isinstance(obj, (float, np.floating)):
-        return float(obj) if math.isfinite(obj) else None
-    return obj
 
 
 class GaussNewton:
