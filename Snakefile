@@ -1,6 +1,6 @@
-# DPC calibration by inverse FE analysis (README.md, ../shared/design/architecture.md):
-# micrographs -> measured map; FE run per design point -> comparison -> response-surface
-# rounds (checkpoints) -> calibrated parameters -> verification on a second part -> report.
+# DPC calibration by inverse FE analysis (README.md, docs/estimation.md):
+# micrographs -> measured map; FE run per design point -> comparison -> optimiser steps
+# (checkpoints) -> calibrated parameters -> verification on a second part -> report.
 from snakemake.utils import min_version, validate
 
 min_version("9.0")
@@ -33,6 +33,7 @@ localrules:
     all,
     compare,
     calibration_step,
+    mesh_check_step,
     calibration,
     material_card,
     verification,

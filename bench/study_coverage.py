@@ -2,7 +2,8 @@
 
     python bench/study_coverage.py [--replicates 40] [--joint]
 
-Truth run on a finer mesh (0.45 mm) than the calibration (the coarse ring, 0.7 mm);
+Truth run on a finer mesh (--truth-mesh, 0.175 mm) than the calibration (the coarse ring,
+0.7 mm, with the mesh check at 0.35 mm unless --no-mesh-check);
 each replicate's map: 3 specimens, photo noise 0.015 g/cm3, specimen offsets 0.005,
 bias +0.02 g/cm3 and a pore fraction misjudged by 3 % (capfit.estimate.virtual_lab).
 Truths are drawn per replicate (seeded) from R 0.4-1.0 (alpha 0.03-0.13 with --joint;
@@ -29,6 +30,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--replicates", type=int, default=40)
     ap.add_argument("--joint", action="store_true", help="calibrate R and alpha together")
+    ap.add_argument("--truth-mesh", type=float, default=0.175, help="mesh size of the truth runs, mm")
+    ap.add_argument("--no-mesh-check", action="store_true", help="leave out the mesh check at the estimate")
     args = ap.parse_args()
     rng = np.random.default_rng(2026)
     names = ["R", "alpha"] if args.joint else ["R"]
@@ -38,11 +41,12 @@ def main() -> None:
     t0 = time.perf_counter()
     for i in range(args.replicates):
         truth = {"R": round(float(rng.uniform(0.4, 1.0)), 3), "alpha": round(float(rng.uniform(0.03, 0.13)), 3)}
-        sim = FEMap(CASE, PLAN, mesh_size=0.45)(truth)
+        sim = FEMap(CASE, PLAN, mesh_size=args.truth_mesh)(truth)
         meas = noisy_map(sim, 3, 0.015, 0.005, 0.02, seed=1000 + i, porosity_error=0.03)
         fixed = {} if args.joint else {"alpha": truth["alpha"]}
         model = FEMap(CASE, PLAN, fixed=fixed)
-        out = calibrate(model, meas, {n: BOUNDS[n] for n in names}, {n: START[n] for n in names})
+        out = calibrate(model, meas, {n: BOUNDS[n] for n in names}, {n: START[n] for n in names},
+                        fine_model=None if args.no_mesh_check else model.refined(2.0))
         evals.append(out["evaluations"])
         row = []
         for n in names:
@@ -54,7 +58,7 @@ def main() -> None:
                 ident_hits[n].append(hit)
             row.append(f"{n} {truth[n]:.3f} -> {out['estimate'][n]:.4f} [{lo:.4f}, {hi:.4f}] "
                        f"{'covered' if hit else 'MISSED'}{'' if out['identifiable'][n] else ' (not identifiable)'}")
-        print(f"{i:3d}  " + "; ".join(row) + f"; {out['evaluations']} FE runs", flush=True)
+        print(f"{i:3d}  " + "; ".join(row) + f"; {out['evaluations']} FE runs + {out['refined_evaluations']} refined", flush=True)
     n = args.replicates
     lo_b, hi_b = stats.binom.ppf([0.025, 0.975], n, 0.95) / n
     print(f"\n{n} replicates, {time.perf_counter() - t0:.0f} s; FE runs per calibration: median "

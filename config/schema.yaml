@@ -18,7 +18,17 @@ definitions:
         type: object
         description: A virtual experiment (capfit synth) of a committed truth field, used when no manifest is given.
         properties:
-          truth: {type: string, description: netCDF with density and centroids r, z (mm)}
+          truth: {type: string, description: "netCDF with density and centroids r, z (mm); or give truth_parameters"}
+          truth_parameters:
+            type: object
+            description: >
+              Instead of a truth file: material values of the truth, e.g. {R: 0.62, alpha: 0.05}; the
+              workflow runs the part's FE case at them on the mesh truth_mesh and photographs that.
+              Every calibrated parameter must be given; a fixed one defaults to its fixed value.
+            propertyNames: {enum: [d, beta, R, alpha, K, ev_pl0]}
+            additionalProperties: {type: number}
+          truth_mesh: {type: number, exclusiveMinimum: 0,
+                       description: "element size (mm) of the truth run; default: half the case's"}
           region:
             type: object
             description: The measured region of the section, mm.
@@ -42,7 +52,7 @@ definitions:
                         description: median pore radius in pixels (more, smaller pores = less sampling noise)}
           specimen_scatter: {type: number, minimum: 0, maximum: 0.1, default: 0.005,
                              description: relative specimen-to-specimen density offset (standard deviation)}
-        required: [truth, region]
+        required: [region]
         additionalProperties: false
       exclude:
         type: object
@@ -170,6 +180,21 @@ properties:
                description: "DVCONV: stop when the region or step is smaller (coded units of the bounds)"}
       maxdes: {type: integer, minimum: 3, maximum: 500,
                description: "MAXDES: most FE evaluations (default 25 for two parameters, scaled with their number)"}
+      mesh_check:
+        type: object
+        description: >
+          gauss_newton: search on the case's mesh coarsened by `search_coarsening` (element size times
+          it), then repeat the search from that estimate on the case's own mesh and report its
+          estimate, the intervals widened by the discretisation allowance (grid convergence index of
+          the two meshes, order 1, safety factor 1.25; docs/estimation.md).  Disabled, the search
+          runs on the case's mesh and the intervals leave the discretisation error out.  Ignored by
+          method rsm.
+        properties:
+          enabled: {type: boolean, default: true, description: run the search on two meshes}
+          search_coarsening: {type: number, minimum: 1.5, maximum: 4, default: 2,
+                              description: "element size of the search mesh / that of the case's mesh"}
+        additionalProperties: false
+        default: {enabled: true, search_coarsening: 2}
       max_rounds: {type: integer, minimum: 1, maximum: 200, default: 60,
                    description: most optimiser rounds or steps (Snakemake checkpoints) the workflow walks}
       region_half: {type: number, exclusiveMinimum: 0, maximum: 0.5, default: 0.1,

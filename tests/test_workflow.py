@@ -37,7 +37,8 @@ def workdir(base: Path) -> Path:
 
 
 def snakemake_cmd(*args, config=CONFIG):
-    return [sys.executable, "-m", "snakemake", "--cores", "2", "--configfile", config, *args]
+    # targets before --configfile, which takes every following word as a config file
+    return [sys.executable, "-m", "snakemake", "--cores", "2", *args, "--configfile", config]
 
 
 def snakemake(wd: Path, *args, config=CONFIG, timeout=420) -> str:
@@ -77,16 +78,22 @@ def test_end_to_end_recovers_R(coarse):
     assert cal["fixed"] == {"alpha": 0.09}
     assert R["identifiable"] is True
     lo, hi = R["interval_95"]
-    # the coarse case's 27 large photos, with the map's affine bias profiled out, leave R
-    # uncertain to about +-0.08 (95 %): the truth lies in the reported interval, the interval
-    # meets the config's precision (+-0.1), and the estimate is inside it
+    # the truth was computed on the case's own mesh, where the mesh check's second search runs:
+    # its estimate is close to the truth (statistical SE about 0.05), the interval covers it,
+    # and the interval is dominated by the discretisation allowance of the 1.4 -> 0.7 mm pair
+    assert abs(R["value"] - TRUE_R) <= 0.1, R
     assert lo <= TRUE_R <= hi, R
-    assert hi - lo <= 0.2, R
     assert lo <= R["value"] <= hi, R
+    assert R["discretisation_95"] > 2 * R["se"], R
     assert cal["method"] == "gauss_newton" and cal["stopping_reason"].startswith("CONVERGED")
     assert cal["fe_failed"] == 0 and 3 <= cal["fe_evaluations"] <= 12
+    # the mesh check repeated the search on the refined mesh from the coarse estimate
+    disc = cal["discretisation"]
+    assert cal["mesh_check_evaluations"] >= 2 and disc["refinement"] == 2.0
+    assert disc["coarse_estimate"]["R"] + disc["shift"]["R"] == pytest.approx(R["value"], abs=0.02)
+    assert R["discretisation_95"] == pytest.approx(1.25 * abs(disc["shift"]["R"]))
     rows = (wd / "results/coarse/evaluations.csv").read_text().strip().splitlines()
-    assert len(rows) - 1 == cal["fe_evaluations"]
+    assert len(rows) - 1 == cal["fe_evaluations"] + cal["mesh_check_evaluations"]
     ver = yaml.safe_load((wd / "results/coarse/verification.yaml").read_text())
     assert ver["status"] == "ok" and ver["parameters"]["R"] == R["value"] and ver["parameters"]["alpha"] == 0.09
     for png in ("maps", "surface", "objective", "verification_maps"):
@@ -198,3 +205,60 @@ def test_material_card_from_test_sheets_feeds_the_fe_runs(tmp_path):
     assert dry.returncode == 0, dry.stdout[-3000:] + dry.stderr[-3000:]
     frozen = [yaml.safe_load(p.read_text()) for p in (wd / RUNS).glob("*/case.yaml")]
     assert frozen and all(c["material"]["d"] == card["d"] and c["material"]["E"] == card["E"] for c in frozen)
+
+
+def _dry_run(wd: Path, *args, config=CONFIG):
+    proc = subprocess.run(snakemake_cmd("-n", *args, config=config), cwd=wd, capture_output=True, text=True,
+                          timeout=300)
+    return proc.returncode, proc.stdout + proc.stderr
+
+
+def test_identifiability_study_keeps_its_alpha_sweep_with_alpha_fixed(tmp_path):
+    """calibration.fixed (alpha 0.09 in the coarse config) must not override the study's alpha values:
+    before the fix every study point ran at alpha = 0.09."""
+    wd = workdir(tmp_path / "wd")
+    code, out = _dry_run(wd, "identifiability")
+    assert code == 0, out[-3000:]
+    alphas = {float(m) for m in re.findall(r"compare/\w+/R=[0-9.]+@alpha=([0-9.]+)\.json", out)}
+    assert {0.01, 0.05, 0.13, 0.17, 0.21} <= alphas, sorted(alphas)
+
+
+@pytest.mark.parametrize("demo, words", [
+    ({"truth_parameters": {"R": 0.6}}, ["exactly one of truth", "truth_parameters"]),
+    ({"truth": None, "truth_parameters": {"alpha": 0.05}}, ["truth_parameters lacks R"]),
+    ({"truth_mesh": 0.3}, ["truth_mesh goes with truth_parameters"]),
+])
+def test_virtual_experiment_truth_refused_at_start(tmp_path, demo, words):
+    wd = workdir(tmp_path / "wd")
+    cfg = yaml.safe_load((wd / CONFIG).read_text())
+    d = cfg["calibration"]["measurement"]["demo"]
+    d.update(demo)
+    if d.get("truth") is None:
+        d.pop("truth", None)
+    (wd / "config/tests/bad.yaml").write_text(yaml.safe_dump(cfg))
+    code, out = _dry_run(wd, config="config/tests/bad.yaml")
+    assert code != 0
+    assert all(w in out for w in words), out[-2000:]
+    assert "calibration.measurement.demo" in out
+    assert not (wd / "results/coarse").exists()
+
+
+def test_truth_parameters_held_out_recovery(tmp_path):
+    """The virtual lab computes its own truth (R = 0.6, alpha fixed 0.09, on a 0.35 mm mesh, half the
+    case's) and the calibration, searching on 1.4 mm and finishing on 0.7 mm, covers it."""
+    wd = workdir(tmp_path / "wd")
+    cfg = yaml.safe_load((wd / CONFIG).read_text())
+    d = cfg["calibration"]["measurement"]["demo"]
+    d.pop("truth")
+    d["truth_parameters"] = {"R": 0.6}
+    cfg.pop("verification")
+    (wd / "config/tests/held-out.yaml").write_text(yaml.safe_dump(cfg))
+    log = snakemake(wd, "results/coarse/calibration.yaml", config="config/tests/held-out.yaml")
+    truth = [o for o in executed(log, "fe_run") if "R=0.6@alpha=0.09/" in o]
+    assert len(truth) == 1, "the truth run is one FE job at the truth values"
+    cal = yaml.safe_load((wd / "results/coarse/calibration.yaml").read_text())
+    R = cal["parameters"]["R"]
+    print("held-out R = 0.6:", R)
+    lo, hi = R["interval_95"]
+    assert lo <= 0.6 <= hi and lo <= R["value"] <= hi, R
+    assert any(str(f).endswith("result.nc") for f in cal["provenance"]["inputs_sha256"])

@@ -141,6 +141,11 @@ class GaussNewton:
         st = self.state["settings"]
         return MapObservable(m, offset=st["offset"], scale=st["scale"])
 
+    def abandon(self, reason: str) -> None:
+        """Stop now (no pending points), e.g. a mesh check without an estimate to check."""
+        self.state.update(done=True, stopping_reason=reason, pending=[], batch=None)
+        self._log("stop: " + reason)
+
     def evaluation(self, key: str) -> dict:
         return self._index[key]
 
@@ -167,8 +172,19 @@ class GaussNewton:
         r, J, _, _ = self._linearise(c["point"], c["fd_points"], c.get("back_points"))
         return np.array(c["point"]), r, J
 
-    def summary(self, precision=None, level: float = 0.95) -> dict | None:
-        """Inference at the estimate (:func:`.inference.summarise`), with the profiled bias."""
+    def optimum(self):
+        """The linearised least-squares optimum (k,) from the accepted centre: the centre plus the full
+        box-constrained Gauss-Newton step (natural units), or None before a centre."""
+        lin = self.centre_linearisation()
+        if lin is None:
+            return None
+        x, r, J = lin
+        lo, hi = self._bounds
+        return x + lsq_linear(J, -r, bounds=(lo - x, hi - x), method="bvls").x
+
+    def summary(self, precision=None, level: float = 0.95, systematic=None) -> dict | None:
+        """Inference at the estimate (:func:`.inference.summarise`), with the profiled bias;
+        systematic (k,): a 95 % allowance for the discretisation error (:mod:`.discretisation`)."""
         from .inference import summarise
 
         c = self.state["centre"]
@@ -178,7 +194,7 @@ class GaussNewton:
         lo, hi = self._bounds
         obs = self.observable
         out = summarise(c["point"], r, J, self.names, list(zip(lo, hi)), precision=precision, level=level,
-                        n_nuisance=obs.n_nuisance,
+                        n_nuisance=obs.n_nuisance, systematic=systematic,
                         offset_info=(obs.count, obs._sim(raw), obs.bias(sim0))
                         if obs.offset and not obs.scale else None)
         out["pure_error_variance"] = obs.pure_error_var

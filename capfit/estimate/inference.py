@@ -30,12 +30,14 @@ def _combination_text(names, c, half) -> str:
 
 
 def summarise(x, residual, jacobian, names, bounds, precision=None, level=0.95,
-              n_nuisance=1, offset_info=None) -> dict:
+              n_nuisance=1, offset_info=None, systematic=None) -> dict:
     """Inference at the estimate.
 
     x (k,) natural units; residual (n,); jacobian (n, k) d residual / d x; bounds [(lo, hi)]*k;
     precision {name: largest acceptable 95 % half-width}; offset_info (weights (n,),
-    raw sensitivities (n, k), bias) to report the profiled bias with its standard error.
+    raw sensitivities (n, k), bias) to report the profiled bias with its standard error;
+    systematic (k,): a 95 % allowance for a systematic error (the FE discretisation), combined
+    with the statistical half-width in quadrature.
     """
     x = np.asarray(x, float)
     r = np.asarray(residual, float)
@@ -57,10 +59,13 @@ def summarise(x, residual, jacobian, names, bounds, precision=None, level=0.95,
         var = np.array([np.sum(np.where(np.abs(V[i]) > 1e-9, V[i] ** 2 * inv, 0.0)) for i in range(k)]) * s2
         cov = (V * np.where(null, 0.0, inv)) @ V.T * s2
     se = np.sqrt(var)
-    half = tq * se
+    half_stat = tq * se
+    sys_half = np.zeros(k) if systematic is None else np.abs(np.asarray(systematic, float))
+    half = np.sqrt(half_stat ** 2 + sys_half ** 2)
     lo, hi = np.array([b[0] for b in bounds], float), np.array([b[1] for b in bounds], float)
     out.update(residual_variance=s2, t_quantile=tq, estimate=dict(zip(names, x.tolist())),
-               se=dict(zip(names, se.tolist())))
+               se=dict(zip(names, se.tolist())),
+               statistical_half_width=dict(zip(names, half_stat.tolist())))
     out["interval"] = {n: [float(x[i] - half[i]), float(x[i] + half[i])] for i, n in enumerate(names)}
     finite = np.isfinite(se)
     d = np.where(finite, se, 1.0)

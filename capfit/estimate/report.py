@@ -1,24 +1,38 @@
 """The calibration.yaml entries of a Gauss-Newton estimate."""
 from __future__ import annotations
 
+from .discretisation import mesh_check_summary
 from .gauss_newton import GaussNewton
 
 
-def calibration_entries(opt: GaussNewton, precision=None) -> dict:
-    """{'parameters': {name: {...}}, 'correlation', 'determined', 'offset', 'fit', 'warnings'}.
+def calibration_entries(opt: GaussNewton, precision=None, fine: GaussNewton | None = None,
+                        refinement: float = 2.0) -> dict:
+    """{'parameters': {name: {...}}, 'correlation', 'determined', 'offset', 'fit', 'discretisation',
+    'warnings'}.  ``fine``: the mesh check's search on the refined mesh (:mod:`.discretisation`),
+    whose estimate is then the one reported.
 
     Every reported interval contains its value (asserted); a parameter not identifiable keeps
     its estimate and interval, with the reason and the combinations the data do determine.
     """
-    summ = opt.summary(precision=precision)
+    summ, warnings = None, []
+    if fine is not None:
+        summ = mesh_check_summary(opt, fine, precision, refinement)
+        if summ is None:
+            warnings.append(f"mesh check without result ({fine.stopping_reason}): the intervals leave "
+                            "out the discretisation error")
+        else:
+            if not str(fine.stopping_reason).startswith("CONVERGED"):
+                warnings.append(f"the mesh check's search did not converge ({fine.stopping_reason})")
+            opt = fine
+    if summ is None:
+        summ = opt.summary(precision=precision)
     lo = {q["name"]: q["lower"] for q in opt.state["parameters"]}
     hi = {q["name"]: q["upper"] for q in opt.state["parameters"]}
-    warnings = []
     if summ is None:
         params = {n: {"value": None, "interval_95": None, "identifiable": None, "bounds": [lo[n], hi[n]],
                       "reason": f"no estimate: {opt.stopping_reason}"} for n in opt.names}
         return {"parameters": params, "correlation": None, "determined": [], "offset": None, "fit": None,
-                "warnings": [f"no estimate: {opt.stopping_reason}"]}
+                "discretisation": None, "warnings": warnings + [f"no estimate: {opt.stopping_reason}"]}
     if not str(opt.stopping_reason).startswith("CONVERGED"):
         warnings.append(f"the search did not converge ({opt.stopping_reason}); the estimate is the last "
                         "accepted point and its interval is computed there")
@@ -33,6 +47,8 @@ def calibration_entries(opt: GaussNewton, precision=None) -> dict:
             raise AssertionError(f"{n}: interval {iv} does not contain the estimate {x}")
         entry = {"value": x, "interval_95": iv, "identifiable": bool(summ["identifiable"][n]),
                  "se": summ.get("se", {}).get(n), "bounds": [lo[n], hi[n]]}
+        if "discretisation" in summ:
+            entry["discretisation_95"] = summ["discretisation"]["half_width_95"][n]
         if not entry["identifiable"]:
             entry["reason"] = summ.get("reason", {}).get(n)
             entry["advice"] = ((determined[0] + "; " if determined else "")
@@ -45,4 +61,5 @@ def calibration_entries(opt: GaussNewton, precision=None) -> dict:
     fit["specimen_sd"] = pe ** 0.5 if pe is not None else None
     fit["specimen_sd_dof"] = summ.get("pure_error_dof")
     return {"parameters": params, "correlation": summ.get("correlation"), "determined": determined,
-            "offset": summ.get("offset"), "fit": fit, "warnings": warnings}
+            "offset": summ.get("offset"), "fit": fit, "discretisation": summ.get("discretisation"),
+            "warnings": warnings, "estimator": opt}

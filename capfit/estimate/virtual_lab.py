@@ -47,6 +47,14 @@ class FEMap:
         self.case, self.plan, self.fixed = case, plan, dict(fixed or {})
         self.runs = 0
 
+    def refined(self, refinement: float = 2.0) -> "FEMap":
+        """The same model on the mesh refined by ``refinement`` (size / refinement)."""
+        out = FEMap.__new__(FEMap)
+        out.case = dataclasses.replace(self.case, mesh=dataclasses.replace(
+            self.case.mesh, size=self.case.mesh.size / refinement))
+        out.plan, out.fixed, out.runs = self.plan, self.fixed, 0
+        return out
+
     def __call__(self, values: dict):
         """Simulated map (P,) or None when the FE run does not converge."""
         from capfit.compare import area_average
@@ -75,14 +83,28 @@ def noisy_map(truth, specimens: int, photo_sigma: float, specimen_sigma: float, 
     return seen[None, :] + bias + spec + rng.normal(0.0, photo_sigma, size=(specimens, truth.size))
 
 
-def calibrate(model, measurement, parameters: dict, start: dict, precision=None, **settings) -> dict:
-    """Run the Gauss-Newton search to the end with ``model`` (values -> map or None) in process."""
+def calibrate(model, measurement, parameters: dict, start: dict, precision=None, fine_model=None,
+              refinement: float = 2.0, **settings) -> dict:
+    """Run the Gauss-Newton search to the end with ``model`` (values -> map or None) in process;
+    with ``fine_model`` (the same on the mesh refined by ``refinement``), repeat it there from the
+    estimate and include the discretisation allowance (:mod:`.discretisation`)."""
+    from .discretisation import mesh_check_summary
     from .gauss_newton import GaussNewton
 
-    opt = GaussNewton.create(parameters, start, measurement, **settings)
-    while not opt.done:
-        opt.tell([None if (s := model(p)) is None else {"sim": s.tolist()} for p in opt.ask()])
-    out = opt.summary(precision=precision) or {}
+    def search(m, x0):
+        opt = GaussNewton.create(parameters, x0, measurement, **settings)
+        while not opt.done:
+            opt.tell([None if (s := m(p)) is None else {"sim": s.tolist()} for p in opt.ask()])
+        return opt
+
+    opt = search(model, start)
+    out, fine = None, None
+    if fine_model is not None and opt.best() is not None:
+        fine = search(fine_model, opt.best()["point"])
+        out = mesh_check_summary(opt, fine, precision, refinement)
+    if out is None:
+        out = opt.summary(precision=precision) or {}
     out["evaluations"] = opt.n_evaluations
-    out["log"] = opt.state["log"]
+    out["refined_evaluations"] = fine.n_evaluations if fine is not None else 0
+    out["log"] = opt.state["log"] + (fine.state["log"] if fine is not None else [])
     return out

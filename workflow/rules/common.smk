@@ -17,6 +17,11 @@ NAMES = list(CAL["parameters"])    # calibrated parameters, in config order
 FIXED = {k: float(v) for k, v in CAL.get("fixed", {}).items()}
 OVERRIDDEN = sorted(set(NAMES) | set(FIXED))
 METHOD = CAL["method"]
+# the mesh check (Gauss-Newton only): the search on the case's mesh coarsened by COARSENING, then
+# repeated from its estimate on the case's own mesh
+MESH_CHECK = METHOD == "gauss_newton" and CAL["mesh_check"]["enabled"]
+COARSENING = float(CAL["mesh_check"]["search_coarsening"])
+SEARCH_REFINEMENT = 1.0 / COARSENING if MESH_CHECK else 1.0   # mesh of the search, relative to the case's
 
 
 def check_calibration_config(cal):
@@ -108,19 +113,27 @@ def built_material():
     return load_material(checkpoints.material_card.get().output.card).to_dict()
 
 
-def frozen_case(role):
+def frozen_case(role, refinement=1.0, mesh_size=None, material=None):
     """(run key, path) of the role's case, material inlined, frozen under results/runs/<key>/case.yaml.
 
     The key hashes everything an FE run depends on except the design parameters (which the
     run key's point string carries): geometry, process, tooling, mesh, the material card's other
     values and the solver build.  Written when absent only, so a touched source file reruns nothing.
+    ``refinement``: the mesh's element size divided by it (the mesh check's case); ``mesh_size``:
+    the element size itself; ``material``: card values replaced (a virtual experiment's truth).
     """
     from solver.fe.case import load_case
 
     case = load_case(config[role]["fe_case"]).to_dict()
+    if mesh_size is not None:
+        case["mesh"]["size"] = float(mesh_size)
+    if refinement != 1.0:
+        case["mesh"]["size"] = case["mesh"]["size"] / refinement
     card = built_material()
     if card is not None:
         case["material"] = card
+    for name, value in (material or {}).items():
+        case["material"][name] = float(value)
     case.pop("time_limit_s", None)
     keyed = json.loads(json.dumps(case))
     for name in OVERRIDDEN:
@@ -133,8 +146,8 @@ def frozen_case(role):
     return digest, str(path)
 
 
-def fe_key(role):
-    return frozen_case(role)[0]
+def fe_key(role, refinement=1.0):
+    return frozen_case(role, refinement)[0]
 
 
 def run_point(values):
@@ -142,13 +155,53 @@ def run_point(values):
     return point_string({**values, **FIXED})
 
 
-def compare_path(role, values):
-    return f"{OUT}/{role}/compare/{fe_key(role)}/{run_point(values)}.json"
+def compare_path(role, values, refinement=1.0, study=False):
+    """The comparison of the role's FE run at values; ``study``: the values win over calibration.fixed
+    (a side study's sweep of a fixed parameter stays a sweep)."""
+    point = point_string({**FIXED, **values}) if study else run_point(values)
+    return f"{OUT}/{role}/compare/{fe_key(role, refinement)}/{point}.json"
 
 
 # ---- measurement --------------------------------------------------------------------------------
 def measurement(role):
     return config[role]["measurement"]
+
+
+def check_demo(role):
+    """A virtual experiment names its truth once: a file or parameters covering every calibrated one."""
+    demo = measurement(role).get("demo")
+    if demo is None or "manifest" in measurement(role):
+        return
+    if ("truth" in demo) == ("truth_parameters" in demo):
+        raise ValueError(f"config {role}.measurement.demo: give exactly one of truth (a file) and "
+                         "truth_parameters (values the workflow runs the FE case at)")
+    if "truth_parameters" in demo:
+        missing = [n for n in NAMES if n not in demo["truth_parameters"]]
+        if missing:
+            raise ValueError(f"config {role}.measurement.demo.truth_parameters lacks {', '.join(missing)} "
+                             f"(every calibrated parameter needs a true value)")
+    elif "truth_mesh" in demo:
+        raise ValueError(f"config {role}.measurement.demo.truth_mesh goes with truth_parameters, not with a truth file")
+
+
+for _role in ROLES:
+    check_demo(_role)
+
+
+def truth_run(role):
+    """The FE result a virtual experiment photographs: the truth file, or the truth run's result.nc
+    (the case on mesh truth_mesh, default half its size, at truth_parameters)."""
+    demo = measurement(role)["demo"]
+    if "truth" in demo:
+        return demo["truth"]
+    from solver.fe.case import load_case
+
+    values = {**FIXED, **demo["truth_parameters"]}
+    overridden = {n: v for n, v in values.items() if n in OVERRIDDEN}
+    other = {n: v for n, v in values.items() if n not in OVERRIDDEN}
+    size = demo.get("truth_mesh", 0.5 * load_case(config[role]["fe_case"]).mesh.size)
+    key = frozen_case(role, mesh_size=size, material=other)[0]
+    return f"{RUNS}/{key}/{point_string({n: overridden[n] for n in OVERRIDDEN})}/result.nc"
 
 
 def micrograph_checksum(role):
@@ -182,6 +235,7 @@ def measure_args(wc, input):
 
 # ---- optimiser steps ----------------------------------------------------------------------------
 STEP = f"{OUT}/calibration/steps/step_{{k}}.json"   # one checkpoint per step (GN) or round (RSM)
+FINE_STEP = f"{OUT}/calibration/mesh_check/step_{{k}}.json"   # the same on the case's mesh
 
 
 def optimiser_settings():
@@ -199,38 +253,66 @@ def optimiser_settings():
     return s
 
 
-def step_state(k):
-    with open(checkpoints.calibration_step.get(k=k).output[0]) as fh:
+def _checkpoint(stage):
+    return checkpoints.calibration_step if stage == "search" else checkpoints.mesh_check_step
+
+
+def step_state(k, stage="search"):
+    with open(_checkpoint(stage).get(k=k).output[0]) as fh:
         return json.load(fh)
 
 
-def step_inputs(wc):
+def _stage_inputs(wc, stage):
     k = int(wc.k)
     inputs = {"map": f"{OUT}/calibration/map.nc"}
+    if k == 0 and stage == "mesh_check":
+        inputs["coarse"] = final_step(wc)
     if k > 0:
-        prev = checkpoints.calibration_step.get(k=k - 1).output[0]
+        prev = _checkpoint(stage).get(k=k - 1).output[0]
         with open(prev) as fh:
             state = json.load(fh)
         names = [p["name"] for p in state["parameters"]]
+        refinement = SEARCH_REFINEMENT if stage == "search" else 1.0
         inputs["state"] = prev
-        inputs["compares"] = [compare_path("calibration", dict(zip(names, x))) for x in state["pending"]]
+        inputs["compares"] = [compare_path("calibration", dict(zip(names, x)), refinement)
+                              for x in state["pending"]]
     return inputs
 
 
-def final_step(wc):
+def step_inputs(wc):
+    return _stage_inputs(wc, "search")
+
+
+def fine_step_inputs(wc):
+    return _stage_inputs(wc, "mesh_check")
+
+
+def final_step(wc, stage="search"):
     """The state of the step where the optimiser stopped (a bounded walk over the checkpoints)."""
     for k in range(CAL["max_rounds"]):
-        if step_state(k)["done"]:
-            return STEP.format(k=k)
+        if step_state(k, stage)["done"]:
+            return (STEP if stage == "search" else FINE_STEP).format(k=k)
     raise ValueError(f"config calibration.max_rounds = {CAL['max_rounds']}: the optimiser has not stopped; "
                      "raise max_rounds or lower maxdes / max_evaluations")
 
 
+def final_states(wc):
+    """The search's final state and, with the mesh check, the refined search's."""
+    out = {"state": final_step(wc)}
+    if MESH_CHECK:
+        out["fine_state"] = final_step(wc, "mesh_check")
+    return out
+
+
 def evaluated_compares(wc):
-    with open(final_step(wc)) as fh:
-        state = json.load(fh)
-    names = [p["name"] for p in state["parameters"]]
-    return [compare_path("calibration", dict(zip(names, e["point"]))) for e in state["evaluations"]]
+    paths = []
+    for stage, refinement in [("search", SEARCH_REFINEMENT)] + ([("mesh_check", 1.0)] if MESH_CHECK else []):
+        with open(final_step(wc, stage)) as fh:
+            state = json.load(fh)
+        names = [p["name"] for p in state["parameters"]]
+        paths += [compare_path("calibration", dict(zip(names, e["point"])), refinement)
+                  for e in state["evaluations"]]
+    return paths
 
 
 def calibrated_point():
@@ -252,12 +334,16 @@ def input_checksums(wc):
     if MATERIAL_TESTS:
         files += [MATERIAL_TESTS[k] for k in SHEET_KEYS if k in MATERIAL_TESTS]
     m = measurement("calibration")
-    files += [m["manifest"], m["plan"]] if "manifest" in m else [m["demo"]["truth"]]
+    files += [m["manifest"], m["plan"]] if "manifest" in m else [truth_run("calibration")]
     return files
 
 
 # ---- side studies -------------------------------------------------------------------------------
-TRUTH = {"R": 0.88, "alpha": 0.09}   # the demo's truth (data/make_truth.py)
+# the sensitivity study's centre: the demo's truth (data/make_truth.py: R 0.88, alpha 0.09) or the
+# virtual experiment's truth_parameters
+TRUTH = {"R": 0.88, "alpha": 0.09,
+         **{n: float(v) for n, v in measurement("calibration").get("demo", {}).get("truth_parameters", {}).items()
+            if n in ("R", "alpha")}}
 STEPS = {"R": 0.04, "alpha": 0.02}   # central-difference steps of the sensitivity study
 GRID = {"R": [0.5, 0.6, 0.7, 0.8, 0.88, 0.96, 1.05, 1.2], "alpha": [0.01, 0.05, 0.09, 0.13, 0.17, 0.21]}
 

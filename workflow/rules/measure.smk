@@ -3,7 +3,7 @@
 
 rule virtual_experiment:
     input:
-        truth=lambda wc: measurement(wc.role)["demo"]["truth"],
+        truth=lambda wc: truth_run(wc.role),
         case=lambda wc: config[wc.role]["fe_case"],
     output:
         directory(f"{OUT}/{{role}}/micrographs"),

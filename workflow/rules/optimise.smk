@@ -22,9 +22,30 @@ checkpoint calibration_step:
         "../scripts/calibration_step.py"
 
 
+checkpoint mesh_check_step:
+    # the search repeated on the case's mesh from the estimate on the coarsened one (calibration.mesh_check)
+    input:
+        unpack(fine_step_inputs),
+    output:
+        FINE_STEP,
+    params:
+        method=METHOD,
+        bounds={n: (p["lower"], p["upper"]) for n, p in CAL["parameters"].items()},
+        start={n: p["start"] for n, p in CAL["parameters"].items()},
+        settings=optimiser_settings(),
+    log:
+        f"{OUT}/logs/mesh_check/step_{{k}}.log",
+    benchmark:
+        f"{OUT}/benchmarks/mesh_check_step/step_{{k}}.tsv"
+    conda:
+        "../../envs/capfit.yaml"
+    script:
+        "../scripts/calibration_step.py"
+
+
 checkpoint calibration:
     input:
-        state=final_step,
+        unpack(final_states),
         compares=evaluated_compares,
         checksums=input_checksums,
     output:
@@ -39,6 +60,7 @@ checkpoint calibration:
         fixed=FIXED,
         n_boot=CAL["n_boot"],
         precision=CAL["precision"],
+        refinement=COARSENING,
     log:
         f"{OUT}/logs/calibration.log",
     conda:

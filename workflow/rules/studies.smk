@@ -4,7 +4,7 @@
 rule identifiability:
     input:
         map=f"{OUT}/calibration/map.nc",
-        compares=lambda wc: [compare_path("calibration", p) for p in identifiability_points()],
+        compares=lambda wc: [compare_path("calibration", p, study=True) for p in identifiability_points()],
     output:
         summary=f"{OUT}/studies/identifiability.yaml",
         plot=report(f"{OUT}/studies/identifiability.png", caption="../report/identifiability.rst",

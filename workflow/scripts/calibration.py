@@ -113,7 +113,12 @@ def rsm_entries():
     return {"parameters": params, "correlation": correlation, "warnings": region["warnings"]}
 
 
-entries = calibration_entries(opt, p.precision) if GN else rsm_entries()
+fine = load_optimiser(sm.input.fine_state) if "fine_state" in sm.input.keys() else None
+if GN:
+    entries = calibration_entries(opt, p.precision, fine=fine, refinement=p.refinement)
+    best = entries["estimator"].best()     # the refined search's estimate when the mesh check ran
+else:
+    entries = rsm_entries()
 values = best["values"] if best else {}
 rounds = int(Path(sm.input.state).stem.split("_")[-1])
 inputs = {str(f): sha256(f) for f in sm.input.checksums}
@@ -129,6 +134,7 @@ doc = {
     "run_key": point_string({**(best["point"] if best else {}), **p.fixed}),
     "fe_evaluations": opt.n_evaluations,
     "fe_failed": sum(e["status"] != "ok" for e in opt.state["evaluations"]),
+    "mesh_check_evaluations": fine.n_evaluations if fine is not None else 0,
     "rounds": rounds,
     "stopping_reason": opt.stopping_reason,
     "warnings": entries["warnings"],
@@ -138,6 +144,7 @@ if GN:
     doc["determined"] = entries["determined"]
     doc["measurement_bias"] = entries["offset"]
     doc["fit"] = entries["fit"]
+    doc["discretisation"] = entries["discretisation"]
     doc["precision"] = dict(p.precision)
     doc["at_best"]["wls"] = values.get("wls")
 
@@ -159,9 +166,14 @@ def clean(obj):
 write_atomic(sm.output.calibration, yaml.safe_dump(clean(doc), sort_keys=False))
 buf = io.StringIO()
 w = csv.writer(buf, lineterminator="\n")
-w.writerow(["evaluation", "round", *names, "status", "r", "ssr", "rmse", "bias", "wls", "reason"])
-for i, e in enumerate(opt.state["evaluations"], start=1):
-    v = e["values"]
-    w.writerow([i, e["round"], *[repr(x) for x in e["point"]], e["status"],
-                *[v.get(k, "") if v.get(k) is not None else "" for k in ("r", "ssr", "rmse", "bias", "wls")], e["reason"]])
+w.writerow(["evaluation", "stage", "round", *names, "status", "r", "ssr", "rmse", "bias", "wls", "reason"])
+stages = [("search", opt)] + ([("mesh_check", fine)] if fine is not None else [])
+i = 0
+for stage, o in stages:
+    for e in o.state["evaluations"]:
+        i += 1
+        v = e["values"]
+        w.writerow([i, stage, e["round"], *[repr(x) for x in e["point"]], e["status"],
+                    *[v.get(k, "") if v.get(k) is not None else "" for k in ("r", "ssr", "rmse", "bias", "wls")],
+                    e["reason"]])
 write_atomic(sm.output.evaluations, buf.getvalue())

@@ -2,7 +2,8 @@
 
 Step 0 creates the optimiser (Gauss-Newton or Box-Wilson, config calibration.method) from
 the config and the measured map; step k tells it the comparisons of step k-1's points
-and saves the state with the next points.
+and saves the state with the next points.  The mesh check's step 0 (input ``coarse``, the
+search's final state) starts the same search at the search's estimate.
 """
 import json
 
@@ -22,7 +23,10 @@ if k == 0:
         idx = photo_footprints(mp)["index"]
         measurement = np.asarray(mp["density_by_specimen"], float)[:, idx]
     cls = GaussNewton if p.method == "gauss_newton" else Optimizer
-    opt = cls.create(p.bounds, p.start, measurement=measurement, **dict(p.settings))
+    coarse = load_optimiser(sm.input.coarse).best() if "coarse" in sm.input.keys() else None
+    opt = cls.create(p.bounds, coarse["point"] if coarse else p.start, measurement=measurement, **dict(p.settings))
+    if "coarse" in sm.input.keys() and coarse is None:
+        opt.abandon("mesh check not run: the search has no estimate")
 else:
     opt = load_optimiser(sm.input.state)
     results = []

@@ -1,10 +1,12 @@
-"""Snakemake script: a virtual experiment (synthetic micrographs) of a committed truth field.
+"""Snakemake script: a virtual experiment (synthetic micrographs) of a truth field: a committed
+file or the workflow's own truth run (demo.truth_parameters).
 
 Calls ``python -m capfit synth`` with the config's settings, then writes the
 measurement plan (the generated registration with the config's edge exclusion).
 """
 from pathlib import Path
 
+import xarray as xr
 import yaml
 
 from capfit.cli import main as capfit_main
@@ -14,6 +16,12 @@ from solver.fe.case import load_case
 sm = snakemake  # noqa: F821  (injected by Snakemake)
 demo = sm.params.demo
 out = Path(sm.output[0])
+with xr.open_dataset(sm.input.truth) as truth:
+    status, message = truth.attrs.get("status"), truth.attrs.get("message", "")
+if status is not None and status != "converged":
+    # a truth run that did not finish is no truth (its message says why)
+    raise SystemExit(f"the truth run {sm.input.truth} did not converge ({status}: {message}); "
+                     f"change measurement.demo.truth_parameters or truth_mesh")
 rho_th = load_case(sm.input.case).material.theoretical_density
 argv = ["synth", str(out), "--field-nc", sm.input.truth, "--theoretical-density", repr(rho_th),
         "--r", *map(repr, demo["region"]["r"]), "--z", *map(repr, demo["region"]["z"]),
