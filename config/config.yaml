@@ -19,11 +19,16 @@ calibration:
   parameters:
     R: {lower: 0.01, upper: 1.5, start: 0.3}
     alpha: {lower: 0.01, upper: 0.22, start: 0.05}
-  # Weighted least squares with the map's bias profiled out, searched by Gauss-Newton
-  # (docs/estimation.md).  A parameter is reported identifiable when its 95 % interval lies
+  # The map alone hardly separates R from alpha (it determines about R + 5 alpha): four
+  # constant-p shear tests of compacts pre-compacted at 300 MPa (a virtual lab's, made by
+  # python -m capfit labtests synth data/ring/lab_tests_plan.csv --material config/ring-material.yaml
+  #   --set R=0.88 --set alpha=0.09 --seed 2012 -o data/ring/lab_tests.csv) join it in the fit.
+  lab_tests: data/ring/lab_tests.csv
+  # Weighted least squares with the map's bias profiled out, searched by Gauss-Newton on the
+  # ring's mesh coarsened by 2 and finished on its own mesh (docs/estimation.md).  A parameter
+  # is reported identifiable when its 95 % interval, discretisation allowance included, lies
   # inside its bounds and is no wider than +- precision; otherwise the report says which
-  # combination the data determine.  The map alone hardly separates R from alpha: to
-  # calibrate R alone, fix alpha (fixed: {alpha: VALUE}) and drop it from the parameters.
+  # combination the data determine.
   precision: {R: 0.03, alpha: 0.01}
 
 verification:

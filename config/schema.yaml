@@ -180,6 +180,13 @@ properties:
                description: "DVCONV: stop when the region or step is smaller (coded units of the bounds)"}
       maxdes: {type: integer, minimum: 3, maximum: 500,
                description: "MAXDES: most FE evaluations (default 25 for two parameters, scaled with their number)"}
+      lab_tests:
+        type: string
+        description: >
+          gauss_newton: a lab-test sheet (CSV test,preload_MPa,pressure_MPa,strain,quantity,value,sigma;
+          docs/estimation.md) of material tests whose values join the map in the fit, each with its
+          sigma; simulated at every design point by the material-point driver.  Constant-p shear
+          below the cap separates R from alpha, which the map alone does not.
       mesh_check:
         type: object
         description: >

@@ -32,7 +32,7 @@ import numpy as np
 from scipy.optimize import lsq_linear
 
 from ..rsm.strategy import _plain, point_key
-from .observables import MapObservable
+from .observables import KnownNoiseObservable, MapObservable
 
 __all__ = ["GaussNewton", "DEFAULTS", "FORMAT", "default_max_evaluations"]
 
@@ -57,9 +57,11 @@ class GaussNewton:
 
     # ------------------------------------------------------------------ construction and I/O
     @classmethod
-    def create(cls, parameters: Mapping, start: Mapping, measurement, **settings) -> "GaussNewton":
+    def create(cls, parameters: Mapping, start: Mapping, measurement, lab=None, **settings) -> "GaussNewton":
         """parameters {name: (lower, upper)}; start {name: value}; measurement: the map's
-        (specimen, photo) densities at the photos used (NaN = missing); settings: any of DEFAULTS."""
+        (specimen, photo) densities at the photos used (NaN = missing); lab: measured values with
+        known noise, {'value': (n,), 'sigma': (n,), 'label': (n,)} (material tests,
+        :mod:`capfit.labtests`); settings: any of DEFAULTS."""
         unknown = set(settings) - set(DEFAULTS)
         if unknown:
             raise ValueError(f"unknown Gauss-Newton settings {sorted(unknown)}; allowed {sorted(DEFAULTS)}")
@@ -93,8 +95,11 @@ class GaussNewton:
                              + (" and a bias" if obs.offset else ""))
         meas = [[None if not np.isfinite(v) else float(v) for v in row]
                 for row in np.atleast_2d(np.asarray(measurement, float))]
+        measured = {"map": meas}
+        if lab is not None:
+            measured["lab"] = KnownNoiseObservable(lab["value"], lab["sigma"]).to_state(lab.get("label"))
         state = {"format": FORMAT, "parameters": params, "start": x0, "settings": s,
-                 "measurement": {"map": meas}, "trust": float(s["trust_radius"]), "centre": None,
+                 "measurement": measured, "trust": float(s["trust_radius"]), "centre": None,
                  "batch": None, "pending": [], "evaluations": [], "path": [], "log": [], "done": False,
                  "stopping_reason": None, "rounds": 0}
         opt = cls(state)
@@ -141,6 +146,11 @@ class GaussNewton:
         st = self.state["settings"]
         return MapObservable(m, offset=st["offset"], scale=st["scale"])
 
+    @property
+    def lab_observable(self) -> KnownNoiseObservable | None:
+        lab = self.state["measurement"].get("lab")
+        return None if lab is None else KnownNoiseObservable(lab["value"], lab["sigma"])
+
     def abandon(self, reason: str) -> None:
         """Stop now (no pending points), e.g. a mesh check without an estimate to check."""
         self.state.update(done=True, stopping_reason=reason, pending=[], batch=None)
@@ -169,7 +179,7 @@ class GaussNewton:
         c = self.state["centre"]
         if c is None:
             return None
-        r, J, _, _ = self._linearise(c["point"], c["fd_points"], c.get("back_points"))
+        r, J = self._linearise(c["point"], c["fd_points"], c.get("back_points"))[:2]
         return np.array(c["point"]), r, J
 
     def optimum(self):
@@ -190,13 +200,19 @@ class GaussNewton:
         c = self.state["centre"]
         if c is None:
             return None
-        r, J, raw, sim0 = self._linearise(c["point"], c["fd_points"], c.get("back_points"))
+        r, J, raw, sim0, s2 = self._linearise(c["point"], c["fd_points"], c.get("back_points"))
         lo, hi = self._bounds
-        obs = self.observable
+        obs, lab = self.observable, self.lab_observable
+        # the blocks are in units of their noise: unit variance, the t quantile on the map's dof
         out = summarise(c["point"], r, J, self.names, list(zip(lo, hi)), precision=precision, level=level,
-                        n_nuisance=obs.n_nuisance, systematic=systematic,
-                        offset_info=(obs.count, obs._sim(raw), obs.bias(sim0))
+                        n_nuisance=obs.n_nuisance, systematic=systematic, s2=1.0, dof=self._dof(),
+                        offset_info=(obs.count, obs._sim(raw), obs.bias(sim0), s2)
                         if obs.offset and not obs.scale else None)
+        values = self._index[point_key(self.names, c["point"])]["values"]
+        out["residual_variance"], out["chi2"], out["n"] = s2, values["wls"], obs.n
+        if lab is not None:
+            out["lab"] = {"n": lab.n, "chi2": values["lab_chi2"],
+                          "residual": lab.residual(values["lab"]).tolist()}
         out["pure_error_variance"] = obs.pure_error_var
         out["pure_error_dof"] = obs.pure_error_dof
         out["stopping_reason"] = self.stopping_reason
@@ -282,11 +298,19 @@ class GaussNewton:
         sim = result.get("sim")
         if sim is None or len(sim) != n_photo or not np.all(np.isfinite(np.asarray(sim, float))):
             raise ValueError(f"result for {key}: 'sim' must be {n_photo} finite simulated densities")
+        lab = self.lab_observable
+        if lab is not None:
+            ls = result.get("lab")
+            if ls is None or len(ls) != lab.n or not np.all(np.isfinite(np.asarray(ls, float))):
+                raise ValueError(f"result for {key}: 'lab' must be {lab.n} finite simulated test values")
         values = _plain(result)
         obs = self.observable
         res = obs.residual(sim)
         values["wls"] = float(res @ res)
         values["offset"], values["scale"] = obs.nuisance(sim)
+        if lab is not None:
+            rl = lab.residual(result["lab"])
+            values["lab_chi2"] = float(rl @ rl)
         return {**rec, "status": "ok", "reason": "", "values": values}
 
     def _fd_points(self, x) -> list[list[float]]:
@@ -320,24 +344,39 @@ class GaussNewton:
         if not todo:            # all known (revisited point): decide at once
             self._advance()
 
-    def _linearise(self, point, fd_points, back_points=None):
-        """Weighted residual (n,) at point, its forward-difference Jacobian (n, k) (natural units),
-        the raw map sensitivities (P, k) and the simulated map (P,)."""
-        obs = self.observable
+    def _column(self, field, point, q, j, back):
+        """Difference quotient of evaluation field ('sim' or 'lab') along parameter j."""
         names = self.names
-        sim0 = np.array(self._index[point_key(names, point)]["values"]["sim"], float)
-        r0 = obs.residual(sim0)
-        cols = []
-        for j, q in enumerate(fd_points):
-            sim = np.array(self._index[point_key(names, q)]["values"]["sim"], float)
-            e = self._index.get(point_key(names, back_points[j])) if back_points and back_points[j] else None
-            if e is not None and e["status"] == "ok":      # central difference
-                sb = np.array(e["values"]["sim"], float)
-                cols.append((sim - sb) / (q[j] - back_points[j][j]))
-            else:
-                cols.append((sim - sim0) / (q[j] - point[j]))
-        raw = np.column_stack(cols)
-        return r0, obs.jacobian(raw, sim0), raw, sim0
+        f0 = np.array(self._index[point_key(names, point)]["values"][field], float)
+        fq = np.array(self._index[point_key(names, q)]["values"][field], float)
+        e = self._index.get(point_key(names, back)) if back else None
+        if e is not None and e["status"] == "ok":      # central difference
+            return (fq - np.array(e["values"][field], float)) / (q[j] - back[j])
+        return (fq - f0) / (q[j] - point[j])
+
+    def _linearise(self, point, fd_points, back_points=None):
+        """At point: the stacked residual (n,) and its Jacobian (n, k) (natural units), each block in
+        units of its noise -- the map's weighted residuals divided by the map's residual standard
+        deviation s at point (s^2 = wls / dof), the lab tests' by their sigma -- the raw map
+        sensitivities (P, k), the simulated map (P,) and s^2."""
+        obs, lab = self.observable, self.lab_observable
+        names = self.names
+        e0 = self._index[point_key(names, point)]["values"]
+        sim0 = np.array(e0["sim"], float)
+        backs = back_points or [None] * len(fd_points)
+        raw = np.column_stack([self._column("sim", point, q, j, backs[j]) for j, q in enumerate(fd_points)])
+        s2 = e0["wls"] / self._dof()
+        s = math.sqrt(s2) if s2 > 0 else 1.0
+        r, J = obs.residual(sim0) / s, obs.jacobian(raw, sim0) / s
+        if lab is not None:
+            dl = np.column_stack([self._column("lab", point, q, j, backs[j]) for j, q in enumerate(fd_points)])
+            r = np.concatenate([r, lab.residual(e0["lab"])])
+            J = np.vstack([J, lab.jacobian(dl)])
+        return r, J, raw, sim0, s2
+
+    def _merit(self, values, s2) -> float:
+        """The weighted least-squares merit of an evaluation with the map's variance s2 of a centre."""
+        return values["wls"] / s2 + values.get("lab_chi2", 0.0)
 
     def _dof(self) -> int:
         obs = self.observable
@@ -373,9 +412,11 @@ class GaussNewton:
         chi2 = evs[0]["values"]["wls"]
         if b["kind"] == "candidate":
             c = s["centre"]
-            chi2_c = self._index[point_key(names, c["point"])]["values"]["wls"]
+            vc = self._index[point_key(names, c["point"])]["values"]
+            s2 = vc["wls"] / self._dof()
+            chi2_c, chi2 = self._merit(vc, s2), self._merit(evs[0]["values"], s2)
             if not chi2 < chi2_c:
-                return self._reject(b, f"chi2 {chi2:.6g} >= {chi2_c:.6g}")
+                return self._reject(b, f"chi2 {chi2:.6g} >= {chi2_c:.6g} (in units of the centre's variances)")
             rho = (chi2_c - chi2) / b["predicted"] if b["predicted"] else 1.0
             lo, hi = self._bounds
             step = np.max(np.abs((np.array(b["point"]) - c["point"]) / (hi - lo)))
@@ -397,12 +438,11 @@ class GaussNewton:
         step = np.max(np.abs((np.array(b["point"]) - s["centre"]["point"]) / (hi - lo)))
         s["trust"] = 0.25 * step
         self._log(f"rejected {dict(zip(self.names, b['point']))} ({why}); trust {s['trust']:.4g}")
-        var = self._index[point_key(self.names, s["centre"]["point"])]["values"]["wls"] / self._dof()
-        if b["predicted"] is not None and b["predicted"] < var:
+        if b["predicted"] is not None and b["predicted"] < 1.0:
             # the linear model promised less than one residual variance and the FE disagreed:
             # the remaining improvement is below what the data resolve
             return self._stop(f"CONVERGED: the rejected step had promised a chi2 decrease of only "
-                              f"{b['predicted'] / var:.3g} residual variances")
+                              f"{b['predicted']:.3g} residual variances")
         if s["trust"] < s["settings"]["fd_step"]:
             return self._stop("NO_DECREASE: no lower chi2 within the finite-difference resolution "
                               "(the estimate is the last accepted point)")
@@ -415,13 +455,12 @@ class GaussNewton:
         x, r, J = self.centre_linearisation()
         u = (x - lo) / span
         Jc = J * span
-        chi2 = float(r @ r)
-        var = chi2 / self._dof()
+        chi2 = float(r @ r)       # in units of the residual variances (see _linearise)
         full = lsq_linear(Jc, -r, bounds=(-u, 1 - u), method="bvls").x
         pred_full = chi2 - float(np.sum((r + Jc @ full) ** 2))
-        if pred_full <= s["settings"]["chi2_tol"] * var:
+        if pred_full <= s["settings"]["chi2_tol"]:
             return self._stop(f"CONVERGED: the Gauss-Newton step predicts a chi2 decrease of "
-                              f"{pred_full / var:.3g} residual variances (< chi2_tol={s['settings']['chi2_tol']})")
+                              f"{pred_full:.3g} residual variances (< chi2_tol={s['settings']['chi2_tol']})")
         t = s["trust"]
         d = lsq_linear(Jc, -r, bounds=(np.maximum(-u, -t), np.minimum(1 - u, t)), method="bvls").x
         cand = self._round(x + d * span)

@@ -30,12 +30,14 @@ def _combination_text(names, c, half) -> str:
 
 
 def summarise(x, residual, jacobian, names, bounds, precision=None, level=0.95,
-              n_nuisance=1, offset_info=None, systematic=None) -> dict:
+              n_nuisance=1, offset_info=None, systematic=None, s2=None, dof=None) -> dict:
     """Inference at the estimate.
 
     x (k,) natural units; residual (n,); jacobian (n, k) d residual / d x; bounds [(lo, hi)]*k;
     precision {name: largest acceptable 95 % half-width}; offset_info (weights (n,),
-    raw sensitivities (n, k), bias) to report the profiled bias with its standard error;
+    raw sensitivities (n, k), bias, map variance) to report the profiled bias with its standard
+    error; s2, dof: a known residual variance (residuals already in units of their noise: 1) and
+    the degrees of freedom of the t quantile, instead of |r|^2 / (n - k - m) and n - k - m;
     systematic (k,): a 95 % allowance for a systematic error (the FE discretisation), combined
     with the statistical half-width in quadrature.
     """
@@ -44,13 +46,13 @@ def summarise(x, residual, jacobian, names, bounds, precision=None, level=0.95,
     J = np.asarray(jacobian, float).reshape(r.size, -1)
     k = x.size
     precision = dict(precision or {})
-    dof = r.size - k - n_nuisance
+    dof = r.size - k - n_nuisance if dof is None else int(dof)
     out = {"names": list(names), "n": int(r.size), "dof": int(dof), "chi2": float(r @ r), "level": level}
     if dof <= 0:
         out["warning"] = f"{r.size} residuals leave no degrees of freedom for {k} parameters"
         out["identifiable"] = {n: False for n in names}
         return out
-    s2 = float(r @ r) / dof
+    s2 = float(r @ r) / dof if s2 is None else float(s2)
     tq = float(stats.t.ppf(0.5 + level / 2, dof))
     lam, V = np.linalg.eigh(J.T @ J)
     null = lam <= RANK_TOL * max(lam.max(), 1e-300)
@@ -100,9 +102,9 @@ def summarise(x, residual, jacobian, names, bounds, precision=None, level=0.95,
                            "text": _combination_text(names, c, h)})
     out["determined"] = combos
     if offset_info is not None:
-        w, raw, bias = offset_info
+        w, raw, bias, s2_map = offset_info
         w = np.asarray(w, float)
         g = -(w[:, None] * np.asarray(raw, float)).sum(axis=0) / w.sum()
-        vb = s2 / w.sum() + (float(g @ cov @ g) if finite.all() else np.inf)
+        vb = s2_map / w.sum() + (float(g @ cov @ g) if finite.all() else np.inf)
         out["offset"] = {"value": float(bias), "se": float(np.sqrt(vb))}
     return out

@@ -94,3 +94,40 @@ class MapObservable:
             return d
         B = self._basis(sim)
         return (1 + self.nuisance(sim)[1]) * (d - B @ np.linalg.lstsq(B, d, rcond=None)[0])
+
+
+class KnownNoiseObservable:
+    """Measured values y (n,) with given standard deviations sigma (n,): residuals (f - y) / sigma.
+
+    For measurements whose noise the lab states (material tests, :mod:`capfit.labtests`); no
+    nuisance parameters.
+    """
+
+    kind = "known_noise"
+
+    def __init__(self, value, sigma):
+        self.value = np.asarray(value, dtype=float).ravel()
+        self.sigma = np.asarray(sigma, dtype=float).ravel()
+        if self.value.size == 0 or self.value.shape != self.sigma.shape:
+            raise ValueError(f"need as many sigma as values (and at least one): got {self.value.size} "
+                             f"values and {self.sigma.size} sigma")
+        if not (np.all(np.isfinite(self.value)) and np.all(np.isfinite(self.sigma)) and np.all(self.sigma > 0)):
+            raise ValueError("measured values must be finite and their sigma finite and > 0")
+
+    @property
+    def n(self) -> int:
+        return int(self.value.size)
+
+    def residual(self, sim) -> np.ndarray:
+        s = np.asarray(sim, dtype=float).ravel()
+        if s.shape != self.value.shape:
+            raise ValueError(f"simulated values: {s.size}, measured: {self.value.size}")
+        return (s - self.value) / self.sigma
+
+    def jacobian(self, dsim) -> np.ndarray:
+        """dsim (n, k) d f / d theta -> (n, k) in units of sigma."""
+        return np.asarray(dsim, dtype=float).reshape(self.n, -1) / self.sigma[:, None]
+
+    def to_state(self, labels=None) -> dict:
+        labels = [str(x) for x in labels] if labels is not None else [f"value {i + 1}" for i in range(self.n)]
+        return {"value": self.value.tolist(), "sigma": self.sigma.tolist(), "label": labels}

@@ -5,6 +5,16 @@ from .discretisation import mesh_check_summary
 from .gauss_newton import GaussNewton
 
 
+def _lab_entries(opt, summ):
+    """The lab tests' fit at the estimate: per test its label, value, sigma, residual (in sigma)."""
+    lab = opt.state["measurement"].get("lab")
+    if lab is None or "lab" not in summ:
+        return None
+    rows = [{"test": lb, "value": v, "sigma": sg, "residual_sigma": r}
+            for lb, v, sg, r in zip(lab["label"], lab["value"], lab["sigma"], summ["lab"]["residual"])]
+    return {"chi2": summ["lab"]["chi2"], "n": summ["lab"]["n"], "tests": rows}
+
+
 def calibration_entries(opt: GaussNewton, precision=None, fine: GaussNewton | None = None,
                         refinement: float = 2.0) -> dict:
     """{'parameters': {name: {...}}, 'correlation', 'determined', 'offset', 'fit', 'discretisation',
@@ -62,4 +72,5 @@ def calibration_entries(opt: GaussNewton, precision=None, fine: GaussNewton | No
     fit["specimen_sd_dof"] = summ.get("pure_error_dof")
     return {"parameters": params, "correlation": summ.get("correlation"), "determined": determined,
             "offset": summ.get("offset"), "fit": fit, "discretisation": summ.get("discretisation"),
+            "lab_tests": _lab_entries(opt, summ),
             "warnings": warnings, "estimator": opt}

@@ -47,6 +47,10 @@ class FEMap:
         self.case, self.plan, self.fixed = case, plan, dict(fixed or {})
         self.runs = 0
 
+    def card(self, values: dict):
+        """The case's material card at values (and the fixed ones)."""
+        return self.case.material.with_values(**{**self.fixed, **values})
+
     def refined(self, refinement: float = 2.0) -> "FEMap":
         """The same model on the mesh refined by ``refinement`` (size / refinement)."""
         out = FEMap.__new__(FEMap)
@@ -84,17 +88,33 @@ def noisy_map(truth, specimens: int, photo_sigma: float, specimen_sigma: float, 
 
 
 def calibrate(model, measurement, parameters: dict, start: dict, precision=None, fine_model=None,
-              refinement: float = 2.0, **settings) -> dict:
+              refinement: float = 2.0, lab_tests=None, **settings) -> dict:
     """Run the Gauss-Newton search to the end with ``model`` (values -> map or None) in process;
     with ``fine_model`` (the same on the mesh refined by ``refinement``), repeat it there from the
-    estimate and include the discretisation allowance (:mod:`.discretisation`)."""
+    estimate and include the discretisation allowance (:mod:`.discretisation`); ``lab_tests``:
+    measured material tests (capfit.labtests), simulated with ``model.card(values)``."""
+    from ..labtests import LabTestError, lab_measurement, simulate
     from .discretisation import mesh_check_summary
     from .gauss_newton import GaussNewton
 
+    lab = lab_measurement(lab_tests) if lab_tests else None
+
+    def evaluate(m, p):
+        sim = m(p)
+        if sim is None:
+            return None
+        out = {"sim": sim.tolist()}
+        if lab is not None:
+            try:
+                out["lab"] = simulate(m.card(p), lab_tests).tolist()
+            except LabTestError as exc:
+                return {"status": "failed", "reason": str(exc)}
+        return out
+
     def search(m, x0):
-        opt = GaussNewton.create(parameters, x0, measurement, **settings)
+        opt = GaussNewton.create(parameters, x0, measurement, lab=lab, **settings)
         while not opt.done:
-            opt.tell([None if (s := m(p)) is None else {"sim": s.tolist()} for p in opt.ask()])
+            opt.tell([evaluate(m, p) for p in opt.ask()])
         return opt
 
     opt = search(model, start)

@@ -22,6 +22,7 @@ METHOD = CAL["method"]
 MESH_CHECK = METHOD == "gauss_newton" and CAL["mesh_check"]["enabled"]
 COARSENING = float(CAL["mesh_check"]["search_coarsening"])
 SEARCH_REFINEMENT = 1.0 / COARSENING if MESH_CHECK else 1.0   # mesh of the search, relative to the case's
+LAB_TESTS = CAL.get("lab_tests")   # material tests fitted with the map (simulated inside the optimiser steps)
 
 
 def check_calibration_config(cal):
@@ -40,6 +41,10 @@ def check_calibration_config(cal):
     if cal["objective"] not in allowed:
         raise ValueError(f"config calibration.objective = {cal['objective']!r} does not go with method "
                          f"{cal['method']!r}; allowed: {', '.join(allowed)}")
+    if cal.get("lab_tests") and cal["method"] != "gauss_newton":
+        raise ValueError("config calibration.lab_tests needs method gauss_newton (the rsm method fits the map only)")
+    if cal.get("lab_tests") and not Path(cal["lab_tests"]).is_file():
+        raise ValueError(f"config calibration.lab_tests: no file {cal['lab_tests']}")
     extra = sorted(set(cal.get("precision", {})) - set(cal["parameters"]))
     if extra:
         raise ValueError(f"config calibration.precision names {', '.join(extra)}, which are not calibrated "
@@ -265,6 +270,10 @@ def step_state(k, stage="search"):
 def _stage_inputs(wc, stage):
     k = int(wc.k)
     inputs = {"map": f"{OUT}/calibration/map.nc"}
+    if LAB_TESTS:
+        # the material the lab tests are simulated with: the frozen case's card (any mesh)
+        inputs["lab_tests"] = LAB_TESTS
+        inputs["case"] = frozen_case("calibration")[1]
     if k == 0 and stage == "mesh_check":
         inputs["coarse"] = final_step(wc)
     if k > 0:
@@ -330,7 +339,7 @@ def best_compare(role):
 
 def input_checksums(wc):
     """Files whose checksums go into calibration.yaml's provenance."""
-    files = [CAL["fe_case"], frozen_case("calibration")[1]]
+    files = [CAL["fe_case"], frozen_case("calibration")[1]] + ([LAB_TESTS] if LAB_TESTS else [])
     if MATERIAL_TESTS:
         files += [MATERIAL_TESTS[k] for k in SHEET_KEYS if k in MATERIAL_TESTS]
     m = measurement("calibration")

@@ -12,6 +12,7 @@ checkpoint calibration_step:
         bounds={n: (p["lower"], p["upper"]) for n, p in CAL["parameters"].items()},
         start={n: p["start"] for n, p in CAL["parameters"].items()},
         settings=optimiser_settings(),
+        fixed=FIXED,
     log:
         f"{OUT}/logs/steps/step_{{k}}.log",
     benchmark:
@@ -33,6 +34,7 @@ checkpoint mesh_check_step:
         bounds={n: (p["lower"], p["upper"]) for n, p in CAL["parameters"].items()},
         start={n: p["start"] for n, p in CAL["parameters"].items()},
         settings=optimiser_settings(),
+        fixed=FIXED,
     log:
         f"{OUT}/logs/mesh_check/step_{{k}}.log",
     benchmark:

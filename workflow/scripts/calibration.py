@@ -145,6 +145,7 @@ if GN:
     doc["measurement_bias"] = entries["offset"]
     doc["fit"] = entries["fit"]
     doc["discretisation"] = entries["discretisation"]
+    doc["lab_tests"] = entries["lab_tests"]
     doc["precision"] = dict(p.precision)
     doc["at_best"]["wls"] = values.get("wls")
 

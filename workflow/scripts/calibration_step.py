@@ -13,27 +13,45 @@ import xarray as xr
 from capfit.compare import photo_footprints
 from capfit.estimate.gauss_newton import GaussNewton
 from capfit.estimate.loading import load_optimiser
+from capfit.labtests import LabTestError, lab_measurement, read_lab_tests, simulate
 from capfit.rsm.optimizer import Optimizer
+from solver.fe.case import load_case
 
 sm = snakemake  # noqa: F821  (injected by Snakemake)
 p = sm.params
 k = int(sm.wildcards.k)
+tests = read_lab_tests(sm.input.lab_tests) if "lab_tests" in sm.input.keys() else None
+card = load_case(sm.input.case).material if tests else None
+
+
+def with_lab(point, result):
+    """A comparison's result plus the lab tests simulated at its point (a failed test fails the point)."""
+    if tests is None or result.get("status") == "failed":
+        return result
+    try:
+        return {**result, "lab": simulate(card.with_values(**{**p.fixed, **point}), tests).tolist()}
+    except LabTestError as exc:
+        return {"status": "failed", "reason": str(exc)}
+
+
 if k == 0:
     with xr.open_dataset(sm.input.map) as mp:
         idx = photo_footprints(mp)["index"]
         measurement = np.asarray(mp["density_by_specimen"], float)[:, idx]
     cls = GaussNewton if p.method == "gauss_newton" else Optimizer
     coarse = load_optimiser(sm.input.coarse).best() if "coarse" in sm.input.keys() else None
-    opt = cls.create(p.bounds, coarse["point"] if coarse else p.start, measurement=measurement, **dict(p.settings))
+    lab = lab_measurement(tests) if tests else None
+    opt = cls.create(p.bounds, coarse["point"] if coarse else p.start, measurement=measurement,
+                     **({"lab": lab} if lab else {}), **dict(p.settings))
     if "coarse" in sm.input.keys() and coarse is None:
         opt.abandon("mesh check not run: the search has no estimate")
 else:
     opt = load_optimiser(sm.input.state)
     results = []
-    for path in sm.input.compares:
+    for point, path in zip(opt.ask(), sm.input.compares):
         with open(path) as fh:
             v = json.load(fh)
-        results.append(v if v["status"] == "ok" else {"status": "failed", "reason": v.get("reason")})
+        results.append(with_lab(point, v) if v["status"] == "ok" else {"status": "failed", "reason": v.get("reason")})
     opt.tell(results)
 with open(sm.log[0], "w") as log:
     log.write(f"step {k}: {opt.n_evaluations} evaluations, "

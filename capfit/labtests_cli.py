@@ -1,0 +1,62 @@
+"""``python -m capfit labtests``: simulate or synthesise material tests of a lab-test sheet.
+
+    python -m capfit labtests simulate SHEET --material CARD [--set R=0.88 ...]
+    python -m capfit labtests synth PLAN --material CARD --set R=0.88 --set alpha=0.09 --seed 1 -o OUT.csv
+
+``simulate`` prints each test's simulated value (and the measured one, with its residual in
+sigma); ``synth`` writes the plan's tests as measured on the virtual material (simulated values
+plus Gaussian noise of each row's sigma, seeded): a virtual lab's material tests.
+"""
+from __future__ import annotations
+
+from .cli import UserError
+
+
+def _card(args):
+    from solver.card import CardError, load_material
+
+    try:
+        card = load_material(args.material)
+        values = {}
+        for kv in args.set or []:
+            name, _, v = kv.partition("=")
+            try:
+                values[name.strip()] = float(v)
+            except ValueError:
+                raise UserError(f"--set {kv}: expected NAME=NUMBER") from None
+        return card.with_values(**values) if values else card
+    except CardError as exc:
+        raise UserError(str(exc)) from None
+
+
+def _run(args) -> int:
+    from .labtests import LabTestError, read_lab_tests, simulate, synthesise, write_lab_tests
+
+    try:
+        card = _card(args)
+        if args.action == "simulate":
+            tests = read_lab_tests(args.sheet, require_values=False)
+            for t, q in zip(tests, simulate(card, tests)):
+                extra = "" if t.value != t.value else f"  measured {t.value:.4g}, residual {(q - t.value) / t.sigma:+.2f} sigma"
+                print(f"line {t.line}: {t.label} = {q:.4g}{extra}")
+            return 0
+        if args.output is None or args.seed is None:
+            raise UserError("synth needs -o OUT.csv and --seed N")
+        tests = synthesise(card, read_lab_tests(args.sheet, require_values=False), args.seed)
+        write_lab_tests(tests, args.output)
+        print(f"wrote {len(tests)} tests to {args.output}")
+        return 0
+    except LabTestError as exc:
+        raise UserError(str(exc)) from None
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser("labtests", help="simulate or synthesise material tests (lab-test sheets)",
+                              description=__doc__.splitlines()[0])
+    p.add_argument("action", choices=("simulate", "synth"))
+    p.add_argument("sheet", help="lab-test sheet (CSV: test,preload_MPa,pressure_MPa,strain,quantity,value,sigma)")
+    p.add_argument("--material", required=True, help="material card (YAML)")
+    p.add_argument("--set", action="append", metavar="NAME=VALUE", help="replace a card value (repeatable)")
+    p.add_argument("--seed", type=int, help="seed of the measurement noise (synth)")
+    p.add_argument("-o", "--output", help="measured sheet to write (synth)")
+    p.set_defaults(func=_run)
