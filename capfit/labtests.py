@@ -73,13 +73,12 @@ def read_lab_tests(path, require_values: bool = True) -> list[LabTest]:
     header_line, header = lines[0]
     cols = [c.strip() for c in header.split(",")]
     missing = [c for c in COLUMNS if c not in cols]
-    if missing:
-        raise LabTestError(f"{path}, line {header_line}: missing column(s) {', '.join(missing)}; "
-                           f"expected {','.join(COLUMNS)}")
     unknown = [c for c in cols if c not in COLUMNS]
-    if unknown:
-        raise LabTestError(f"{path}, line {header_line}: unknown column(s) {', '.join(unknown)} "
-                           f"(units are part of the names: {','.join(COLUMNS)})")
+    if missing or unknown:
+        what = [f"missing column(s) {', '.join(missing)}"] if missing else []
+        what += [f"unknown column(s) {', '.join(unknown)}"] if unknown else []
+        raise LabTestError(f"{path}, line {header_line}: {'; '.join(what)}; expected {','.join(COLUMNS)} "
+                           "(units are part of the names)")
     tests = []
     for line, row in lines[1:]:
         cells = [c.strip() for c in row.split(",")]

@@ -30,9 +30,11 @@ def test_R_recovered_with_alpha_fixed_on_the_coarse_ring(truth):
     plan = PhotoPlan((7.35, 11.2), (15.5, 23.25), (0.77, 0.775))
     meas = lab(COARSE, truth, 0.45, plan, seed=int(100 * truth["R"]))
     model = FEMap(COARSE, plan, fixed={"alpha": truth["alpha"]})
-    out = calibrate(model, meas, {"R": BOUNDS["R"]}, {"R": START["R"]})
+    # the product's mesh check: searched on 0.7 mm, finished on 0.35 mm
+    out = calibrate(model, meas, {"R": BOUNDS["R"]}, {"R": START["R"]}, fine_model=model.refined(2.0))
     lo, hi = out["interval"]["R"]
-    print(truth, out["estimate"], out["interval"], out["evaluations"], out["stopping_reason"])
+    print(truth, out["estimate"], out["interval"], out["discretisation"]["half_width_95"],
+          out["evaluations"], out["refined_evaluations"], out["stopping_reason"])
     assert out["stopping_reason"].startswith("CONVERGED")
     # at R = 1.2 the coarse map hardly changes with R: its interval passes the bound 1.5 and R
     # is reported not identifiable, with the reason; elsewhere it is identified

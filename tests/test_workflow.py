@@ -244,21 +244,36 @@ def test_virtual_experiment_truth_refused_at_start(tmp_path, demo, words):
 
 
 def test_truth_parameters_held_out_recovery(tmp_path):
-    """The virtual lab computes its own truth (R = 0.6, alpha fixed 0.09, on a 0.35 mm mesh, half the
-    case's) and the calibration, searching on 1.4 mm and finishing on 0.7 mm, covers it."""
+    """A virtual lab away from the default truth: the workflow computes its own truth (R = 0.6,
+    alpha = 0.06, on 0.35 mm, half the case's mesh); with four constant-p shear tests of the same
+    material (capfit labtests synth), R and alpha are calibrated together, searching on 1.4 mm and
+    finishing on 0.7 mm, and both intervals cover the truth."""
     wd = workdir(tmp_path / "wd")
+    subprocess.run([sys.executable, "-m", "capfit", "labtests", "synth", "data/ring/lab_tests_plan.csv",
+                    "--material", "config/ring-material.yaml", "--set", "R=0.6", "--set", "alpha=0.06",
+                    "--seed", "5", "-o", "lab.csv"], cwd=wd, check=True, capture_output=True, timeout=120)
     cfg = yaml.safe_load((wd / CONFIG).read_text())
-    d = cfg["calibration"]["measurement"]["demo"]
+    cal = cfg["calibration"]
+    d = cal["measurement"]["demo"]
     d.pop("truth")
-    d["truth_parameters"] = {"R": 0.6}
+    d["truth_parameters"] = {"R": 0.6, "alpha": 0.06}
+    cal.pop("fixed")
+    cal["parameters"] = {"R": {"lower": 0.01, "upper": 1.5, "start": 0.5},
+                         "alpha": {"lower": 0.01, "upper": 0.22, "start": 0.05}}
+    cal["precision"] = {"R": 0.5, "alpha": 0.1}
+    cal["lab_tests"] = "lab.csv"
     cfg.pop("verification")
     (wd / "config/tests/held-out.yaml").write_text(yaml.safe_dump(cfg))
     log = snakemake(wd, "results/coarse/calibration.yaml", config="config/tests/held-out.yaml")
-    truth = [o for o in executed(log, "fe_run") if "R=0.6@alpha=0.09/" in o]
+    truth = [o for o in executed(log, "fe_run") if "R=0.6@alpha=0.06/" in o]
     assert len(truth) == 1, "the truth run is one FE job at the truth values"
     cal = yaml.safe_load((wd / "results/coarse/calibration.yaml").read_text())
-    R = cal["parameters"]["R"]
-    print("held-out R = 0.6:", R)
-    lo, hi = R["interval_95"]
-    assert lo <= 0.6 <= hi and lo <= R["value"] <= hi, R
+    for name, value in (("R", 0.6), ("alpha", 0.06)):
+        entry = cal["parameters"][name]
+        print(f"held-out {name} = {value}:", entry)
+        lo, hi = entry["interval_95"]
+        assert lo <= value <= hi and lo <= entry["value"] <= hi, entry
+    assert cal["lab_tests"]["n"] == 4 and len(cal["lab_tests"]["tests"]) == 4
+    print("determined:", cal["determined"], "evaluations", cal["fe_evaluations"], cal["mesh_check_evaluations"])
     assert any(str(f).endswith("result.nc") for f in cal["provenance"]["inputs_sha256"])
+    assert "lab.csv" in cal["provenance"]["inputs_sha256"]

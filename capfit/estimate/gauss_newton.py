@@ -1,26 +1,34 @@
-"""Trust-region Gauss-Newton search on finite-difference sensitivities, as ask/tell.
+"""Trust-region Gauss-Newton search on finite-difference and secant sensitivities, as ask/tell.
 
-Each step evaluates one point and its k forward-difference neighbours (k + 1 FE runs
-that can run in parallel): the start, then each candidate.  From the accepted centre
-x with weighted residuals r and sensitivities J (coded units u = (x - lower) /
-(upper - lower)), the candidate is the box-constrained linear least-squares step
+The start is evaluated with its k forward-difference neighbours (k + 1 FE runs that can run
+in parallel).  From the accepted centre x with residuals r and sensitivities J (coded units
+u = (x - lower) / (upper - lower)), the candidate is the box-constrained linear least-squares
+step
 
     min ||r + J d||^2   subject to  bounds and  |d|_inf <= Delta
 
 (scipy.optimize.lsq_linear; a trust region of half-width Delta, i.e. Levenberg-Marquardt
-behaviour without a damping parameter to tune).  A candidate whose chi^2 is lower is
-accepted and the trust region grows when the linear model predicted the decrease well
-(rho > 0.75) and the step reached the trust boundary; a candidate that does not decrease
-chi^2 is rejected and the region shrinks to a quarter of its step.
+behaviour without a damping parameter to tune).  Each candidate is one FE run.  A candidate
+whose chi^2 is lower is accepted, and the sensitivities are carried to it by Broyden's secant
+update (no new difference runs); the trust region grows when the linear model predicted the
+decrease well (rho > 0.75) and the step reached its boundary.  A candidate that does not
+decrease chi^2 is rejected, the region shrinks to a quarter of its step, and secant
+sensitivities are replaced by forward differences at the centre before the next try.
 
-Stopping (noise-scaled, never a raw objective difference): the full Gauss-Newton step
-from the centre predicts a chi^2 decrease below ``chi2_tol`` residual variances, i.e.
-the estimate is within about sqrt(chi2_tol) standard errors of the least-squares
-optimum (CONVERGED); or the trust region has shrunk below the finite-difference step
-(NO_DECREASE); or the next step would pass ``max_evaluations`` (MAXEVAL).  The
-estimate is always the accepted centre, where the sensitivities were computed.  On
-convergence the k mirrored difference points are run too (``central_at_estimate``), so
-that the covariance uses central differences.
+Stopping (noise-scaled, never a raw objective difference): the full Gauss-Newton step from
+the centre predicts a chi^2 decrease below ``chi2_tol`` residual variances, i.e. the estimate
+is within about sqrt(chi2_tol) standard errors of the least-squares optimum.  Before that is
+believed, the sensitivities at the centre are recomputed by central differences
+(``central_at_estimate``: the k forward and k backward neighbours, reusing any already run);
+if the step they predict is still worth taking the search goes on, otherwise it stops
+CONVERGED with the covariance resting on central differences.  Otherwise: the trust region
+has shrunk below the finite-difference step (NO_DECREASE), or the next batch would pass
+``max_evaluations`` (MAXEVAL).  The estimate is always the accepted centre.
+
+``sensitivities`` at create (e.g. the coarse mesh's at its estimate, for the mesh check's
+second search) replace the start's difference runs: the start is then a single run.  With
+``central_at_estimate`` and ``confirm_convergence`` off (the mesh check's first, coarse search)
+the search stops on its secant sensitivities.
 """
 from __future__ import annotations
 
@@ -38,7 +46,8 @@ __all__ = ["GaussNewton", "DEFAULTS", "FORMAT", "default_max_evaluations"]
 
 FORMAT = "capfit.gauss_newton.state/1"
 DEFAULTS = {"fd_step": 0.01, "trust_radius": 0.25, "chi2_tol": 0.01, "max_evaluations": None,
-            "round_rel": 1e-6, "offset": True, "scale": True, "central_at_estimate": True}
+            "round_rel": 1e-6, "offset": True, "scale": True, "central_at_estimate": True,
+            "confirm_convergence": True}
 
 
 def default_max_evaluations(k: int) -> int:
@@ -57,11 +66,13 @@ class GaussNewton:
 
     # ------------------------------------------------------------------ construction and I/O
     @classmethod
-    def create(cls, parameters: Mapping, start: Mapping, measurement, lab=None, **settings) -> "GaussNewton":
+    def create(cls, parameters: Mapping, start: Mapping, measurement, lab=None, sensitivities=None,
+               **settings) -> "GaussNewton":
         """parameters {name: (lower, upper)}; start {name: value}; measurement: the map's
         (specimen, photo) densities at the photos used (NaN = missing); lab: measured values with
         known noise, {'value': (n,), 'sigma': (n,), 'label': (n,)} (material tests,
-        :mod:`capfit.labtests`); settings: any of DEFAULTS."""
+        :mod:`capfit.labtests`); sensitivities: {'sim': (P, k), 'lab': (n, k)} d/dx at the start
+        (natural units) to start from instead of difference runs; settings: any of DEFAULTS."""
         unknown = set(settings) - set(DEFAULTS)
         if unknown:
             raise ValueError(f"unknown Gauss-Newton settings {sorted(unknown)}; allowed {sorted(DEFAULTS)}")
@@ -103,7 +114,12 @@ class GaussNewton:
                  "batch": None, "pending": [], "evaluations": [], "path": [], "log": [], "done": False,
                  "stopping_reason": None, "rounds": 0}
         opt = cls(state)
-        opt._new_batch("start", opt._round(np.array(x0)), predicted=None)
+        if sensitivities is not None:
+            sens = {"sim": np.asarray(sensitivities["sim"], float).reshape(len(meas[0]), len(names)).tolist()}
+            if lab is not None:
+                sens["lab"] = np.asarray(sensitivities["lab"], float).reshape(len(lab["value"]), len(names)).tolist()
+            state["inherited"] = sens
+        opt._start(opt._round(np.array(x0)))
         opt._normalise()
         return opt
 
@@ -179,8 +195,14 @@ class GaussNewton:
         c = self.state["centre"]
         if c is None:
             return None
-        r, J = self._linearise(c["point"], c["fd_points"], c.get("back_points"))[:2]
+        r, J = self._linearise()[:2]
         return np.array(c["point"]), r, J
+
+    def sensitivities(self) -> dict | None:
+        """The raw sensitivities at the centre, {'sim': (P, k), 'lab': (n, k)} (natural units), and
+        how they were obtained ('kind': forward, central, secant or inherited)."""
+        c = self.state["centre"]
+        return None if c is None else {**c["sens"], "kind": c["kind"]}
 
     def optimum(self):
         """The linearised least-squares optimum (k,) from the accepted centre: the centre plus the full
@@ -200,7 +222,7 @@ class GaussNewton:
         c = self.state["centre"]
         if c is None:
             return None
-        r, J, raw, sim0, s2 = self._linearise(c["point"], c["fd_points"], c.get("back_points"))
+        r, J, raw, sim0, s2 = self._linearise()
         lo, hi = self._bounds
         obs, lab = self.observable, self.lab_observable
         # the blocks are in units of their noise: unit variance, the t quantile on the map's dof
@@ -216,6 +238,7 @@ class GaussNewton:
         out["pure_error_variance"] = obs.pure_error_var
         out["pure_error_dof"] = obs.pure_error_dof
         out["stopping_reason"] = self.stopping_reason
+        out["sensitivities"] = c["kind"]
         return out
 
     def tell(self, results) -> None:
@@ -262,28 +285,6 @@ class GaussNewton:
     def _log(self, msg: str) -> None:
         self.state["log"].append(f"[{self.n_evaluations}] {msg}")
 
-    def _stop(self, reason: str) -> None:
-        s = self.state
-        c = s["centre"]
-        if (reason.startswith("CONVERGED") and s["settings"]["central_at_estimate"] and c is not None
-                and "back_points" not in c):
-            # the intervals use central differences at the estimate: the forward difference's
-            # O(h) error would otherwise pass for information (e.g. between confounded parameters)
-            lo, hi = self._bounds
-            back = []
-            for j, q in enumerate(c["fd_points"]):
-                m = self._round(2 * np.array(c["point"]) - np.array(q))
-                back.append(m.tolist() if lo[j] <= m[j] <= hi[j] and m[j] != q[j] else None)
-            c["back_points"] = back
-            todo = [b for b in back if b is not None and point_key(self.names, b) not in self._index]
-            if todo:
-                s["batch"] = {"kind": "refine", "reason": reason}
-                s["pending"] = todo
-                self._log(f"{reason}; central differences at the estimate: {len(todo)} runs")
-                return
-        s.update(done=True, stopping_reason=reason, pending=[], batch=None)
-        self._log("stop: " + reason)
-
     def _normalise(self) -> None:
         self.state = json.loads(json.dumps(_plain(self.state), allow_nan=False))
         self._index = {e["key"]: e for e in self.state["evaluations"]}
@@ -313,143 +314,259 @@ class GaussNewton:
             values["lab_chi2"] = float(rl @ rl)
         return {**rec, "status": "ok", "reason": "", "values": values}
 
-    def _fd_points(self, x) -> list[list[float]]:
-        lo, hi = self._bounds
-        h = self.state["settings"]["fd_step"] * (hi - lo)
-        pts = []
-        for j in range(len(x)):
-            p = np.array(x, float)
-            p[j] = p[j] + h[j] if p[j] + h[j] <= hi[j] else p[j] - h[j]
-            pts.append(self._round(p).tolist())
-        return pts
+    def _ev(self, point) -> dict | None:
+        return self._index.get(point_key(self.names, point))
 
-    def _new_batch(self, kind, x, predicted) -> None:
-        x = self._round(x)
-        fd = self._fd_points(x)
-        pts = [x.tolist()] + fd
-        todo, seen = [], set()
-        for p in pts:
-            k = point_key(self.names, p)
-            if k not in self._index and k not in seen:
-                todo.append(p)
-                seen.add(k)
-        s = self.state
-        if todo and self.n_evaluations + len(todo) > s["settings"]["max_evaluations"]:
-            self._stop(f"MAXEVAL: the next step needs {len(todo)} evaluations, "
-                       f"{s['settings']['max_evaluations'] - self.n_evaluations} of "
-                       f"max_evaluations={s['settings']['max_evaluations']} remain (not converged)")
-            return
-        s["batch"] = {"kind": kind, "point": x.tolist(), "fd_points": fd, "predicted": predicted}
-        s["pending"] = todo
-        if not todo:            # all known (revisited point): decide at once
-            self._advance()
-
-    def _column(self, field, point, q, j, back):
-        """Difference quotient of evaluation field ('sim' or 'lab') along parameter j."""
-        names = self.names
-        f0 = np.array(self._index[point_key(names, point)]["values"][field], float)
-        fq = np.array(self._index[point_key(names, q)]["values"][field], float)
-        e = self._index.get(point_key(names, back)) if back else None
-        if e is not None and e["status"] == "ok":      # central difference
-            return (fq - np.array(e["values"][field], float)) / (q[j] - back[j])
-        return (fq - f0) / (q[j] - point[j])
-
-    def _linearise(self, point, fd_points, back_points=None):
-        """At point: the stacked residual (n,) and its Jacobian (n, k) (natural units), each block in
-        units of its noise -- the map's weighted residuals divided by the map's residual standard
-        deviation s at point (s^2 = wls / dof), the lab tests' by their sigma -- the raw map
-        sensitivities (P, k), the simulated map (P,) and s^2."""
-        obs, lab = self.observable, self.lab_observable
-        names = self.names
-        e0 = self._index[point_key(names, point)]["values"]
-        sim0 = np.array(e0["sim"], float)
-        backs = back_points or [None] * len(fd_points)
-        raw = np.column_stack([self._column("sim", point, q, j, backs[j]) for j, q in enumerate(fd_points)])
-        s2 = e0["wls"] / self._dof()
-        s = math.sqrt(s2) if s2 > 0 else 1.0
-        r, J = obs.residual(sim0) / s, obs.jacobian(raw, sim0) / s
-        if lab is not None:
-            dl = np.column_stack([self._column("lab", point, q, j, backs[j]) for j, q in enumerate(fd_points)])
-            r = np.concatenate([r, lab.residual(e0["lab"])])
-            J = np.vstack([J, lab.jacobian(dl)])
-        return r, J, raw, sim0, s2
-
-    def _merit(self, values, s2) -> float:
-        """The weighted least-squares merit of an evaluation with the map's variance s2 of a centre."""
-        return values["wls"] / s2 + values.get("lab_chi2", 0.0)
+    def _fields(self, point) -> dict:
+        v = self._ev(point)["values"]
+        out = {"sim": np.array(v["sim"], float)}
+        if "lab" in self.state["measurement"]:
+            out["lab"] = np.array(v["lab"], float)
+        return out
 
     def _dof(self) -> int:
         obs = self.observable
         return obs.n - len(self.names) - obs.n_nuisance
 
+    def _merit(self, values, s2) -> float:
+        """The weighted least-squares merit of an evaluation with the map's variance s2 of a centre."""
+        return values["wls"] / s2 + values.get("lab_chi2", 0.0)
+
+    def _linearise(self):
+        """At the centre: the stacked residual (n,) and its Jacobian (n, k) (natural units), each block
+        in units of its noise -- the map's weighted residuals divided by the map's residual standard
+        deviation s (s^2 = wls / dof), the lab tests' by their sigma -- the raw map sensitivities
+        (P, k), the simulated map (P,) and s^2."""
+        c = self.state["centre"]
+        obs, lab = self.observable, self.lab_observable
+        e0 = self._ev(c["point"])["values"]
+        sim0 = np.array(e0["sim"], float)
+        raw = np.array(c["sens"]["sim"], float)
+        s2 = e0["wls"] / self._dof()
+        sd = math.sqrt(s2) if s2 > 0 else 1.0
+        r, J = obs.residual(sim0) / sd, obs.jacobian(raw, sim0) / sd
+        if lab is not None:
+            r = np.concatenate([r, lab.residual(e0["lab"])])
+            J = np.vstack([J, lab.jacobian(np.array(c["sens"]["lab"], float))])
+        return r, J, raw, sim0, s2
+
+    # ---- batches: start, candidate, jacobian (forward differences), refine (central differences)
+    def _offsets(self, x, sign=1.0) -> list[list[float] | None]:
+        """The difference points of x: x + sign h e_j (h = fd_step of the bound range), turned to the
+        other side at a bound; None where neither side fits."""
+        lo, hi = self._bounds
+        h = self.state["settings"]["fd_step"] * (hi - lo)
+        pts = []
+        for j in range(len(x)):
+            p = np.array(x, float)
+            for cand in (p[j] + sign * h[j], p[j] - sign * h[j]):
+                if lo[j] <= cand <= hi[j]:
+                    p[j] = cand
+                    break
+            q = self._round(p)
+            pts.append(q.tolist() if q[j] != x[j] else None)
+        return pts
+
+    def _submit(self, batch: dict, points) -> None:
+        """Queue the batch's points not evaluated yet; decide at once when there are none."""
+        s = self.state
+        todo, seen = [], set()
+        for p in points:
+            if p is None:
+                continue
+            k = point_key(self.names, p)
+            if k not in self._index and k not in seen:
+                todo.append(list(p))
+                seen.add(k)
+        if todo and self.n_evaluations + len(todo) > s["settings"]["max_evaluations"]:
+            left = s["settings"]["max_evaluations"] - self.n_evaluations
+            return self._stop(f"MAXEVAL: the next batch needs {len(todo)} evaluations, {left} of "
+                              f"max_evaluations={s['settings']['max_evaluations']} remain (not converged)")
+        s["batch"], s["pending"] = batch, todo
+        if not todo:
+            self._advance()
+
+    def _start(self, x) -> None:
+        fd = None if "inherited" in self.state else self._offsets(x)
+        self._submit({"kind": "start", "point": x.tolist(), "fd_points": fd}, [x.tolist()] + (fd or []))
+
+    def _jacobian(self, why: str, central: bool) -> None:
+        c = self.state["centre"]
+        x = np.array(c["point"])
+        fwd = self._offsets(x)
+        back = self._offsets(x, -1.0) if central else [None] * len(fwd)
+        # central differences need the two sides distinct
+        back = [b if b is not None and f is not None and b != f else None for f, b in zip(fwd, back)]
+        kind = "refine" if central else "jacobian"
+        self._log(f"{why}: {'central' if central else 'forward'} differences at the centre")
+        self._submit({"kind": kind, "point": c["point"], "fd_points": fwd, "back_points": back},
+                     fwd + back)
+
+    def _difference_sens(self, x, fwd, back):
+        """Sensitivities from evaluated difference points (central where both sides are ok), or the
+        index of a parameter without any."""
+        f0 = self._fields(x)
+        cols = {k: [] for k in f0}
+        for j in range(len(x)):
+            ok = [q for q in (fwd[j], back[j] if back else None)
+                  if q is not None and (e := self._ev(q)) is not None and e["status"] == "ok"]
+            if not ok:
+                return j
+            if len(ok) == 2:
+                fa, fb = self._fields(ok[0]), self._fields(ok[1])
+                for k in cols:
+                    cols[k].append((fa[k] - fb[k]) / (ok[0][j] - ok[1][j]))
+            else:
+                fa = self._fields(ok[0])
+                for k in cols:
+                    cols[k].append((fa[k] - f0[k]) / (ok[0][j] - x[j]))
+        return {k: np.column_stack(v).tolist() for k, v in cols.items()}
+
+    def _secant(self, c, x_new) -> dict:
+        """Broyden's update of the centre's sensitivities to x_new (coded inner product)."""
+        lo, hi = self._bounds
+        span = hi - lo
+        x0 = np.array(c["point"])
+        du = (np.asarray(x_new) - x0) / span
+        f0, f1 = self._fields(x0), self._fields(x_new)
+        out = {}
+        for k in f0:
+            S = np.array(c["sens"][k], float) * span           # d f / d u
+            S = S + np.outer(f1[k] - f0[k] - S @ du, du) / float(du @ du)
+            out[k] = (S / span).tolist()
+        return out
+
     def _advance(self) -> None:
         s = self.state
         b = s["batch"]
         names = self.names
-        if b["kind"] == "refine":
-            return self._stop(b["reason"])
-        evs = [self._index[point_key(names, p)] for p in [b["point"]] + b["fd_points"]]
-        if evs[0]["status"] != "ok":
-            if b["kind"] == "start":
-                return self._stop(f"the start point's FE run failed: {evs[0]['reason']}")
-            return self._reject(b, f"FE run failed: {evs[0]['reason']}")
-        for j, e in enumerate(evs[1:]):
-            if e["status"] != "ok":
-                # one retry on the other side of the point
-                lo, hi = self._bounds
-                q = np.array(b["fd_points"][j], float)
-                mirrored = self._round(2 * np.array(b["point"]) - q)
-                if mirrored[j] != q[j] and lo[j] <= mirrored[j] <= hi[j] and not b.get(f"retried_{j}"):
-                    b["fd_points"][j] = mirrored.tolist()
-                    b[f"retried_{j}"] = True
-                    self._log(f"difference point of {names[j]} failed ({e['reason']}); trying the other side")
-                    k = point_key(names, mirrored)
-                    s["pending"] = [] if k in self._index else [mirrored.tolist()]
-                    return None if s["pending"] else self._advance()
-                if b["kind"] == "start":
-                    return self._stop(f"no sensitivity of {names[j]} at the start: difference runs failed")
-                return self._reject(b, f"difference runs of {names[j]} failed")
-        chi2 = evs[0]["values"]["wls"]
-        if b["kind"] == "candidate":
+        x = np.array(b["point"], float)
+        e0 = self._ev(b["point"])
+        if b["kind"] == "start":
+            if e0["status"] != "ok":
+                return self._stop(f"the start point's FE run failed: {e0['reason']}")
+            if b["fd_points"] is None:
+                sens, kind = s["inherited"], "inherited"
+            else:
+                sens, kind = self._difference_sens(x, b["fd_points"], None), "forward"
+                if isinstance(sens, int):
+                    if self._retry(b, sens):
+                        return None
+                    return self._stop(f"no sensitivity of {names[sens]} at the start: difference runs failed")
+            s["centre"] = {"point": b["point"], "sens": sens, "kind": kind}
+            self._log(f"start {dict(zip(names, b['point']))}: wls {e0['values']['wls']:.6g}")
+        elif b["kind"] in ("jacobian", "refine"):
+            sens = self._difference_sens(x, b["fd_points"], b["back_points"])
+            if isinstance(sens, int):
+                if self._retry(b, sens):
+                    return None
+                return self._stop(f"no sensitivity of {names[sens]} at the estimate: difference runs failed")
+            s["centre"].update(sens=sens, kind="central" if b["kind"] == "refine" else "forward")
+        else:   # candidate
             c = s["centre"]
-            vc = self._index[point_key(names, c["point"])]["values"]
+            if e0["status"] != "ok":
+                return self._reject(b, f"FE run failed: {e0['reason']}")
+            vc = self._ev(c["point"])["values"]
             s2 = vc["wls"] / self._dof()
-            chi2_c, chi2 = self._merit(vc, s2), self._merit(evs[0]["values"], s2)
-            if not chi2 < chi2_c:
-                return self._reject(b, f"chi2 {chi2:.6g} >= {chi2_c:.6g} (in units of the centre's variances)")
-            rho = (chi2_c - chi2) / b["predicted"] if b["predicted"] else 1.0
+            m_c, m = self._merit(vc, s2), self._merit(e0["values"], s2)
+            if not m < m_c:
+                return self._reject(b, f"chi2 {m:.6g} >= {m_c:.6g} (in units of the centre's variances)")
+            rho = (m_c - m) / b["predicted"] if b["predicted"] else 1.0
             lo, hi = self._bounds
-            step = np.max(np.abs((np.array(b["point"]) - c["point"]) / (hi - lo)))
+            step = np.max(np.abs((x - c["point"]) / (hi - lo)))
             if rho < 0.25:
                 s["trust"] = max(0.5 * step, s["settings"]["fd_step"])
             elif rho > 0.75 and step >= 0.9 * s["trust"]:
                 s["trust"] = min(2 * s["trust"], 1.0)
-            self._log(f"accepted {dict(zip(names, b['point']))}: chi2 {chi2_c:.6g} -> {chi2:.6g}, "
+            s["centre"] = {"point": b["point"], "sens": self._secant(c, x), "kind": "secant"}
+            self._log(f"accepted {dict(zip(names, b['point']))}: chi2 {m_c:.6g} -> {m:.6g}, "
                       f"rho {rho:.3f}, trust {s['trust']:.4g}")
-        else:
-            self._log(f"start {dict(zip(names, b['point']))}: chi2 {chi2:.6g}")
-        s["centre"] = {"point": b["point"], "fd_points": b["fd_points"]}
-        s["path"].append({"point": b["point"], "chi2": chi2, "trust": s["trust"]})
+        s["path"].append({"point": s["centre"]["point"], "wls": self._ev(s["centre"]["point"])["values"]["wls"],
+                          "trust": s["trust"], "sensitivities": s["centre"]["kind"]})
+        if b["kind"] == "refine" and b.get("then_stop"):
+            return self._polish(b["then_stop"])
+        if b["kind"] == "candidate" and b.get("final"):
+            return self._stop(b["final"])
+        if b["kind"] == "candidate" and m_c - m < 1.0 and b["predicted"] < 1.0:
+            # a step that promised and gained less than one residual variance: what is left is below
+            # what the data resolve (and the FE map's own roughness at this scale)
+            return self._finish(f"CONVERGED: the last step promised {b['predicted']:.3g} and gained "
+                                f"{m_c - m:.3g} residual variances")
         self._propose()
+
+    def _retry(self, b, j) -> bool:
+        """One retry of a failed forward-difference point on the other side of the centre."""
+        if b.get(f"retried_{j}") or b["fd_points"][j] is None:
+            return False
+        lo, hi = self._bounds
+        q = np.array(b["fd_points"][j], float)
+        m = self._round(2 * np.array(b["point"]) - q)
+        if not (lo[j] <= m[j] <= hi[j]) or m[j] == q[j]:
+            return False
+        b["fd_points"][j] = m.tolist()
+        b[f"retried_{j}"] = True
+        self._log(f"difference point of {self.names[j]} failed; trying the other side")
+        self._submit(b, [m.tolist()])
+        return True
+
+    def _finish(self, reason: str) -> None:
+        """Stop with reason, after central differences at the estimate (central_at_estimate)."""
+        c = self.state["centre"]
+        if self.state["settings"]["central_at_estimate"] and c is not None and c["kind"] != "central":
+            x = np.array(c["point"])
+            fwd, back = self._offsets(x), self._offsets(x, -1.0)
+            back = [bk if bk is not None and f is not None and bk != f else None for f, bk in zip(fwd, back)]
+            self._log(f"{reason}; central differences at the estimate")
+            return self._submit({"kind": "refine", "point": c["point"], "fd_points": fwd, "back_points": back,
+                                 "then_stop": reason}, fwd + back)
+        self._stop(reason)
+
+    def _polish(self, reason: str) -> None:
+        """After central differences at the estimate: stop, or when their Gauss-Newton step still
+        promises more than chi2_tol, take it as one last candidate (kept if it lowers chi2)."""
+        s = self.state
+        lo, hi = self._bounds
+        x, r, J = self.centre_linearisation()
+        u, Jc = (x - lo) / (hi - lo), J * (hi - lo)
+        d = lsq_linear(Jc, -r, bounds=(-u, 1 - u), method="bvls").x
+        cand = self._round(x + d * (hi - lo))
+        predicted = float(r @ r) - float(np.sum((r + Jc @ ((cand - x) / (hi - lo))) ** 2))
+        if predicted <= s["settings"]["chi2_tol"] or np.array_equal(cand, x):
+            return self._stop(reason)
+        self._log(f"{reason}; the central differences' step promises {predicted:.3g} residual variances: "
+                  "one last candidate")
+        self._submit({"kind": "candidate", "point": cand.tolist(), "predicted": predicted, "final": reason},
+                     [cand.tolist()])
+
+    def _stop(self, reason: str) -> None:
+        self.state.update(done=True, stopping_reason=reason, pending=[], batch=None)
+        self._log("stop: " + reason)
 
     def _reject(self, b, why) -> None:
         s = self.state
+        c = s["centre"]
         lo, hi = self._bounds
-        step = np.max(np.abs((np.array(b["point"]) - s["centre"]["point"]) / (hi - lo)))
+        step = np.max(np.abs((np.array(b["point"]) - c["point"]) / (hi - lo)))
         s["trust"] = 0.25 * step
         self._log(f"rejected {dict(zip(self.names, b['point']))} ({why}); trust {s['trust']:.4g}")
+        if b.get("final"):
+            return self._stop(b["final"])
+        if c["kind"] in ("secant", "inherited"):
+            # the linear model may have been wrong: measure the sensitivities before trusting it again
+            return self._jacobian("secant sensitivities failed a step", central=False)
         if b["predicted"] is not None and b["predicted"] < 1.0:
             # the linear model promised less than one residual variance and the FE disagreed:
             # the remaining improvement is below what the data resolve
-            return self._stop(f"CONVERGED: the rejected step had promised a chi2 decrease of only "
-                              f"{b['predicted']:.3g} residual variances")
+            return self._finish(f"CONVERGED: the rejected step had promised a chi2 decrease of only "
+                                f"{b['predicted']:.3g} residual variances")
         if s["trust"] < s["settings"]["fd_step"]:
-            return self._stop("NO_DECREASE: no lower chi2 within the finite-difference resolution "
-                              "(the estimate is the last accepted point)")
+            return self._finish("NO_DECREASE: no lower chi2 within the finite-difference resolution "
+                                "(the estimate is the last accepted point)")
         self._propose()
 
     def _propose(self) -> None:
         s = self.state
+        c = s["centre"]
         lo, hi = self._bounds
         span = hi - lo
         x, r, J = self.centre_linearisation()
@@ -458,14 +575,18 @@ class GaussNewton:
         chi2 = float(r @ r)       # in units of the residual variances (see _linearise)
         full = lsq_linear(Jc, -r, bounds=(-u, 1 - u), method="bvls").x
         pred_full = chi2 - float(np.sum((r + Jc @ full) ** 2))
-        if pred_full <= s["settings"]["chi2_tol"]:
-            return self._stop(f"CONVERGED: the Gauss-Newton step predicts a chi2 decrease of "
-                              f"{pred_full:.3g} residual variances (< chi2_tol={s['settings']['chi2_tol']})")
         t = s["trust"]
         d = lsq_linear(Jc, -r, bounds=(np.maximum(-u, -t), np.minimum(1 - u, t)), method="bvls").x
         cand = self._round(x + d * span)
-        if np.array_equal(cand, x):
-            return self._stop("CONVERGED: the step is below the point resolution")
+        if pred_full <= s["settings"]["chi2_tol"] or np.array_equal(cand, x):
+            why = (f"CONVERGED: the Gauss-Newton step predicts a chi2 decrease of {pred_full:.3g} residual "
+                   f"variances (< chi2_tol={s['settings']['chi2_tol']})" if pred_full <= s["settings"]["chi2_tol"]
+                   else "CONVERGED: the step is below the point resolution")
+            if c["kind"] != "central" and s["settings"]["central_at_estimate"]:
+                return self._jacobian(why + "; checking", central=True)
+            if c["kind"] in ("secant", "inherited") and s["settings"]["confirm_convergence"]:
+                return self._jacobian(why + " with secant sensitivities; checking", central=False)
+            return self._stop(why)
         da = (cand - x) / span
         predicted = chi2 - float(np.sum((r + Jc @ da) ** 2))
-        self._new_batch("candidate", cand, predicted)
+        self._submit({"kind": "candidate", "point": cand.tolist(), "predicted": predicted}, [cand.tolist()])

@@ -94,7 +94,7 @@ def calibrate(model, measurement, parameters: dict, start: dict, precision=None,
     estimate and include the discretisation allowance (:mod:`.discretisation`); ``lab_tests``:
     measured material tests (capfit.labtests), simulated with ``model.card(values)``."""
     from ..labtests import LabTestError, lab_measurement, simulate
-    from .discretisation import mesh_check_summary
+    from .discretisation import COARSE_SEARCH, mesh_check_summary
     from .gauss_newton import GaussNewton
 
     lab = lab_measurement(lab_tests) if lab_tests else None
@@ -111,16 +111,16 @@ def calibrate(model, measurement, parameters: dict, start: dict, precision=None,
                 return {"status": "failed", "reason": str(exc)}
         return out
 
-    def search(m, x0):
-        opt = GaussNewton.create(parameters, x0, measurement, lab=lab, **settings)
+    def search(m, x0, sens=None, **extra):
+        opt = GaussNewton.create(parameters, x0, measurement, lab=lab, sensitivities=sens, **{**settings, **extra})
         while not opt.done:
             opt.tell([evaluate(m, p) for p in opt.ask()])
         return opt
 
-    opt = search(model, start)
+    opt = search(model, start, **(COARSE_SEARCH if fine_model is not None else {}))
     out, fine = None, None
     if fine_model is not None and opt.best() is not None:
-        fine = search(fine_model, opt.best()["point"])
+        fine = search(fine_model, opt.best()["point"], opt.sensitivities())
         out = mesh_check_summary(opt, fine, precision, refinement)
     if out is None:
         out = opt.summary(precision=precision) or {}

@@ -159,5 +159,9 @@ def _warm(args) -> int:
     card = load_material(str(resources.files("solver") / "examples" / "ring-material.yaml"))
     case = load_case({**WARM_CASE, "material": card.to_dict()})
     sol = solve(case, build_mesh(case))
+    # the material-point driver's specialisations (lab tests are simulated in the optimiser steps)
+    from ..driver import run_path
+    run_path(card, [{"steps": 4, "stress": {"xx": -60.0, "yy": -60.0, "zz": -60.0}},
+                    {"steps": 4, "strain": {"xy": 0.002}, "stress": {"xx": -20.0, "yy": -20.0, "zz": -20.0}}])
     print(f"numba kernels ready in {time.perf_counter() - t0:.1f} s (warm-up run {sol.status})", flush=True)
     return 0 if sol.status == "converged" else 1

@@ -243,11 +243,17 @@ STEP = f"{OUT}/calibration/steps/step_{{k}}.json"   # one checkpoint per step (G
 FINE_STEP = f"{OUT}/calibration/mesh_check/step_{{k}}.json"   # the same on the case's mesh
 
 
-def optimiser_settings():
+def optimiser_settings(stage="search"):
+    """The optimiser's settings from the config; with the mesh check the first (coarse) search only
+    brings the second close (capfit.estimate.discretisation.COARSE_SEARCH)."""
     if METHOD == "gauss_newton":
+        from capfit.estimate.discretisation import COARSE_SEARCH
+
         s = {k: CAL[k] for k in ("fd_step", "trust_radius", "chi2_tol", "offset", "scale") if k in CAL}
         if "max_evaluations" in CAL:
             s["max_evaluations"] = CAL["max_evaluations"]
+        if MESH_CHECK and stage == "search":
+            s.update(COARSE_SEARCH)
         return s
     s = {k: CAL[k] for k in ("absobj", "dvconv", "region_half") if k in CAL}
     if "maxdes" in CAL:
@@ -274,6 +280,7 @@ def _stage_inputs(wc, stage):
         # the material the lab tests are simulated with: the frozen case's card (any mesh)
         inputs["lab_tests"] = LAB_TESTS
         inputs["case"] = frozen_case("calibration")[1]
+        inputs["numba"] = ancient(NUMBA_READY)
     if k == 0 and stage == "mesh_check":
         inputs["coarse"] = final_step(wc)
     if k > 0:

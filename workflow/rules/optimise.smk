@@ -13,6 +13,7 @@ checkpoint calibration_step:
         start={n: p["start"] for n, p in CAL["parameters"].items()},
         settings=optimiser_settings(),
         fixed=FIXED,
+        numba_cache=NUMBA_CACHE,
     log:
         f"{OUT}/logs/steps/step_{{k}}.log",
     benchmark:
@@ -33,8 +34,9 @@ checkpoint mesh_check_step:
         method=METHOD,
         bounds={n: (p["lower"], p["upper"]) for n, p in CAL["parameters"].items()},
         start={n: p["start"] for n, p in CAL["parameters"].items()},
-        settings=optimiser_settings(),
+        settings=optimiser_settings("mesh_check"),
         fixed=FIXED,
+        numba_cache=NUMBA_CACHE,
     log:
         f"{OUT}/logs/mesh_check/step_{{k}}.log",
     benchmark:

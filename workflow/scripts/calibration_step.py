@@ -6,8 +6,12 @@ and saves the state with the next points.  The mesh check's step 0 (input ``coar
 search's final state) starts the same search at the search's estimate.
 """
 import json
+import os
 
-import numpy as np
+# the lab tests' material-point kernels come from the workflow's numba cache (rule warm_numba)
+os.environ.setdefault("NUMBA_CACHE_DIR", os.path.abspath(snakemake.params.numba_cache))  # noqa: F821
+
+import numpy as np  # noqa: E402
 import xarray as xr
 
 from capfit.compare import photo_footprints
@@ -39,10 +43,16 @@ if k == 0:
         idx = photo_footprints(mp)["index"]
         measurement = np.asarray(mp["density_by_specimen"], float)[:, idx]
     cls = GaussNewton if p.method == "gauss_newton" else Optimizer
-    coarse = load_optimiser(sm.input.coarse).best() if "coarse" in sm.input.keys() else None
-    lab = lab_measurement(tests) if tests else None
+    extra = {"lab": lab_measurement(tests)} if tests else {}
+    coarse = None
+    if "coarse" in sm.input.keys():
+        # the mesh check: the search again on the case's mesh, from the coarse estimate and its sensitivities
+        first = load_optimiser(sm.input.coarse)
+        coarse = first.best()
+        if coarse is not None:
+            extra["sensitivities"] = first.sensitivities()
     opt = cls.create(p.bounds, coarse["point"] if coarse else p.start, measurement=measurement,
-                     **({"lab": lab} if lab else {}), **dict(p.settings))
+                     **extra, **dict(p.settings))
     if "coarse" in sm.input.keys() and coarse is None:
         opt.abandon("mesh check not run: the search has no estimate")
 else:
