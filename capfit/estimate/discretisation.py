@@ -28,7 +28,7 @@ import numpy as np
 
 #: settings of the first, coarse search: it only has to bring the second one close (within about
 #: half a standard error), and the second starts from its sensitivities
-COARSE_SEARCH = {"chi2_tol": 0.25, "central_at_estimate": False, "confirm_convergence": False}
+COARSE_SEARCH = {"chi2_tol": 0.25, "central_at_estimate": False}
 #: observed order of the density map's mesh convergence (ring, 0.7 -> 0.0875 mm)
 ORDER = 1.0
 #: Roache's GCI safety factor for an order established on three or more grids

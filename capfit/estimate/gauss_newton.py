@@ -50,6 +50,10 @@ DEFAULTS = {"fd_step": 0.01, "trust_radius": 0.25, "chi2_tol": 0.01, "max_evalua
             "confirm_convergence": True}
 
 
+#: secant updates after which the sensitivities are measured again by forward differences
+MAX_SECANT_STEPS = 3
+
+
 def default_max_evaluations(k: int) -> int:
     """Eight steps of k + 1 runs."""
     return 8 * (k + 1)
@@ -478,7 +482,8 @@ class GaussNewton:
                 s["trust"] = max(0.5 * step, s["settings"]["fd_step"])
             elif rho > 0.75 and step >= 0.9 * s["trust"]:
                 s["trust"] = min(2 * s["trust"], 1.0)
-            s["centre"] = {"point": b["point"], "sens": self._secant(c, x), "kind": "secant"}
+            age = c.get("age", 0) + 1 if c["kind"] in ("secant", "inherited") else 1
+            s["centre"] = {"point": b["point"], "sens": self._secant(c, x), "kind": "secant", "age": age}
             self._log(f"accepted {dict(zip(names, b['point']))}: chi2 {m_c:.6g} -> {m:.6g}, "
                       f"rho {rho:.3f}, trust {s['trust']:.4g}")
         s["path"].append({"point": s["centre"]["point"], "wls": self._ev(s["centre"]["point"])["values"]["wls"],
@@ -487,6 +492,11 @@ class GaussNewton:
             return self._polish(b["then_stop"])
         if b["kind"] == "candidate" and b.get("final"):
             return self._stop(b["final"])
+        c = s["centre"]
+        if b["kind"] == "candidate" and c["kind"] == "secant" and c["age"] >= MAX_SECANT_STEPS:
+            # Broyden's update leaves a parameter's column as it was while the steps do not move it
+            # (e.g. at a bound): measure the sensitivities again
+            return self._jacobian(f"{c['age']} secant updates", central=False)
         if b["kind"] == "candidate" and m_c - m < 1.0 and b["predicted"] < 1.0:
             # a step that promised and gained less than one residual variance: what is left is below
             # what the data resolve (and the FE map's own roughness at this scale)
