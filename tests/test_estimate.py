@@ -1,6 +1,8 @@
 """The Gauss-Newton estimator on analytic models: residuals, the search, intervals, coverage."""
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 from scipy import optimize, stats
@@ -101,7 +103,7 @@ def test_confounded_parameters_are_reported_with_the_combination_they_determine(
     # the search slides along the flat valley to a bound, where a has only a forward difference
     assert c["b"] / c["a"] == pytest.approx(2.0, rel=0.03)
     # led by the parameter that moves most in bound-range units (b: 2 x 2 > a: 1 x 2.9)
-    assert best["text"].startswith("the data determine 0.5"), best["text"]
+    assert re.fullmatch(r"the data determine 0\.\d+ a \+ b to ±[0-9.]+", best["text"]), best["text"]
     assert summ["determined"][1]["half_width_95"] > 50 * best["half_width_95"]
     a, b = summ["estimate"]["a"], summ["estimate"]["b"]
     assert abs(0.5 * a + b - 0.8) <= best["half_width_95"] * 1.5

@@ -15,6 +15,18 @@ def _lab_entries(opt, summ):
     return {"chi2": summ["lab"]["chi2"], "n": summ["lab"]["n"], "tests": rows}
 
 
+def _advice(name, summ) -> str:
+    """What would narrow the interval: the larger of its two shares decides."""
+    stat = (summ.get("statistical_half_width") or {}).get(name)
+    disc = (summ.get("discretisation") or {}).get("half_width_95", {}).get(name)
+    if disc is not None and stat is not None and disc > stat:
+        return (f"the FE discretisation dominates (allowance ±{disc:.3g} against ±{stat:.3g} from the data): "
+                "a finer mesh in the FE case (mesh.size) shrinks it")
+    return (f"fix {name} (calibration.fixed: {{{name}: VALUE}}) or add data that determine it: lab tests "
+            "whose path ends in the transition zone (calibration.lab_tests) separate R from alpha; more "
+            "photos or specimens narrow the map's share (docs/estimation.md)")
+
+
 def calibration_entries(opt: GaussNewton, precision=None, fine: GaussNewton | None = None,
                         refinement: float = 2.0) -> dict:
     """{'parameters': {name: {...}}, 'correlation', 'determined', 'offset', 'fit', 'discretisation',
@@ -61,9 +73,7 @@ def calibration_entries(opt: GaussNewton, precision=None, fine: GaussNewton | No
             entry["discretisation_95"] = summ["discretisation"]["half_width_95"][n]
         if not entry["identifiable"]:
             entry["reason"] = summ.get("reason", {}).get(n)
-            entry["advice"] = ((determined[0] + "; " if determined else "")
-                               + f"fix {n} (calibration.fixed: {{{n}: VALUE}}) or add data that determine it "
-                               "(snakemake design)")
+            entry["advice"] = (determined[0] + "; " if determined else "") + _advice(n, summ)
         params[n] = entry
     fit = {k: summ.get(k) for k in ("n", "dof", "chi2")}
     fit["residual_sd"] = summ["residual_variance"] ** 0.5 if "residual_variance" in summ else None
