@@ -2,9 +2,10 @@
 
 The calibration's FE model on mesh size h is not the continuum the measurement saw: its map
 differs by a discretisation error, which a least-squares fit reads partly as a parameter
-shift and which no residual reveals where it looks like one.  The check repeats the search
-on the mesh refined by ``refinement`` (size h / refinement), started at the coarse estimate
-(one or two steps: the shift is small), and reports the refined estimate.  Its own
+shift and which no residual reveals where it looks like one.  The check runs the search
+twice: on a coarse mesh (the workflow: the case's mesh coarsened by ``search_coarsening``,
+settings COARSE_SEARCH), then on the mesh ``refinement`` times finer (the case's own),
+started at the coarse estimate and its sensitivities, and reports the refined estimate.  Its own
 discretisation error is bounded as in Roache's grid convergence index (GCI):
 
     allowance_95 = safety |x_f - x_h| / (refinement^p - 1),

@@ -13,15 +13,18 @@ whose chi^2 is lower is accepted, and the sensitivities are carried to it by Bro
 update (no new difference runs); the trust region grows when the linear model predicted the
 decrease well (rho > 0.75) and the step reached its boundary.  A candidate that does not
 decrease chi^2 is rejected, the region shrinks to a quarter of its step, and secant
-sensitivities are replaced by forward differences at the centre before the next try.
+sensitivities are replaced by forward differences at the centre before the next try; so are
+they after MAX_SECANT_STEPS updates (a column stays stale while its parameter does not move).
 
 Stopping (noise-scaled, never a raw objective difference): the full Gauss-Newton step from
 the centre predicts a chi^2 decrease below ``chi2_tol`` residual variances, i.e. the estimate
-is within about sqrt(chi2_tol) standard errors of the least-squares optimum.  Before that is
+is within about sqrt(chi2_tol) standard errors of the least-squares optimum, or a step promised
+and gained less than one residual variance (below what the data and the FE map's roughness
+resolve), or a rejected step had promised less than one.  Before that is
 believed, the sensitivities at the centre are recomputed by central differences
 (``central_at_estimate``: the k forward and k backward neighbours, reusing any already run);
-if the step they predict is still worth taking the search goes on, otherwise it stops
-CONVERGED with the covariance resting on central differences.  Otherwise: the trust region
+if the step they predict is still larger than chi2_tol it is taken as one last candidate,
+and the search stops CONVERGED with the covariance resting on central differences.  Otherwise: the trust region
 has shrunk below the finite-difference step (NO_DECREASE), or the next batch would pass
 ``max_evaluations`` (MAXEVAL).  The estimate is always the accepted centre.
 
