@@ -24,6 +24,9 @@ calibration:
   # python -m capfit labtests synth data/ring/lab_tests_plan.csv --material config/ring-material.yaml
   #   --set R=0.88 --set alpha=0.09 --seed 2012 -o data/ring/lab_tests.csv) join it in the fit.
   lab_tests: data/ring/lab_tests.csv
+  # The press's force-travel record of both punches (7 readings, sigma 2 %; the truth's FE run on
+  # the finer mesh, python data/make_press_record.py).
+  press_record: data/ring/press_record.csv
   # Weighted least squares with the map's bias profiled out, searched by Gauss-Newton on the
   # ring's mesh coarsened by 2 and finished on its own mesh (docs/estimation.md).  A parameter
   # is reported identifiable when its 95 % interval, discretisation allowance included, lies

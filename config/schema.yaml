@@ -187,6 +187,12 @@ properties:
           docs/estimation.md) of material tests whose values join the map in the fit, each with its
           sigma; simulated at every design point by the material-point driver.  Constant-p shear
           below the cap separates R from alpha, which the map alone does not.
+      press_record:
+        type: string
+        description: >
+          gauss_newton: a press record (CSV punch,displacement_mm,force_kN,sigma_kN; punch names as in
+          the FE case, lower_0, upper_0, ...) whose forces join the map in the fit, each with its
+          sigma; compared at the record's displacements (docs/estimation.md).
       mesh_check:
         type: object
         description: >

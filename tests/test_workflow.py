@@ -279,7 +279,7 @@ def test_truth_parameters_held_out_recovery(tmp_path):
         print(f"held-out {name} = {value}:", entry)
         lo, hi = entry["interval_95"]
         assert lo <= value <= hi and lo <= entry["value"] <= hi, entry
-    assert cal["lab_tests"]["n"] == 4 and len(cal["lab_tests"]["tests"]) == 4
+    assert cal["lab_tests"]["n"] == 4 and len(cal["lab_tests"]["rows"]) == 4
     print("determined:", cal["determined"], "evaluations", cal["fe_evaluations"], cal["mesh_check_evaluations"])
     assert any(str(f).endswith("result.nc") for f in cal["provenance"]["inputs_sha256"])
     assert "lab.csv" in cal["provenance"]["inputs_sha256"]

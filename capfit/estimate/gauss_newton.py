@@ -53,6 +53,8 @@ DEFAULTS = {"fd_step": 0.01, "trust_radius": 0.25, "chi2_tol": 0.01, "max_evalua
             "confirm_convergence": True}
 
 
+#: measured blocks with a stated noise beside the map: material tests, press records
+KNOWN = ("lab", "press")
 #: secant updates after which the sensitivities are measured again by forward differences
 MAX_SECANT_STEPS = 3
 
@@ -73,12 +75,13 @@ class GaussNewton:
 
     # ------------------------------------------------------------------ construction and I/O
     @classmethod
-    def create(cls, parameters: Mapping, start: Mapping, measurement, lab=None, sensitivities=None,
+    def create(cls, parameters: Mapping, start: Mapping, measurement, lab=None, press=None, sensitivities=None,
                **settings) -> "GaussNewton":
         """parameters {name: (lower, upper)}; start {name: value}; measurement: the map's
         (specimen, photo) densities at the photos used (NaN = missing); lab: measured values with
         known noise, {'value': (n,), 'sigma': (n,), 'label': (n,)} (material tests,
-        :mod:`capfit.labtests`); sensitivities: {'sim': (P, k), 'lab': (n, k)} d/dx at the start
+        :mod:`capfit.labtests`); press: the same for a press record (:mod:`capfit.press`);
+        sensitivities: {'sim': (P, k), 'lab': (n, k), 'press': (m, k)} d/dx at the start
         (natural units) to start from instead of difference runs; settings: any of DEFAULTS."""
         unknown = set(settings) - set(DEFAULTS)
         if unknown:
@@ -114,8 +117,9 @@ class GaussNewton:
         meas = [[None if not np.isfinite(v) else float(v) for v in row]
                 for row in np.atleast_2d(np.asarray(measurement, float))]
         measured = {"map": meas}
-        if lab is not None:
-            measured["lab"] = KnownNoiseObservable(lab["value"], lab["sigma"]).to_state(lab.get("label"))
+        for name, block in (("lab", lab), ("press", press)):
+            if block is not None:
+                measured[name] = KnownNoiseObservable(block["value"], block["sigma"]).to_state(block.get("label"))
         state = {"format": FORMAT, "parameters": params, "start": x0, "settings": s,
                  "measurement": measured, "trust": float(s["trust_radius"]), "centre": None,
                  "batch": None, "pending": [], "evaluations": [], "path": [], "log": [], "done": False,
@@ -123,8 +127,10 @@ class GaussNewton:
         opt = cls(state)
         if sensitivities is not None:
             sens = {"sim": np.asarray(sensitivities["sim"], float).reshape(len(meas[0]), len(names)).tolist()}
-            if lab is not None:
-                sens["lab"] = np.asarray(sensitivities["lab"], float).reshape(len(lab["value"]), len(names)).tolist()
+            for name in KNOWN:
+                if name in measured:
+                    sens[name] = np.asarray(sensitivities[name], float).reshape(
+                        len(measured[name]["value"]), len(names)).tolist()
             state["inherited"] = sens
         opt._start(opt._round(np.array(x0)))
         opt._normalise()
@@ -171,8 +177,12 @@ class GaussNewton:
 
     @property
     def lab_observable(self) -> KnownNoiseObservable | None:
-        lab = self.state["measurement"].get("lab")
-        return None if lab is None else KnownNoiseObservable(lab["value"], lab["sigma"])
+        return self.known_observables().get("lab")
+
+    def known_observables(self) -> dict:
+        """{block name: KnownNoiseObservable} of the measured blocks with a stated noise, in KNOWN order."""
+        m = self.state["measurement"]
+        return {n: KnownNoiseObservable(m[n]["value"], m[n]["sigma"]) for n in KNOWN if n in m}
 
     def abandon(self, reason: str) -> None:
         """Stop now (no pending points), e.g. a mesh check without an estimate to check."""
@@ -231,7 +241,7 @@ class GaussNewton:
             return None
         r, J, raw, sim0, s2 = self._linearise()
         lo, hi = self._bounds
-        obs, lab = self.observable, self.lab_observable
+        obs = self.observable
         # the blocks are in units of their noise: unit variance, the t quantile on the map's dof
         out = summarise(c["point"], r, J, self.names, list(zip(lo, hi)), precision=precision, level=level,
                         n_nuisance=obs.n_nuisance, systematic=systematic, s2=1.0, dof=self._dof(),
@@ -239,9 +249,9 @@ class GaussNewton:
                         if obs.offset and not obs.scale else None)
         values = self._index[point_key(self.names, c["point"])]["values"]
         out["residual_variance"], out["chi2"], out["n"] = s2, values["wls"], obs.n
-        if lab is not None:
-            out["lab"] = {"n": lab.n, "chi2": values["lab_chi2"],
-                          "residual": lab.residual(values["lab"]).tolist()}
+        for name, block in self.known_observables().items():
+            out[name] = {"n": block.n, "chi2": values[f"{name}_chi2"],
+                         "residual": block.residual(values[name]).tolist()}
         out["pure_error_variance"] = obs.pure_error_var
         out["pure_error_dof"] = obs.pure_error_dof
         out["stopping_reason"] = self.stopping_reason
@@ -306,19 +316,19 @@ class GaussNewton:
         sim = result.get("sim")
         if sim is None or len(sim) != n_photo or not np.all(np.isfinite(np.asarray(sim, float))):
             raise ValueError(f"result for {key}: 'sim' must be {n_photo} finite simulated densities")
-        lab = self.lab_observable
-        if lab is not None:
-            ls = result.get("lab")
-            if ls is None or len(ls) != lab.n or not np.all(np.isfinite(np.asarray(ls, float))):
-                raise ValueError(f"result for {key}: 'lab' must be {lab.n} finite simulated test values")
+        known = self.known_observables()
+        for name, block in known.items():
+            ls = result.get(name)
+            if ls is None or len(ls) != block.n or not np.all(np.isfinite(np.asarray(ls, float))):
+                raise ValueError(f"result for {key}: {name!r} must be {block.n} finite simulated values")
         values = _plain(result)
         obs = self.observable
         res = obs.residual(sim)
         values["wls"] = float(res @ res)
         values["offset"], values["scale"] = obs.nuisance(sim)
-        if lab is not None:
-            rl = lab.residual(result["lab"])
-            values["lab_chi2"] = float(rl @ rl)
+        for name, block in known.items():
+            rl = block.residual(result[name])
+            values[f"{name}_chi2"] = float(rl @ rl)
         return {**rec, "status": "ok", "reason": "", "values": values}
 
     def _ev(self, point) -> dict | None:
@@ -327,8 +337,9 @@ class GaussNewton:
     def _fields(self, point) -> dict:
         v = self._ev(point)["values"]
         out = {"sim": np.array(v["sim"], float)}
-        if "lab" in self.state["measurement"]:
-            out["lab"] = np.array(v["lab"], float)
+        for name in KNOWN:
+            if name in self.state["measurement"]:
+                out[name] = np.array(v[name], float)
         return out
 
     def _dof(self) -> int:
@@ -337,7 +348,7 @@ class GaussNewton:
 
     def _merit(self, values, s2) -> float:
         """The weighted least-squares merit of an evaluation with the map's variance s2 of a centre."""
-        return values["wls"] / s2 + values.get("lab_chi2", 0.0)
+        return values["wls"] / s2 + sum(values.get(f"{n}_chi2", 0.0) for n in KNOWN)
 
     def _linearise(self):
         """At the centre: the stacked residual (n,) and its Jacobian (n, k) (natural units), each block
@@ -345,16 +356,16 @@ class GaussNewton:
         deviation s (s^2 = wls / dof), the lab tests' by their sigma -- the raw map sensitivities
         (P, k), the simulated map (P,) and s^2."""
         c = self.state["centre"]
-        obs, lab = self.observable, self.lab_observable
+        obs = self.observable
         e0 = self._ev(c["point"])["values"]
         sim0 = np.array(e0["sim"], float)
         raw = np.array(c["sens"]["sim"], float)
         s2 = e0["wls"] / self._dof()
         sd = math.sqrt(s2) if s2 > 0 else 1.0
         r, J = obs.residual(sim0) / sd, obs.jacobian(raw, sim0) / sd
-        if lab is not None:
-            r = np.concatenate([r, lab.residual(e0["lab"])])
-            J = np.vstack([J, lab.jacobian(np.array(c["sens"]["lab"], float))])
+        for name, block in self.known_observables().items():
+            r = np.concatenate([r, block.residual(e0[name])])
+            J = np.vstack([J, block.jacobian(np.array(c["sens"][name], float))])
         return r, J, raw, sim0, s2
 
     # ---- batches: start, candidate, jacobian (forward differences), refine (central differences)

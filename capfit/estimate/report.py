@@ -5,14 +5,15 @@ from .discretisation import mesh_check_summary
 from .gauss_newton import GaussNewton
 
 
-def _lab_entries(opt, summ):
-    """The lab tests' fit at the estimate: per test its label, value, sigma, residual (in sigma)."""
-    lab = opt.state["measurement"].get("lab")
-    if lab is None or "lab" not in summ:
+def _known_entries(opt, summ, name):
+    """A known-noise block's fit at the estimate (lab tests, press record): per row its label,
+    value, sigma and residual (in sigma)."""
+    block = opt.state["measurement"].get(name)
+    if block is None or name not in summ:
         return None
-    rows = [{"test": lb, "value": v, "sigma": sg, "residual_sigma": r}
-            for lb, v, sg, r in zip(lab["label"], lab["value"], lab["sigma"], summ["lab"]["residual"])]
-    return {"chi2": summ["lab"]["chi2"], "n": summ["lab"]["n"], "tests": rows}
+    rows = [{"what": lb, "value": v, "sigma": sg, "residual_sigma": r}
+            for lb, v, sg, r in zip(block["label"], block["value"], block["sigma"], summ[name]["residual"])]
+    return {"chi2": summ[name]["chi2"], "n": summ[name]["n"], "rows": rows}
 
 
 def _advice(name, summ) -> str:
@@ -82,5 +83,5 @@ def calibration_entries(opt: GaussNewton, precision=None, fine: GaussNewton | No
     fit["specimen_sd_dof"] = summ.get("pure_error_dof")
     return {"parameters": params, "correlation": summ.get("correlation"), "determined": determined,
             "offset": summ.get("offset"), "fit": fit, "discretisation": summ.get("discretisation"),
-            "lab_tests": _lab_entries(opt, summ),
+            "lab_tests": _known_entries(opt, summ, "lab"), "press_record": _known_entries(opt, summ, "press"),
             "warnings": warnings, "estimator": opt}

@@ -59,9 +59,8 @@ class FEMap:
         out.plan, out.fixed, out.runs = self.plan, self.fixed, 0
         return out
 
-    def __call__(self, values: dict):
-        """Simulated map (P,) or None when the FE run does not converge."""
-        from capfit.compare import area_average
+    def run(self, values: dict):
+        """The FE result Dataset at values (and the fixed ones), or None when the run does not converge."""
         from solver.fe.mesh import build_mesh
         from solver.fe.result import to_dataset
         from solver.fe.solve import solve
@@ -72,8 +71,17 @@ class FEMap:
         self.runs += 1
         if sol.status != "converged":
             return None
-        ds = to_dataset(case, mesh, sol)
+        return to_dataset(case, mesh, sol)
+
+    def photo_map(self, ds):
+        from capfit.compare import area_average
+
         return area_average(ds, *self.plan.footprints())
+
+    def __call__(self, values: dict):
+        """Simulated map (P,) or None when the FE run does not converge."""
+        ds = self.run(values)
+        return None if ds is None else self.photo_map(ds)
 
 
 def noisy_map(truth, specimens: int, photo_sigma: float, specimen_sigma: float, bias: float,
@@ -88,22 +96,28 @@ def noisy_map(truth, specimens: int, photo_sigma: float, specimen_sigma: float, 
 
 
 def calibrate(model, measurement, parameters: dict, start: dict, precision=None, fine_model=None,
-              refinement: float = 2.0, lab_tests=None, **settings) -> dict:
+              refinement: float = 2.0, lab_tests=None, press_record=None, **settings) -> dict:
     """Run the Gauss-Newton search to the end with ``model`` (values -> map or None) in process;
     with ``fine_model`` (the same on the mesh refined by ``refinement``), repeat it there from the
     estimate and include the discretisation allowance (:mod:`.discretisation`); ``lab_tests``:
-    measured material tests (capfit.labtests), simulated with ``model.card(values)``."""
+    measured material tests (capfit.labtests), simulated with ``model.card(values)``;
+    ``press_record``: measured press readings (capfit.press), from each run's force history."""
     from ..labtests import LabTestError, lab_measurement, simulate
+    from ..press import press_measurement, simulate_press
     from .discretisation import COARSE_SEARCH, mesh_check_summary
     from .gauss_newton import GaussNewton
 
     lab = lab_measurement(lab_tests) if lab_tests else None
+    press = press_measurement(press_record) if press_record else None
 
     def evaluate(m, p):
-        sim = m(p)
+        ds = m.run(p) if press_record else None
+        sim = m(p) if not press_record else (None if ds is None else m.photo_map(ds))
         if sim is None:
             return None
         out = {"sim": sim.tolist()}
+        if press_record:
+            out["press"] = simulate_press(ds, press_record).tolist()
         if lab is not None:
             try:
                 out["lab"] = simulate(m.card(p), lab_tests).tolist()
@@ -112,7 +126,8 @@ def calibrate(model, measurement, parameters: dict, start: dict, precision=None,
         return out
 
     def search(m, x0, sens=None, **extra):
-        opt = GaussNewton.create(parameters, x0, measurement, lab=lab, sensitivities=sens, **{**settings, **extra})
+        opt = GaussNewton.create(parameters, x0, measurement, lab=lab, press=press, sensitivities=sens,
+                                 **{**settings, **extra})
         while not opt.done:
             opt.tell([evaluate(m, p) for p in opt.ask()])
         return opt

@@ -23,6 +23,7 @@ MESH_CHECK = METHOD == "gauss_newton" and CAL["mesh_check"]["enabled"]
 COARSENING = float(CAL["mesh_check"]["search_coarsening"])
 SEARCH_REFINEMENT = 1.0 / COARSENING if MESH_CHECK else 1.0   # mesh of the search, relative to the case's
 LAB_TESTS = CAL.get("lab_tests")   # material tests fitted with the map (simulated inside the optimiser steps)
+PRESS_RECORD = CAL.get("press_record")   # punch forces fitted with the map (extracted by the compare jobs)
 
 
 def check_calibration_config(cal):
@@ -45,10 +46,34 @@ def check_calibration_config(cal):
         raise ValueError("config calibration.lab_tests needs method gauss_newton (the rsm method fits the map only)")
     if cal.get("lab_tests") and not Path(cal["lab_tests"]).is_file():
         raise ValueError(f"config calibration.lab_tests: no file {cal['lab_tests']}")
+    if cal.get("press_record"):
+        check_press_record(cal)
     extra = sorted(set(cal.get("precision", {})) - set(cal["parameters"]))
     if extra:
         raise ValueError(f"config calibration.precision names {', '.join(extra)}, which are not calibrated "
                          f"(calibration.parameters: {', '.join(cal['parameters'])})")
+
+
+def check_press_record(cal):
+    """The press record against the calibration case's punches and strokes, before any work."""
+    from capfit.press import PressRecordError, read_press_record
+    from solver.fe.case import load_case
+
+    if cal["method"] != "gauss_newton":
+        raise ValueError("config calibration.press_record needs method gauss_newton (the rsm method fits the map only)")
+    case = load_case(cal["fe_case"])
+    try:
+        readings = read_press_record(cal["press_record"], punch_names=case.punch_names)
+    except PressRecordError as exc:
+        raise ValueError(f"config calibration.press_record: {exc}") from None
+    for rd in readings:
+        side, k = rd.punch.split("_")
+        col = case.columns[int(k)]
+        stroke = abs(col.lower_z(1.0) - col.lower_z(0.0)) if side == "lower" else abs(col.upper_z(1.0) - col.upper_z(0.0))
+        if rd.displacement > stroke + 1e-9:
+            raise ValueError(f"config calibration.press_record: {cal['press_record']}, line {rd.line}, column "
+                             f"displacement_mm: {rd.displacement:g} mm is beyond the stroke of {rd.punch} "
+                             f"({stroke:g} mm in {cal['fe_case']})")
 
 
 check_calibration_config(CAL)
@@ -224,6 +249,14 @@ def micrograph_checksum(role):
     return path
 
 
+def compare_inputs(wc):
+    """The FE result and the measured map; for the calibration part also the press record."""
+    inputs = {"result": f"{RUNS}/{wc.fekey}/{wc.point}/result.nc", "map": f"{OUT}/{wc.role}/map.nc"}
+    if PRESS_RECORD and wc.role == "calibration":
+        inputs["press_record"] = PRESS_RECORD
+    return inputs
+
+
 def measure_inputs(wc):
     m = measurement(wc.role)
     if "manifest" in m:
@@ -276,6 +309,8 @@ def step_state(k, stage="search"):
 def _stage_inputs(wc, stage):
     k = int(wc.k)
     inputs = {"map": f"{OUT}/calibration/map.nc"}
+    if PRESS_RECORD:
+        inputs["press_record"] = PRESS_RECORD
     if LAB_TESTS:
         # the material the lab tests are simulated with: the frozen case's card (any mesh)
         inputs["lab_tests"] = LAB_TESTS
@@ -346,7 +381,7 @@ def best_compare(role):
 
 def input_checksums(wc):
     """Files whose checksums go into calibration.yaml's provenance."""
-    files = [CAL["fe_case"], frozen_case("calibration")[1]] + ([LAB_TESTS] if LAB_TESTS else [])
+    files = [CAL["fe_case"], frozen_case("calibration")[1]] + [f for f in (LAB_TESTS, PRESS_RECORD) if f]
     if MATERIAL_TESTS:
         files += [MATERIAL_TESTS[k] for k in SHEET_KEYS if k in MATERIAL_TESTS]
     m = measurement("calibration")

@@ -54,8 +54,7 @@ rule fe_run:
 
 rule compare:
     input:
-        result=lambda wc: f"{RUNS}/{wc.fekey}/{wc.point}/result.nc",
-        map=f"{OUT}/{{role}}/map.nc",
+        unpack(compare_inputs),
     output:
         f"{OUT}/{{role}}/compare/{{fekey}}/{{point}}.json",
     params:

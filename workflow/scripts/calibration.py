@@ -146,6 +146,7 @@ if GN:
     doc["fit"] = entries["fit"]
     doc["discretisation"] = entries["discretisation"]
     doc["lab_tests"] = entries["lab_tests"]
+    doc["press_record"] = entries["press_record"]
     doc["precision"] = dict(p.precision)
     doc["at_best"]["wls"] = values.get("wls")
 

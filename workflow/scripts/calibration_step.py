@@ -18,6 +18,7 @@ from capfit.compare import photo_footprints
 from capfit.estimate.gauss_newton import GaussNewton
 from capfit.estimate.loading import load_optimiser
 from capfit.labtests import LabTestError, lab_measurement, read_lab_tests, simulate
+from capfit.press import press_measurement, read_press_record
 from capfit.rsm.optimizer import Optimizer
 from solver.fe.case import load_case
 
@@ -44,6 +45,8 @@ if k == 0:
         measurement = np.asarray(mp["density_by_specimen"], float)[:, idx]
     cls = GaussNewton if p.method == "gauss_newton" else Optimizer
     extra = {"lab": lab_measurement(tests)} if tests else {}
+    if "press_record" in sm.input.keys():
+        extra["press"] = press_measurement(read_press_record(sm.input.press_record))
     coarse = None
     if "coarse" in sm.input.keys():
         # the mesh check: the search again on the case's mesh, from the coarse estimate and its sensitivities

@@ -4,6 +4,7 @@ import xarray as xr
 
 from capfit.compare import compare, measures
 from capfit.densitymap_poly import fit
+from capfit.press import read_press_record, simulate_press
 from capfit.workflow_io import parse_point, write_json
 
 sm = snakemake  # noqa: F821  (injected by Snakemake)
@@ -15,6 +16,10 @@ with xr.open_dataset(sm.input.result) as res, xr.open_dataset(sm.input.map) as m
           "n_increments": int(res.attrs.get("n_increments", 0))}
     if out["status"] == "failed":
         out["reason"] = f"FE run failed: {fe['message']}"
+    elif "press_record" in sm.input.keys():
+        # the punch forces at the press record's displacements (checked against the case at start)
+        readings = read_press_record(sm.input.press_record)
+        out["press"] = simulate_press(res, readings, sm.input.press_record).tolist()
     elif p.fit:
         # the seed's choice: both maps replaced by their polynomial fits before comparing
         idx = np.asarray(out["photo"])

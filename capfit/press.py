@@ -1,0 +1,144 @@
+"""Press records as calibration observables: punch force against punch travel.
+
+A press record (CSV, one row per reading; lines starting with ``#`` are comments)::
+
+    punch,displacement_mm,force_kN,sigma_kN
+    upper_0,2.0,31.5,0.8
+    upper_0,4.0,70.2,1.2
+
+``punch`` is a punch name of the FE case (``lower_0``, ``upper_0``, ... as in result.nc's
+``punch`` coordinate); ``displacement_mm`` the punch's travel from the fill position (> 0,
+increasing within each punch); ``force_kN`` the compaction force the press measured (> 0) and
+``sigma_kN`` its standard deviation (> 0).  The simulated force is the FE run's force history
+of that punch, interpolated linearly at the record's displacements.
+
+Noise: state what the load cell and the reading give.  The errors of a press record are
+partly common to all its rows (a load-cell calibration error scales the whole curve), which
+independent sigma do not describe: give few, well-separated readings with a sigma that
+includes the calibration uncertainty rather than every sample of the record.
+
+R and alpha move the punch forces in about the same proportion as the map (alpha about 5
+times R): a press record sharpens what the map determines rather than separating them; the
+die-wall friction moves it strongly.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+COLUMNS = ("punch", "displacement_mm", "force_kN", "sigma_kN")
+
+
+class PressRecordError(ValueError):
+    """A bad press record; the message names the file, the line and the column."""
+
+
+@dataclass(frozen=True)
+class Reading:
+    punch: str
+    displacement: float   # mm
+    force: float          # kN (NaN in a plan)
+    sigma: float          # kN
+    line: int
+
+    @property
+    def label(self) -> str:
+        return f"{self.punch} at {self.displacement:g} mm"
+
+
+def read_press_record(path, punch_names=None, require_values: bool = True) -> list[Reading]:
+    """Read and validate a press record; ``punch_names``: the FE case's punches (checked when given)."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise PressRecordError(f"{path}: cannot read the press record ({exc})") from None
+    lines = [(i, ln) for i, ln in enumerate(text.splitlines(), start=1)
+             if ln.strip() and not ln.lstrip().startswith("#")]
+    if not lines:
+        raise PressRecordError(f"{path}: empty press record; expected a header {','.join(COLUMNS)} and rows")
+    header_line, header = lines[0]
+    cols = [c.strip() for c in header.split(",")]
+    missing = [c for c in COLUMNS if c not in cols]
+    unknown = [c for c in cols if c not in COLUMNS]
+    if missing or unknown:
+        what = [f"missing column(s) {', '.join(missing)}"] if missing else []
+        what += [f"unknown column(s) {', '.join(unknown)}"] if unknown else []
+        raise PressRecordError(f"{path}, line {header_line}: {'; '.join(what)}; expected {','.join(COLUMNS)} "
+                               "(units are part of the names: mm, kN)")
+    out, last = [], {}
+    for line, row in lines[1:]:
+        cells = [c.strip() for c in row.split(",")]
+        if len(cells) != len(cols):
+            raise PressRecordError(f"{path}, line {line}: {len(cells)} cells, the header has {len(cols)}")
+        rec = dict(zip(cols, cells))
+
+        def number(col, empty_ok=False):
+            s = rec[col]
+            if s == "" and empty_ok:
+                return math.nan
+            try:
+                v = float(s)
+            except ValueError:
+                raise PressRecordError(f"{path}, line {line}, column {col}: {s!r} is not a number") from None
+            if not (math.isfinite(v) and v > 0):
+                raise PressRecordError(f"{path}, line {line}, column {col}: {s} must be a finite number > 0")
+            return v
+
+        punch = rec["punch"]
+        if punch_names is not None and punch not in punch_names:
+            raise PressRecordError(f"{path}, line {line}, column punch: {punch!r} is not a punch of the FE case; "
+                                   f"allowed: {', '.join(punch_names)}")
+        d = number("displacement_mm")
+        if punch in last and not d > last[punch]:
+            raise PressRecordError(f"{path}, line {line}, column displacement_mm: {d:g} does not increase "
+                                   f"(previous reading of {punch}: {last[punch]:g} mm)")
+        last[punch] = d
+        out.append(Reading(punch, d, number("force_kN", empty_ok=not require_values), number("sigma_kN"), line))
+    if not out:
+        raise PressRecordError(f"{path}: the press record has a header but no rows")
+    return out
+
+
+def simulate_press(result, readings, source: str = "press record") -> np.ndarray:
+    """The FE force (kN) of each reading's punch at its displacement: result is an FE result Dataset."""
+    names = [str(n) for n in np.asarray(result["punch"])]
+    disp = np.asarray(result["punch_displacement"], float)
+    force = np.asarray(result["punch_force"], float)
+    out = np.empty(len(readings))
+    for i, rd in enumerate(readings):
+        if rd.punch not in names:
+            raise PressRecordError(f"{source}, line {rd.line}, column punch: {rd.punch!r} is not a punch of the "
+                                   f"FE result; allowed: {', '.join(names)}")
+        j = names.index(rd.punch)
+        d = np.concatenate([[0.0], disp[:, j]])
+        f = np.concatenate([[0.0], force[:, j]])
+        if not rd.displacement <= d[-1] + 1e-9:
+            raise PressRecordError(f"{source}, line {rd.line}, column displacement_mm: {rd.displacement:g} mm is "
+                                   f"beyond the punch's stroke in the FE case ({d[-1]:g} mm)")
+        out[i] = float(np.interp(rd.displacement, d, f))
+    return out
+
+
+def synthesise_press(result, readings, seed: int) -> list[Reading]:
+    """The plan's readings measured on a virtual part (an FE result): simulated plus N(0, sigma), seeded."""
+    rng = np.random.default_rng(seed)
+    sim = simulate_press(result, readings)
+    noise = rng.normal(0.0, [r.sigma for r in readings])
+    return [Reading(r.punch, r.displacement, float(f), r.sigma, r.line) for r, f in zip(readings, sim + noise)]
+
+
+def press_measurement(readings) -> dict:
+    """The Gauss-Newton ``press`` block (values, sigma, labels)."""
+    return {"value": [r.force for r in readings], "sigma": [r.sigma for r in readings],
+            "label": [r.label for r in readings]}
+
+
+def write_press_record(readings, out) -> None:
+    from .workflow_io import write_atomic
+
+    rows = [",".join(COLUMNS)] + [f"{r.punch},{r.displacement!r},{r.force!r},{r.sigma!r}" for r in readings]
+    write_atomic(out, "\n".join(rows) + "\n")

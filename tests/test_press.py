@@ -1,0 +1,94 @@
+"""Press records as observables: the record's checks, the simulated forces, and a fit with the map."""
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from capfit.estimate.virtual_lab import FEMap, PhotoPlan, calibrate, noisy_map
+from capfit.press import PressRecordError, Reading, read_press_record, simulate_press, synthesise_press
+
+HEADER = "punch,displacement_mm,force_kN,sigma_kN"
+ROWS = "upper_0,2.0,20.1,0.5\nupper_0,4.0,44.8,1.0"
+PUNCHES = ("lower_0", "upper_0")
+COARSE = "config/tests/ring-coarse.yaml"
+PLAN = PhotoPlan((7.35, 11.2), (15.5, 23.25), (0.77, 0.775))
+
+
+@pytest.mark.parametrize("text, words", [
+    ("", ["empty press record"]),
+    (HEADER + "\n", ["header but no rows"]),
+    ("punch,displacement_mm,force_kN\nupper_0,2.0,20.1", ["line 1", "missing column", "sigma_kN"]),
+    (HEADER.replace("force_kN", "force_N") + "\n" + ROWS, ["line 1", "force_kN", "force_N", "units"]),
+    (HEADER + "\n" + ROWS.replace("upper_0,4.0", "middle_0,4.0"), ["line 3", "column punch", "middle_0",
+                                                                  "lower_0, upper_0"]),
+    (HEADER + "\n" + ROWS.replace("4.0", "1.5"), ["line 3", "column displacement_mm", "does not increase"]),
+    (HEADER + "\n" + ROWS.replace("44.8", "nan"), ["line 3", "column force_kN"]),
+    (HEADER + "\n" + ROWS.replace("0.5", "-0.5"), ["line 2", "column sigma_kN", "> 0"]),
+    (HEADER + "\n" + ROWS.replace("20.1", "abc"), ["line 2", "column force_kN", "not a number"]),
+    (HEADER + "\n" + ROWS.replace("20.1", ""), ["line 2", "column force_kN"]),
+    (HEADER + "\n" + ROWS + ",9", ["line 3", "cells"]),
+])
+def test_bad_records_name_file_line_and_column(tmp_path, text, words):
+    path = tmp_path / "press.csv"
+    path.write_text(text)
+    with pytest.raises(PressRecordError) as exc:
+        read_press_record(path, punch_names=PUNCHES)
+    msg = str(exc.value)
+    assert str(path) in msg and all(w in msg for w in words), msg
+
+
+@pytest.fixture(scope="module")
+def truth_run():
+    return FEMap(COARSE, PLAN, mesh_size=0.35).run({"R": 0.7, "alpha": 0.09})
+
+
+def test_simulated_force_interpolates_the_history_and_refuses_beyond_the_stroke(truth_run):
+    ds = truth_run
+    j = [str(n) for n in ds["punch"].values].index("upper_0")
+    d, f = ds["punch_displacement"].values[:, j], ds["punch_force"].values[:, j]
+    i = len(d) // 2
+    mid = 0.5 * (d[i] + d[i + 1])
+    got = simulate_press(ds, [Reading("upper_0", float(d[i]), np.nan, 1.0, 2), Reading("upper_0", mid, np.nan, 1.0, 3)])
+    assert got[0] == pytest.approx(f[i], rel=1e-12)
+    assert got[1] == pytest.approx(0.5 * (f[i] + f[i + 1]), rel=1e-12)
+    # double action: both punches carry the same force at the same travel (symmetry)
+    both = simulate_press(ds, [Reading("upper_0", 7.0, np.nan, 1.0, 2), Reading("lower_0", 7.0, np.nan, 1.0, 3)])
+    assert both[0] == pytest.approx(both[1], rel=1e-6)
+    with pytest.raises(PressRecordError, match="line 4, column displacement_mm: 9 mm is beyond"):
+        simulate_press(ds, [Reading("upper_0", 9.0, np.nan, 1.0, 4)], "rec.csv")
+
+
+def test_cli_names_a_bad_result(tmp_path):
+    rec = tmp_path / "rec.csv"
+    rec.write_text(HEADER + "\n" + ROWS)
+    bad = tmp_path / "empty.nc"
+    bad.write_bytes(b"")
+    proc = subprocess.run([sys.executable, "-m", "capfit", "press", "simulate", str(rec), "--result", str(bad)],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr and str(bad) in proc.stderr
+
+
+def test_press_record_joins_the_map(truth_run):
+    """R with alpha fixed, coarse ring, truth on 0.35 mm: the press record (six readings, 2 % sigma)
+    narrows R's interval against the map alone, and both intervals cover the truth."""
+    ds = truth_run
+    meas = noisy_map(FEMap(COARSE, PLAN).photo_map(ds), 3, 0.015, 0.005, 0.02, seed=11)
+    travel = [2.0, 4.0, 6.0, 7.0, 7.5, 7.75]
+    plan = [Reading("upper_0", d, np.nan, 1.0, i + 2) for i, d in enumerate(travel)]
+    forces = simulate_press(ds, plan)
+    plan = [Reading(r.punch, r.displacement, np.nan, 0.02 * f, r.line) for r, f in zip(plan, forces)]
+    record = synthesise_press(ds, plan, seed=3)
+    model = FEMap(COARSE, PLAN, fixed={"alpha": 0.09})
+    out = {}
+    for name, press in (("map", None), ("map+press", record)):
+        out[name] = calibrate(model, meas, {"R": (0.01, 1.5)}, {"R": 0.3}, fine_model=model.refined(2.0),
+                              press_record=press)
+        lo, hi = out[name]["interval"]["R"]
+        print(name, out[name]["estimate"], out[name]["interval"], out[name].get("press", {}).get("chi2"))
+        assert lo <= 0.7 <= hi and lo <= out[name]["estimate"]["R"] <= hi
+    w = {k: v["interval"]["R"][1] - v["interval"]["R"][0] for k, v in out.items()}
+    assert w["map+press"] < w["map"]
+    assert out["map+press"]["press"]["n"] == 6
