@@ -92,3 +92,27 @@ def test_press_record_joins_the_map(truth_run):
     w = {k: v["interval"]["R"][1] - v["interval"]["R"][0] for k, v in out.items()}
     assert w["map+press"] < w["map"]
     assert out["map+press"]["press"]["n"] == 6
+
+
+def test_wall_friction_mu_from_the_press_record():
+    """mu (every wall's Coulomb friction) as a design value: the press record, which friction moves
+    strongly, determines it beside R (alpha fixed); both intervals cover the truth."""
+    truth = {"R": 0.7, "alpha": 0.09, "mu": 0.12}
+    ds = FEMap(COARSE, PLAN, mesh_size=0.35).run(truth)
+    j = [str(n) for n in ds["punch"].values].index("upper_0")
+    meas = noisy_map(FEMap(COARSE, PLAN).photo_map(ds), 3, 0.015, 0.005, 0.02, seed=12)
+    plan = [Reading(p, d, np.nan, 1.0, i + 2) for i, (p, d) in
+            enumerate([("upper_0", 2.0), ("upper_0", 4.0), ("upper_0", 6.0), ("upper_0", 7.75), ("lower_0", 7.75)])]
+    f = simulate_press(ds, plan)
+    record = synthesise_press(ds, [Reading(r.punch, r.displacement, np.nan, 0.02 * x, r.line)
+                                   for r, x in zip(plan, f)], seed=4)
+    assert ds["punch_force"].values[-1, j] > 0
+    model = FEMap(COARSE, PLAN, fixed={"alpha": 0.09})
+    out = calibrate(model, meas, {"R": (0.01, 1.5), "mu": (0.02, 0.3)}, {"R": 0.3, "mu": 0.17},
+                    fine_model=model.refined(2.0), press_record=record)
+    print(out["estimate"], out["interval"], out["determined"][:1], out["evaluations"], out["refined_evaluations"])
+    for name in ("R", "mu"):
+        lo, hi = out["interval"][name]
+        assert lo <= truth[name] <= hi and lo <= out["estimate"][name] <= hi, (name, out["interval"])
+    # the press record pins the friction to a few hundredths
+    assert out["interval"]["mu"][1] - out["interval"]["mu"][0] < 0.1

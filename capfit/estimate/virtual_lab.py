@@ -48,8 +48,10 @@ class FEMap:
         self.runs = 0
 
     def card(self, values: dict):
-        """The case's material card at values (and the fixed ones)."""
-        return self.case.material.with_values(**{**self.fixed, **values})
+        """The case's material card at values (and the fixed ones; mu is not a card value)."""
+        from solver.fe.case import with_design_values
+
+        return with_design_values(self.case, {**self.fixed, **values}).material
 
     def refined(self, refinement: float = 2.0) -> "FEMap":
         """The same model on the mesh refined by ``refinement`` (size / refinement)."""
@@ -65,7 +67,9 @@ class FEMap:
         from solver.fe.result import to_dataset
         from solver.fe.solve import solve
 
-        case = dataclasses.replace(self.case, material=self.case.material.with_values(**{**self.fixed, **values}))
+        from solver.fe.case import with_design_values
+
+        case = with_design_values(self.case, {**self.fixed, **values})
         mesh = build_mesh(case)
         sol = solve(case, mesh)
         self.runs += 1

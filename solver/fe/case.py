@@ -231,6 +231,26 @@ class Case:
 # ---------------------------------------------------------------------------
 # loading and validation
 # ---------------------------------------------------------------------------
+#: design parameters that are not material-card values: ``mu``, the Coulomb friction of every wall
+#: (die, core rod and the side faces of neighbouring punches) as one constant
+FRICTION_PARAMETERS = ("mu",)
+
+
+def with_design_values(case: Case, values) -> Case:
+    """The case at design values: card values (R, alpha, ...) replaced in its material, ``mu`` in
+    its wall friction; each re-validated (a CardError names the value)."""
+    import dataclasses
+
+    mat = {k: float(v) for k, v in values.items() if k not in FRICTION_PARAMETERS}
+    out = dataclasses.replace(case, material=case.material.with_values(**mat)) if mat else case
+    if "mu" in values:
+        mu = float(values["mu"])
+        if not (math.isfinite(mu) and 0.0 <= mu <= 1.0):
+            raise CaseError(f"{case.source}: design value mu = {values['mu']!r} outside [0, 1] (Coulomb wall friction)")
+        out = dataclasses.replace(out, friction=dataclasses.replace(out.friction, die=mu, core_rod=mu, side=mu))
+    return out
+
+
 def load_case(case: str | Path | dict, source: str | None = None) -> Case:
     """Read a case from a YAML path or a mapping, validate it, return a :class:`Case`.
 

@@ -28,7 +28,8 @@ def add_parser(subparsers) -> None:
     run.add_argument("--vtu", type=Path, metavar="RESULT.vtu", help="also write the final mesh and fields")
     run.add_argument("--material", type=Path, metavar="CARD.yaml", help="use this card instead of the case's")
     run.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
-                     help="override a scalar material parameter (e.g. R=0.88 alpha=0.09); repeatable")
+                     help="override a scalar material parameter (e.g. R=0.88 alpha=0.09) or mu, the "
+                          "Coulomb friction of every wall; repeatable")
     run.add_argument("--time-limit", type=float, metavar="SECONDS",
                      help="wall-clock limit: the run ends as status=failed past it (overrides the case's time_limit_s)")
     run.add_argument("--quiet", action="store_true", help="no progress lines")
@@ -69,20 +70,21 @@ def load(args):
     import dataclasses
 
     from ..card import load_material
-    from .case import load_case
+    from .case import FRICTION_PARAMETERS, load_case, with_design_values
 
     case = load_case(args.case)
     material = case.material
     if getattr(args, "material", None) is not None:
         material = load_material(args.material)
     values = _overrides(getattr(args, "set", []))
-    if values:
-        unknown = sorted(set(values) - set(material.to_dict()))
-        if unknown:
-            raise CardError(f"--set {unknown[0]}: not a material parameter; allowed: "
-                            f"{', '.join(material.to_dict())}")
-        material = material.with_values(**values)
     case = dataclasses.replace(case, material=material)
+    if values:
+        allowed = list(material.to_dict()) + list(FRICTION_PARAMETERS)
+        unknown = sorted(set(values) - set(allowed))
+        if unknown:
+            raise CardError(f"--set {unknown[0]}: not a material parameter or mu (wall friction); allowed: "
+                            f"{', '.join(allowed)}")
+        case = with_design_values(case, values)
     limit = getattr(args, "time_limit", None)
     if limit is not None:
         if not limit > 0:

@@ -163,11 +163,17 @@ def frozen_case(role, refinement=1.0, mesh_size=None, material=None):
     if card is not None:
         case["material"] = card
     for name, value in (material or {}).items():
-        case["material"][name] = float(value)
+        if name == "mu":        # a design value of the walls, not of the card
+            case["friction"].update(die=float(value), core_rod=float(value), side=float(value))
+        else:
+            case["material"][name] = float(value)
     case.pop("time_limit_s", None)
     keyed = json.loads(json.dumps(case))
     for name in OVERRIDDEN:
         keyed["material"].pop(name, None)
+        if name == "mu":        # every wall's friction comes from the point string
+            for wall in ("die", "core_rod", "side"):
+                keyed["friction"].pop(wall, None)
     digest = hashlib.sha256(json.dumps({"case": keyed, "design": OVERRIDDEN, "solver": SOLVER_BUILD},
                                        sort_keys=True).encode()).hexdigest()[:12]
     path = Path(RUNS) / digest / "case.yaml"

@@ -20,13 +20,13 @@ from capfit.estimate.loading import load_optimiser
 from capfit.labtests import LabTestError, lab_measurement, read_lab_tests, simulate
 from capfit.press import press_measurement, read_press_record
 from capfit.rsm.optimizer import Optimizer
-from solver.fe.case import load_case
+from solver.fe.case import load_case, with_design_values
 
 sm = snakemake  # noqa: F821  (injected by Snakemake)
 p = sm.params
 k = int(sm.wildcards.k)
 tests = read_lab_tests(sm.input.lab_tests) if "lab_tests" in sm.input.keys() else None
-card = load_case(sm.input.case).material if tests else None
+case = load_case(sm.input.case) if tests else None
 
 
 def with_lab(point, result):
@@ -34,7 +34,8 @@ def with_lab(point, result):
     if tests is None or result.get("status") == "failed":
         return result
     try:
-        return {**result, "lab": simulate(card.with_values(**{**p.fixed, **point}), tests).tolist()}
+        card = with_design_values(case, {**p.fixed, **point}).material
+        return {**result, "lab": simulate(card, tests).tolist()}
     except LabTestError as exc:
         return {"status": "failed", "reason": str(exc)}
 
