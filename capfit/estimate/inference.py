@@ -5,8 +5,10 @@ profiled out, :mod:`.observables`), the residual variance is s^2 = |r|^2 / (n - 
 (m nuisance parameters) and the covariance s^2 (J^T J)^-1.  The 95 % intervals are
 x_i +- t(0.975, n - k - m) SE_i: the linearised (Wald) interval, which is the profile-
 likelihood interval of the model linearised at x; the estimate is its centre by
-construction.  A parameter is identifiable when its interval lies inside its bounds and
-its half-width is at most ``precision[name]`` (when given).  The eigen-directions of the
+construction.  A parameter is identifiable when its interval lies inside its bounds, its
+half-width is at most ``precision[name]`` (when given), and it is not strongly correlated with a
+parameter whose estimate sits on a bound (a constrained optimum, where the linearisation of the
+others is conditional on that bound).  The eigen-directions of the
 covariance give the combinations the data do determine.
 """
 from __future__ import annotations
@@ -16,6 +18,8 @@ from scipy import stats
 
 #: eigenvalues of J^T J below this fraction of the largest count as zero (no information)
 RANK_TOL = 1e-12
+#: a parameter correlated more than this with one whose estimate is on a bound is not identifiable
+CORRELATION_AT_BOUND = 0.5
 
 
 def _combination_text(names, c, half) -> str:
@@ -85,6 +89,17 @@ def summarise(x, residual, jacobian, names, bounds, precision=None, level=0.95,
                                            f"precision {precision[n]:g}")
         else:
             ident[n], reasons[n] = True, None
+    # an estimate on a bound is a constrained optimum: the linearised intervals of the parameters
+    # correlated with it are conditional on that bound and not to be trusted (on the virtual lab,
+    # alpha stuck at its lower bound took R's interval off the truth in 3 of 40 replicates)
+    span_all = hi - lo
+    on_bound = [j for j in range(k) if min(x[j] - lo[j], hi[j] - x[j]) <= 1e-9 * span_all[j]]
+    corr = out["correlation"]
+    for i, n in enumerate(names):
+        for j in on_bound:
+            if j != i and ident[n] and corr is not None and abs(corr[i][j]) > CORRELATION_AT_BOUND:
+                ident[n], reasons[n] = False, (f"its interval is conditional on {names[j]} at its bound "
+                                               f"({x[j]:g}), with which it is correlated ({corr[i][j]:+.2f})")
     out["identifiable"], out["reason"] = ident, reasons
     # combinations: eigen-directions of the information, scaled to the bound ranges for choosing
     # the leading parameter, best determined first
