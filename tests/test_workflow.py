@@ -283,3 +283,24 @@ def test_truth_parameters_held_out_recovery(tmp_path):
     print("determined:", cal["determined"], "evaluations", cal["fe_evaluations"], cal["mesh_check_evaluations"])
     assert any(str(f).endswith("result.nc") for f in cal["provenance"]["inputs_sha256"])
     assert "lab.csv" in cal["provenance"]["inputs_sha256"]
+
+
+@pytest.mark.parametrize("key, text, words", [
+    ("lab_tests", "test,preload_MPa,pressure_MPa,strain,quantity,value,sigma\n"
+                  "constant_p_shear,300,40,0.01,q_MPa,180,-3", ["lab.csv, line 2, column sigma"]),
+    ("lab_tests", None, ["lab.csv", "cannot read"]),
+    ("press_record", "punch,displacement_mm,force_kN,sigma_kN\nmiddle_0,2,20,1", ["column punch", "lower_0, upper_0"]),
+    ("press_record", "punch,displacement_mm,force_kN,sigma_kN\nupper_0,9,20,1", ["beyond the stroke of upper_0"]),
+])
+def test_bad_lab_tests_and_press_records_refused_at_start(tmp_path, key, text, words):
+    wd = workdir(tmp_path / "wd")
+    cfg = yaml.safe_load((wd / CONFIG).read_text())
+    name = "lab.csv" if key == "lab_tests" else "press.csv"
+    if text is not None:
+        (wd / name).write_text(text)
+    cfg["calibration"][key] = name
+    (wd / "config/tests/bad.yaml").write_text(yaml.safe_dump(cfg))
+    code, out = _dry_run(wd, config="config/tests/bad.yaml")
+    assert code != 0 and f"calibration.{key}" in out and all(w in out for w in words), out[-2000:]
+    assert "Traceback" not in out
+    assert not (wd / "results/coarse").exists()

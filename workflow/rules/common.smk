@@ -44,8 +44,13 @@ def check_calibration_config(cal):
                          f"{cal['method']!r}; allowed: {', '.join(allowed)}")
     if cal.get("lab_tests") and cal["method"] != "gauss_newton":
         raise ValueError("config calibration.lab_tests needs method gauss_newton (the rsm method fits the map only)")
-    if cal.get("lab_tests") and not Path(cal["lab_tests"]).is_file():
-        raise ValueError(f"config calibration.lab_tests: no file {cal['lab_tests']}")
+    if cal.get("lab_tests"):
+        from capfit.labtests import LabTestError, read_lab_tests
+
+        try:
+            read_lab_tests(cal["lab_tests"])
+        except LabTestError as exc:
+            raise ValueError(f"config calibration.lab_tests: {exc}") from None
     if cal.get("press_record"):
         check_press_record(cal)
     extra = sorted(set(cal.get("precision", {})) - set(cal["parameters"]))
