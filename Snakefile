@@ -40,6 +40,7 @@ localrules:
     plots,
     identifiability,
     search_space,
+    design,
 
 
 wildcard_constraints:

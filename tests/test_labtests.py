@@ -143,3 +143,38 @@ def test_lab_results_are_checked():
         opt.tell([{"sim": map_model(p).tolist()} for p in opt.ask()])
     with pytest.raises(ValueError, match="sigma"):
         GaussNewton.create(BOUNDS, {"a": 0.5, "b": 0.5}, meas, lab={"value": [1.0], "sigma": [0.0]})
+
+
+def test_design_predicts_the_reported_intervals_and_ranks_candidates():
+    """The design table's 'configured data' row is the fit's own interval; dropping the lab block
+    widens it; every added test narrows or keeps it (information adds)."""
+    from capfit.estimate.design import design_table
+
+    bounds = {"R": (0.3, 1.5), "alpha": (0.02, 0.2)}
+    card = load_material(CARD)
+
+    def map_r(p):   # a map that sees R + 5 alpha only, as the FE maps do
+        return 6.0 + 0.1 * (p["R"] + 5.0 * p["alpha"]) * T + 0.002 * p["alpha"] * T ** 2
+
+    truth = {"R": 0.88, "alpha": 0.09}
+    tests = synthesise(card.with_values(**truth), [LabTest("constant_p_shear", 300.0, 40.0, 0.01, "q_MPa",
+                                                           math.nan, 3.0, 2)], seed=1)
+    rng = np.random.default_rng(2)
+    meas = map_r(truth)[None, :] + rng.normal(0, 0.01, (3, T.size))
+    opt = GaussNewton.create(bounds, {"R": 0.8, "alpha": 0.1}, meas, scale=False,
+                             lab={"value": [t.value for t in tests], "sigma": [3.0]})
+    while not opt.done:
+        opt.tell([{"sim": map_r(p).tolist(), "lab": simulate(card.with_values(**p), tests).tolist()}
+                  for p in opt.ask()])
+    summ = opt.summary(precision={"R": 0.05, "alpha": 0.01})
+    out = design_table(opt, lambda v: card.with_values(**v), precision={"R": 0.05, "alpha": 0.01})
+    rows = {r["data"]: r for r in out["rows"]}
+    conf = rows["configured data"]["half_width"]
+    for n in ("R", "alpha"):
+        half = summ["interval"][n][1] - summ["estimate"][n]
+        assert conf[n] == pytest.approx(half, rel=1e-9)
+        assert rows["without the lab block"]["half_width"][n] > conf[n]
+        for label, r in rows.items():
+            if label.startswith("+"):
+                assert r["half_width"][n] <= conf[n] * (1 + 1e-9)
+    assert rows["configured data"]["meets"] == all(summ["identifiable"].values())

@@ -116,6 +116,20 @@ def test_second_invocation_runs_nothing(coarse):
     assert executed(log, "fe_run") == []
 
 
+def test_design_target_predicts_the_reported_interval(coarse):
+    """snakemake design: the configured data's predicted half-width is the reported one (allowance
+    included), no FE job runs, and the candidates are listed."""
+    wd, _, _ = coarse
+    log = snakemake(wd, "design")
+    assert executed(log, "fe_run") == []
+    cal = yaml.safe_load((wd / "results/coarse/calibration.yaml").read_text())
+    des = yaml.safe_load((wd / "results/coarse/design.yaml").read_text())
+    R = cal["parameters"]["R"]
+    conf = next(r for r in des["rows"] if r["data"] == "configured data")
+    assert conf["half_width"]["R"] == pytest.approx(R["interval_95"][1] - R["value"], rel=1e-6)
+    assert len(des["rows"]) > 10 and (wd / "results/coarse/design.csv").read_text().startswith("data,half_width_R")
+
+
 def test_new_micrographs_recompute_no_fe_key(coarse, tmp_path):
     """Real photos (manifest + plan) replace the demo; then one specimen's photos are replaced
     by new ones copied with old modification times.  The measurement reruns, FE runs only

@@ -36,3 +36,23 @@ rule search_space:
         "../../envs/capfit.yaml"
     script:
         "../scripts/search_space.py"
+
+
+rule design:
+    # what to measure next: predicted 95 % intervals of candidate data sets at the estimate
+    input:
+        unpack(final_states),
+        calibration=f"{OUT}/calibration.yaml",
+        case=lambda wc: frozen_case("calibration")[1],
+    output:
+        summary=f"{OUT}/design.yaml",
+        table=report(f"{OUT}/design.csv", caption="../report/design.rst", category="Calibration"),
+    params:
+        fixed=FIXED,
+        precision=CAL["precision"],
+    log:
+        f"{OUT}/logs/design.log",
+    conda:
+        "../../envs/capfit.yaml"
+    script:
+        "../scripts/design.py"
