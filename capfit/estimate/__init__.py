@@ -1,9 +1,12 @@
 """Weighted least-squares calibration: observables, a trust-region Gauss-Newton search on
-finite-difference FE sensitivities, and linearised confidence intervals.
+finite-difference and secant FE sensitivities, and linearised confidence intervals.
 
-:mod:`.observables`   the measured data and their noise models (residual vectors);
-:mod:`.gauss_newton`  the search behind an ask/tell interface with a JSON state;
-:mod:`.inference`     covariance, 95 % intervals, identifiability, determined combinations.
+:mod:`.observables`     the measured data and their noise models (residual vectors);
+:mod:`.gauss_newton`    the search behind an ask/tell interface with a JSON state;
+:mod:`.inference`       covariance, 95 % intervals, identifiability, determined combinations;
+:mod:`.discretisation`  the mesh check: the search on two meshes and the GCI allowance;
+:mod:`.design`          predicted intervals of candidate data sets at the estimate;
+:mod:`.virtual_lab`     in-process FE maps and noise for recovery and coverage studies.
 
 See ``docs/estimation.md``.
 """
