@@ -25,11 +25,12 @@ different proportion (about 7) or with alpha alone (p = 30 MPa), which separates
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
+
+from .csv_rows import number as _number
+from .csv_rows import read_rows
 
 KINDS = ("constant_p_shear", "triaxial")
 QUANTITIES = ("q_MPa",)
@@ -62,42 +63,12 @@ class LabTest:
 
 def read_lab_tests(path, require_values: bool = True) -> list[LabTest]:
     """Read and validate a lab-test sheet; with ``require_values`` every row needs a value."""
-    path = Path(path)
-    try:
-        text = path.read_text()
-    except (OSError, UnicodeDecodeError) as exc:
-        raise LabTestError(f"{path}: cannot read the lab-test sheet ({exc})") from None
-    lines = [(i, ln) for i, ln in enumerate(text.splitlines(), start=1) if ln.strip() and not ln.lstrip().startswith("#")]
-    if not lines:
-        raise LabTestError(f"{path}: empty lab-test sheet; expected a header {','.join(COLUMNS)} and rows")
-    header_line, header = lines[0]
-    cols = [c.strip() for c in header.split(",")]
-    missing = [c for c in COLUMNS if c not in cols]
-    unknown = [c for c in cols if c not in COLUMNS]
-    if missing or unknown:
-        what = [f"missing column(s) {', '.join(missing)}"] if missing else []
-        what += [f"unknown column(s) {', '.join(unknown)}"] if unknown else []
-        raise LabTestError(f"{path}, line {header_line}: {'; '.join(what)}; expected {','.join(COLUMNS)} "
-                           "(units are part of the names)")
     tests = []
-    for line, row in lines[1:]:
-        cells = [c.strip() for c in row.split(",")]
-        if len(cells) != len(cols):
-            raise LabTestError(f"{path}, line {line}: {len(cells)} cells, the header has {len(cols)}")
-        rec = dict(zip(cols, cells))
+    for line, rec in read_rows(path, COLUMNS, "lab-test sheet", LabTestError):
+        where = f"{path}, line {line}"
 
         def number(col, lo, hi, lo_open=False, empty_ok=False):
-            s = rec[col]
-            if s == "" and empty_ok:
-                return math.nan
-            try:
-                v = float(s)
-            except ValueError:
-                raise LabTestError(f"{path}, line {line}, column {col}: {s!r} is not a number") from None
-            if not math.isfinite(v) or v < lo or v > hi or (lo_open and v == lo):
-                rng = f"{'(' if lo_open else '['}{lo:g}, {hi:g}]"
-                raise LabTestError(f"{path}, line {line}, column {col}: {s} outside {rng}")
-            return v
+            return _number(rec, col, where, LabTestError, lo, hi, lo_open, empty_ok)
 
         kind = rec["test"]
         if kind not in KINDS:
@@ -114,8 +85,6 @@ def read_lab_tests(path, require_values: bool = True) -> list[LabTest]:
         value = number("value", 0.0, 5000.0, empty_ok=not require_values)
         sigma = number("sigma", 0.0, 5000.0, lo_open=True)
         tests.append(LabTest(kind, preload, pressure, strain, rec["quantity"], value, sigma, line))
-    if not tests:
-        raise LabTestError(f"{path}: the lab-test sheet has a header but no rows")
     return tests
 
 
@@ -141,8 +110,9 @@ def simulate(card, tests) -> np.ndarray:
     out = np.empty(len(tests))
     for i, t in enumerate(tests):
         try:
-            first = run_path(card, _path(t))
-            frame = run_path(card, _path(t, float(first["ezz"].iloc[-1])))
+            # the triaxial stage's axial target is total: it needs the pre-compaction's end strain
+            start = float(run_path(card, _path(t))["ezz"].iloc[-1]) if t.kind == "triaxial" else 0.0
+            frame = run_path(card, _path(t, start))
         except MaterialPointError as exc:
             raise LabTestError(f"lab test on line {t.line} ({t.label}): the material point cannot follow "
                                f"the path: {exc}") from None

@@ -23,11 +23,12 @@ die-wall friction moves it strongly.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
+
+from .csv_rows import number as _number
+from .csv_rows import read_rows
 
 COLUMNS = ("punch", "displacement_mm", "force_kN", "sigma_kN")
 
@@ -51,42 +52,12 @@ class Reading:
 
 def read_press_record(path, punch_names=None, require_values: bool = True) -> list[Reading]:
     """Read and validate a press record; ``punch_names``: the FE case's punches (checked when given)."""
-    path = Path(path)
-    try:
-        text = path.read_text()
-    except (OSError, UnicodeDecodeError) as exc:
-        raise PressRecordError(f"{path}: cannot read the press record ({exc})") from None
-    lines = [(i, ln) for i, ln in enumerate(text.splitlines(), start=1)
-             if ln.strip() and not ln.lstrip().startswith("#")]
-    if not lines:
-        raise PressRecordError(f"{path}: empty press record; expected a header {','.join(COLUMNS)} and rows")
-    header_line, header = lines[0]
-    cols = [c.strip() for c in header.split(",")]
-    missing = [c for c in COLUMNS if c not in cols]
-    unknown = [c for c in cols if c not in COLUMNS]
-    if missing or unknown:
-        what = [f"missing column(s) {', '.join(missing)}"] if missing else []
-        what += [f"unknown column(s) {', '.join(unknown)}"] if unknown else []
-        raise PressRecordError(f"{path}, line {header_line}: {'; '.join(what)}; expected {','.join(COLUMNS)} "
-                               "(units are part of the names: mm, kN)")
     out, last = [], {}
-    for line, row in lines[1:]:
-        cells = [c.strip() for c in row.split(",")]
-        if len(cells) != len(cols):
-            raise PressRecordError(f"{path}, line {line}: {len(cells)} cells, the header has {len(cols)}")
-        rec = dict(zip(cols, cells))
+    for line, rec in read_rows(path, COLUMNS, "press record", PressRecordError, units="mm, kN"):
+        where = f"{path}, line {line}"
 
         def number(col, empty_ok=False):
-            s = rec[col]
-            if s == "" and empty_ok:
-                return math.nan
-            try:
-                v = float(s)
-            except ValueError:
-                raise PressRecordError(f"{path}, line {line}, column {col}: {s!r} is not a number") from None
-            if not (math.isfinite(v) and v > 0):
-                raise PressRecordError(f"{path}, line {line}, column {col}: {s} must be a finite number > 0")
-            return v
+            return _number(rec, col, where, PressRecordError, lo=0.0, lo_open=True, empty_ok=empty_ok)
 
         punch = rec["punch"]
         if punch_names is not None and punch not in punch_names:
@@ -98,8 +69,6 @@ def read_press_record(path, punch_names=None, require_values: bool = True) -> li
                                    f"(previous reading of {punch}: {last[punch]:g} mm)")
         last[punch] = d
         out.append(Reading(punch, d, number("force_kN", empty_ok=not require_values), number("sigma_kN"), line))
-    if not out:
-        raise PressRecordError(f"{path}: the press record has a header but no rows")
     return out
 
 

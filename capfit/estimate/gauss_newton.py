@@ -42,7 +42,7 @@ from collections.abc import Mapping
 import numpy as np
 from scipy.optimize import lsq_linear
 
-from ..rsm.strategy import _plain, point_key
+from ..rsm.strategy import StateOptimiser, _plain, point_key
 from .observables import KnownNoiseObservable, MapObservable
 
 __all__ = ["GaussNewton", "DEFAULTS", "FORMAT", "default_max_evaluations"]
@@ -64,7 +64,7 @@ def default_max_evaluations(k: int) -> int:
     return 8 * (k + 1)
 
 
-class GaussNewton:
+class GaussNewton(StateOptimiser):
     """Ask/tell trust-region Gauss-Newton.  Construct with :meth:`create` or :meth:`from_state`."""
 
     def __init__(self, state: dict):
@@ -136,27 +136,11 @@ class GaussNewton:
         opt._normalise()
         return opt
 
-    @classmethod
-    def from_state(cls, path) -> "GaussNewton":
-        with open(path) as fh:
-            try:
-                state = json.load(fh)
-            except json.JSONDecodeError as exc:
-                raise ValueError(f"{path}: not a JSON optimiser state ({exc})") from None
-        try:
-            return cls(state)
-        except ValueError as exc:
-            raise ValueError(f"{path}: {exc}") from None
-
     def save(self, path) -> None:
         from ..workflow_io import write_json
         write_json(path, self.state)
 
     # ------------------------------------------------------------------ public interface
-    @property
-    def names(self) -> list[str]:
-        return [p["name"] for p in self.state["parameters"]]
-
     @property
     def done(self) -> bool:
         return self.state["done"]
@@ -174,10 +158,6 @@ class GaussNewton:
         m = np.array([[np.nan if v is None else v for v in row] for row in self.state["measurement"]["map"]], float)
         st = self.state["settings"]
         return MapObservable(m, offset=st["offset"], scale=st["scale"])
-
-    @property
-    def lab_observable(self) -> KnownNoiseObservable | None:
-        return self.known_observables().get("lab")
 
     def known_observables(self) -> dict:
         """{block name: KnownNoiseObservable} of the measured blocks with a stated noise, in KNOWN order."""
@@ -262,18 +242,7 @@ class GaussNewton:
         """Results of the pending points, in the order of :meth:`ask` or as {key: result}: each a dict
         with 'sim' (simulated map at the measurement's photos, g/cm3) and any reported metrics, or
         None / {'status': 'failed', 'reason': ...}."""
-        pending = self.state["pending"]
-        if not pending:
-            raise ValueError("no pending points: the optimiser is done" if self.done else "no pending points")
-        keys = self.keys()
-        if isinstance(results, Mapping):
-            missing = [k for k in keys if k not in results]
-            if missing:
-                raise ValueError(f"results lack pending points {missing}")
-            results = [results[k] for k in keys]
-        results = list(results)
-        if len(results) != len(pending):
-            raise ValueError(f"expected {len(pending)} results (one per pending point), got {len(results)}")
+        keys, pending, results = self._pending_results(results)
         n_photo = len(self.state["measurement"]["map"][0])
         for k, p, r in zip(keys, pending, results):
             rec = self._record(k, p, r, n_photo)
@@ -285,20 +254,6 @@ class GaussNewton:
         self._normalise()
 
     # ------------------------------------------------------------------ internals
-    @property
-    def _bounds(self):
-        P = self.state["parameters"]
-        return np.array([p["lower"] for p in P]), np.array([p["upper"] for p in P])
-
-    def _round(self, x) -> np.ndarray:
-        lo, hi = self._bounds
-        out = []
-        for v, a, b in zip(np.asarray(x, float), lo, hi):
-            e = math.floor(math.log10(self.state["settings"]["round_rel"] * (b - a)))
-            q, digits = 10.0 ** e, max(0, -e)
-            out.append(min(max(float(f"{round(v / q) * q:.{digits}f}"), a), b))
-        return np.array(out)
-
     def _log(self, msg: str) -> None:
         self.state["log"].append(f"[{self.n_evaluations}] {msg}")
 
@@ -408,17 +363,23 @@ class GaussNewton:
         fd = None if "inherited" in self.state else self._offsets(x)
         self._submit({"kind": "start", "point": x.tolist(), "fd_points": fd}, [x.tolist()] + (fd or []))
 
-    def _jacobian(self, why: str, central: bool) -> None:
+    def _jacobian(self, why: str, central: bool, then_stop: str | None = None) -> None:
+        """Measure the sensitivities at the centre: forward, or central differences (a refine batch,
+        which stops the search with reason ``then_stop`` when given)."""
         c = self.state["centre"]
         x = np.array(c["point"])
         fwd = self._offsets(x)
         back = self._offsets(x, -1.0) if central else [None] * len(fwd)
         # central differences need the two sides distinct
         back = [b if b is not None and f is not None and b != f else None for f, b in zip(fwd, back)]
-        kind = "refine" if central else "jacobian"
-        self._log(f"{why}: {'central' if central else 'forward'} differences at the centre")
-        self._submit({"kind": kind, "point": c["point"], "fd_points": fwd, "back_points": back},
-                     fwd + back)
+        batch = {"kind": "refine" if central else "jacobian", "point": c["point"], "fd_points": fwd,
+                 "back_points": back}
+        if then_stop:
+            batch["then_stop"] = then_stop
+            self._log(f"{why}; central differences at the estimate")
+        else:
+            self._log(f"{why}: {'central' if central else 'forward'} differences at the centre")
+        self._submit(batch, fwd + back)
 
     def _difference_sens(self, x, fwd, back):
         """Sensitivities from evaluated difference points (central where both sides are ok), or the
@@ -537,12 +498,7 @@ class GaussNewton:
         """Stop with reason, after central differences at the estimate (central_at_estimate)."""
         c = self.state["centre"]
         if self.state["settings"]["central_at_estimate"] and c is not None and c["kind"] != "central":
-            x = np.array(c["point"])
-            fwd, back = self._offsets(x), self._offsets(x, -1.0)
-            back = [bk if bk is not None and f is not None and bk != f else None for f, bk in zip(fwd, back)]
-            self._log(f"{reason}; central differences at the estimate")
-            return self._submit({"kind": "refine", "point": c["point"], "fd_points": fwd, "back_points": back,
-                                 "then_stop": reason}, fwd + back)
+            return self._jacobian(reason, central=True, then_stop=reason)
         self._stop(reason)
 
     def _polish(self, reason: str) -> None:

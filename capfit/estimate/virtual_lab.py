@@ -115,11 +115,10 @@ def calibrate(model, measurement, parameters: dict, start: dict, precision=None,
     press = press_measurement(press_record) if press_record else None
 
     def evaluate(m, p):
-        ds = m.run(p) if press_record else None
-        sim = m(p) if not press_record else (None if ds is None else m.photo_map(ds))
-        if sim is None:
+        ds = m.run(p)
+        if ds is None:
             return None
-        out = {"sim": sim.tolist()}
+        out = {"sim": m.photo_map(ds).tolist()}
         if press_record:
             out["press"] = simulate_press(ds, press_record).tolist()
         if lab is not None:

@@ -108,19 +108,6 @@ class Optimizer(BoxWilson):
         opt._normalise()
         return opt
 
-    @classmethod
-    def from_state(cls, path) -> "Optimizer":
-        """Load a state file written by :meth:`save`."""
-        with open(path) as fh:
-            try:
-                state = json.load(fh)
-            except json.JSONDecodeError as exc:
-                raise ValueError(f"{path}: not a JSON optimiser state ({exc})") from None
-        try:
-            return cls(state)
-        except ValueError as exc:
-            raise ValueError(f"{path}: {exc}") from None
-
     def save(self, path) -> None:
         """Write the state to ``path`` atomically (temporary file, then rename)."""
         d = os.path.dirname(os.path.abspath(path))
@@ -169,18 +156,7 @@ class Optimizer(BoxWilson):
         'sim' (simulated map at the photos), 'by_specimen', ...), or None / a dict
         with ``status='failed'`` (and a 'reason') for a failed evaluation.
         """
-        pending = self.state["pending"]
-        if not pending:
-            raise ValueError("no pending points: the optimiser is done" if self.done else "no pending points")
-        keys = self.keys()
-        if isinstance(results, Mapping):
-            missing = [k for k in keys if k not in results]
-            if missing:
-                raise ValueError(f"results lack pending points {missing}")
-            results = [results[k] for k in keys]
-        results = list(results)
-        if len(results) != len(pending):
-            raise ValueError(f"expected {len(pending)} results (one per pending point), got {len(results)}")
+        keys, pending, results = self._pending_results(results)
         records = [self._record(k, p, r) for k, p, r in zip(keys, pending, results)]
         for rec in records:
             self.state["evaluations"].append(rec)

@@ -59,25 +59,44 @@ def point_key(names, values) -> str:
     return ",".join(f"{n}={float(v)!r}" for n, v in zip(names, values))
 
 
-class BoxWilson:
-    """The strategy, as methods on ``self.state`` (a JSON-plain dict) and ``self._index``
-    (evaluations by key); :class:`.optimizer.Optimizer` adds construction and ask/tell."""
+class StateOptimiser:
+    """What every ask/tell optimiser with a JSON-plain ``self.state`` shares: parameter names and
+    bounds, point rounding (``settings.round_rel`` of each bound range) and loading a saved state."""
 
     state: dict
-    _index: dict
+
+    @classmethod
+    def from_state(cls, path):
+        """Load a state file written by ``save``."""
+        with open(path) as fh:
+            try:
+                state = json.load(fh)
+            except json.JSONDecodeError as exc:
+                raise ValueError(f"{path}: not a JSON optimiser state ({exc})") from None
+        try:
+            return cls(state)
+        except ValueError as exc:
+            raise ValueError(f"{path}: {exc}") from None
 
     @property
     def names(self) -> list[str]:
         return [p["name"] for p in self.state["parameters"]]
 
-    def best(self) -> dict | None:
-        """The best evaluation so far (feasible first): {'point', 'key', 'values', 'feasible'}, or None."""
-        ok = [e for e in self.state["evaluations"] if e["status"] == "ok"]
-        if not ok:
-            return None
-        e = min(ok, key=self._score)
-        return {"point": dict(zip(self.names, e["point"])), "key": e["key"], "values": e["values"],
-                "feasible": self._score(e)[0] == 0}
+    def _pending_results(self, results):
+        """(keys, pending points, results) of a tell: results in the order of ask or as {key: result}."""
+        pending = self.state["pending"]
+        if not pending:
+            raise ValueError("no pending points: the optimiser is done" if self.done else "no pending points")
+        keys = self.keys()
+        if isinstance(results, Mapping):
+            missing = [k for k in keys if k not in results]
+            if missing:
+                raise ValueError(f"results lack pending points {missing}")
+            results = [results[k] for k in keys]
+        results = list(results)
+        if len(results) != len(pending):
+            raise ValueError(f"expected {len(pending)} results (one per pending point), got {len(results)}")
+        return keys, pending, results
 
     @property
     def _bounds(self) -> tuple[np.ndarray, np.ndarray]:
@@ -92,6 +111,22 @@ class BoxWilson:
             v = float(f"{round(v / q) * q:.{digits}f}")
             out.append(min(max(v, a), b))
         return np.array(out)
+
+
+class BoxWilson(StateOptimiser):
+    """The strategy, as methods on ``self.state`` (a JSON-plain dict) and ``self._index``
+    (evaluations by key); :class:`.optimizer.Optimizer` adds construction and ask/tell."""
+
+    _index: dict
+
+    def best(self) -> dict | None:
+        """The best evaluation so far (feasible first): {'point', 'key', 'values', 'feasible'}, or None."""
+        ok = [e for e in self.state["evaluations"] if e["status"] == "ok"]
+        if not ok:
+            return None
+        e = min(ok, key=self._score)
+        return {"point": dict(zip(self.names, e["point"])), "key": e["key"], "values": e["values"],
+                "feasible": self._score(e)[0] == 0}
 
     def _region(self) -> Region:
         r = self.state["region"]

@@ -1,0 +1,60 @@
+"""Rows of a small measurement CSV (lab-test sheets, press records): one reader for the header,
+comment and cell checks, and one number check, each error naming the file, line and column.
+
+(The material-test sheets of :mod:`capfit.reductions.sheets` use pandas and allow positive
+numbers only; these sheets allow empty cells in plans and zero where the quantity can be zero.)
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+
+def read_rows(path, columns, what: str, error, units: str = "") -> list[tuple[int, dict]]:
+    """[(line, {column: cell text})] of a CSV with exactly ``columns`` (any order); lines starting
+    with ``#`` and blank lines skipped; ``error`` the exception class; ``what`` names the file kind."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise error(f"{path}: cannot read the {what} ({exc})") from None
+    lines = [(i, ln) for i, ln in enumerate(text.splitlines(), start=1)
+             if ln.strip() and not ln.lstrip().startswith("#")]
+    if not lines:
+        raise error(f"{path}: empty {what}; expected a header {','.join(columns)} and rows")
+    header_line, header = lines[0]
+    cols = [c.strip() for c in header.split(",")]
+    missing = [c for c in columns if c not in cols]
+    unknown = [c for c in cols if c not in columns]
+    if missing or unknown:
+        problems = [f"missing column(s) {', '.join(missing)}"] if missing else []
+        problems += [f"unknown column(s) {', '.join(unknown)}"] if unknown else []
+        raise error(f"{path}, line {header_line}: {'; '.join(problems)}; expected {','.join(columns)} "
+                    f"(units are part of the names{': ' + units if units else ''})")
+    rows = []
+    for line, row in lines[1:]:
+        cells = [c.strip() for c in row.split(",")]
+        if len(cells) != len(cols):
+            raise error(f"{path}, line {line}: {len(cells)} cells, the header has {len(cols)}")
+        rows.append((line, dict(zip(cols, cells))))
+    if not rows:
+        raise error(f"{path}: the {what} has a header but no rows")
+    return rows
+
+
+def number(rec: dict, col: str, where: str, error, lo: float = 0.0, hi: float = math.inf,
+           lo_open: bool = False, empty_ok: bool = False) -> float:
+    """The cell ``col`` of row ``rec`` as a finite number in [lo, hi] ((lo, hi] with lo_open); an
+    empty cell is NaN when ``empty_ok``.  ``where``: 'FILE, line N' for the message."""
+    s = rec[col]
+    if s == "" and empty_ok:
+        return math.nan
+    try:
+        v = float(s)
+    except ValueError:
+        raise error(f"{where}, column {col}: {s!r} is not a number") from None
+    if not math.isfinite(v) or v < lo or v > hi or (lo_open and v == lo):
+        if math.isinf(hi):
+            raise error(f"{where}, column {col}: {s} must be a finite number {'>' if lo_open else '>='} {lo:g}")
+        raise error(f"{where}, column {col}: {s} outside {'(' if lo_open else '['}{lo:g}, {hi:g}]")
+    return v
