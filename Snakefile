@@ -1,7 +1,7 @@
 # DPC calibration by inverse FE analysis (README.md, docs/estimation.md):
 # micrographs -> measured map; FE run per design point -> comparison -> optimiser steps
 # (checkpoints) -> calibrated parameters -> verification on a second part -> report.
-from snakemake.utils import min_version, validate
+from snakemake.utils import min_version
 
 min_version("9.0")
 
@@ -11,10 +11,6 @@ min_version("9.0")
 if not config:
 
     configfile: "config/config.yaml"
-
-
-
-validate(config, "config/schema.yaml")
 
 
 report: "workflow/report/workflow.rst"
@@ -56,4 +52,5 @@ rule all:
         f"{OUT}/evaluations.csv",
         f"{OUT}/verification.yaml",
         f"{OUT}/plots/maps.png",
+        RECOMPARE,
     default_target: True

@@ -10,6 +10,8 @@ See docs/abaqus.md.
 """
 from __future__ import annotations
 
+import sys
+
 from solver.card import load_material
 
 from .abaqus.datprint import LENGTH_UNITS, simulated_map, write_netcdf
@@ -28,7 +30,10 @@ def _export(args) -> int:
 
 
 def _import(args) -> int:
-    card = import_card(args.deck, args.material, args.fill_density, args.theoretical_density)
+    notes = []
+    card = import_card(args.deck, args.material, args.fill_density, args.theoretical_density, notes)
+    for note in notes:
+        print(f"note: {note}", file=sys.stderr)
     write_text_atomic(args.output, f"# imported from {args.deck} by python -m capfit abaqus import\n"
                       + card.to_yaml())
     print(f"wrote {args.output}")

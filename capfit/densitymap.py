@@ -11,7 +11,8 @@
 - ``edge_exclusion``: the n outermost columns next to a physical vertical edge
   (r_min, r_max) and the n outermost rows next to a physical horizontal edge
   (z_min, z_max), never at a boundary listed as a symmetry line.
-- ``write_dataset``: netCDF written to a temporary name and renamed.
+- ``write_dataset``: netCDF written to a temporary name and renamed; ``read_map`` loads a map
+  back, refusing (:class:`MapFileError`, naming the path) a damaged file or another dataset.
 """
 from __future__ import annotations
 
@@ -115,6 +116,34 @@ def grid_indices(r, z, tol: float) -> tuple[np.ndarray, np.ndarray]:
     """(m,) row (0 = top, largest z) and col (0 = smallest r) of map points in the section frame."""
     zr = cluster(z, tol)
     return zr.max() - zr, cluster(r, tol)
+
+
+#: what a measured map has on its 'photo' dimension (capfit.compare reads them)
+MAP_VARIABLES = ("r", "z", "width", "height", "density", "density_by_specimen", "excluded")
+
+
+class MapFileError(ValueError):
+    """A file that is not a readable measured map: the message names the path and what is wrong."""
+
+
+def read_map(path) -> xr.Dataset:
+    """A measured map (``python -m capfit measure``'s map.nc) loaded into memory, checked."""
+    p = Path(path)
+    if not p.is_file():
+        raise MapFileError(f"{path}: no such file (expected a measured map, python -m capfit measure -o MAP.nc)")
+    if p.stat().st_size == 0:
+        raise MapFileError(f"{path}: the file is empty (expected a measured map, python -m capfit measure -o MAP.nc)")
+    try:
+        with xr.open_dataset(p, engine="netcdf4") as ds:
+            ds = ds.load()
+    except (OSError, RuntimeError, ValueError) as exc:
+        raise MapFileError(f"{path}: not a readable netCDF file ({exc}); expected a measured map "
+                           "(python -m capfit measure -o MAP.nc)") from None
+    missing = [v for v in MAP_VARIABLES if v not in ds.variables]
+    if missing or "status" in ds.attrs:
+        what = "an FE result" if "status" in ds.attrs else f"it lacks {', '.join(missing)}"
+        raise MapFileError(f"{path}: not a measured map ({what}); expected the map.nc of python -m capfit measure")
+    return ds
 
 
 def write_dataset(ds: xr.Dataset, path: str | Path) -> None:

@@ -37,6 +37,8 @@ SLOPE_WINDOW = 0.01
 HIST_STRIDE = 2
 #: About this many pixels are sampled to fit the illumination surface.
 FIT_SAMPLES = 16384
+#: A photo whose powder pixels span less than this fraction of full scale has no contrast to segment.
+MIN_RANGE = 0.02
 
 METHODS = ("isodata", "otsu", "fixed", "rgb")
 
@@ -219,6 +221,17 @@ def threshold_from_histogram(counts: np.ndarray, method: str) -> float:
     return float(filters.threshold_isodata(hist=hist))
 
 
+def _check_contrast(image: Image, valid) -> None:
+    """Refuse a photo with nothing to segment (all black, all white, constant), naming the file."""
+    values = image.gray if valid is None else image.gray[valid]
+    lo, hi = float(values.min()), float(values.max())
+    if hi - lo < MIN_RANGE:
+        what = "all black" if hi < 0.05 else "all white" if lo > 0.95 else "constant"
+        raise ImageError(f"{image.path}: no contrast ({what}: the powder pixels span {lo:.3g} to {hi:.3g} of full "
+                         f"scale, less than {MIN_RANGE:g}); a polished section shows bright solid and dark "
+                         "pores: check the exposure and that this is the photo meant")
+
+
 def analyse(image: Image, seg: Segmentation, mask: np.ndarray | None = None,
             threshold: float | None = None) -> dict:
     """Quality figures and solid fraction of one photo.
@@ -239,6 +252,7 @@ def analyse(image: Image, seg: Segmentation, mask: np.ndarray | None = None,
         if n_valid == 0:
             raise ImageError(f"{image.path}: the mask leaves no powder pixels")
     gray = image.gray
+    _check_contrast(image, valid)
     bg = illumination(gray, valid, seg.background_order, "otsu" if seg.method == "otsu" else "isodata")
     brightness = float(np.mean(bg if valid is None else bg[valid]))
     # the histogram (threshold, contrast, slope) from every second row and column: 1/4 of the cost

@@ -13,30 +13,29 @@ from .cli import UserError
 
 
 def _run(args) -> int:
-    import xarray as xr
+    from solver.fe.result import read_result
 
     from .press import PressRecordError, read_press_record, simulate_press, synthesise_press, write_press_record
 
+    if args.action == "synth" and (args.output is None or args.seed is None):
+        raise UserError("synth needs -o RECORD.csv and --seed N")
+    res = read_result(args.result)
+    if args.action == "synth" and res.attrs["status"] != "converged":
+        raise UserError(f"{args.result}: the FE run did not converge ({res.attrs['message']}); no press record "
+                        "can be synthesised from it")
+    names = [str(n) for n in res["punch"].values]
     try:
-        with xr.open_dataset(args.result) as res:
-            if "punch_force" not in res or "punch" not in res.coords:
-                raise UserError(f"{args.result}: not an FE result (no punch_force history)")
-            names = [str(n) for n in res["punch"].values]
-            record = read_press_record(args.record, punch_names=names, require_values=args.action == "simulate")
-            if args.action == "simulate":
-                for rd, f in zip(record, simulate_press(res, record, str(args.record))):
-                    print(f"line {rd.line}: {rd.label}: FE {f:.4g} kN, measured {rd.force:.4g} kN, "
-                          f"residual {(f - rd.force) / rd.sigma:+.2f} sigma")
-                return 0
-            if args.output is None or args.seed is None:
-                raise UserError("synth needs -o RECORD.csv and --seed N")
-            write_press_record(synthesise_press(res, record, args.seed), args.output)
-        print(f"wrote {len(record)} readings to {args.output}")
-        return 0
+        record = read_press_record(args.record, punch_names=names, require_values=args.action == "simulate")
     except PressRecordError as exc:
         raise UserError(str(exc)) from None
-    except (OSError, ValueError) as exc:
-        raise UserError(f"{args.result}: cannot read the FE result ({exc})") from None
+    if args.action == "simulate":
+        for rd, f in zip(record, simulate_press(res, record, str(args.record))):
+            print(f"line {rd.line}: {rd.label}: FE {f:.4g} kN, measured {rd.force:.4g} kN, "
+                  f"residual {(f - rd.force) / rd.sigma:+.2f} sigma")
+        return 0
+    write_press_record(synthesise_press(res, record, args.seed), args.output)
+    print(f"wrote {len(record)} readings to {args.output}")
+    return 0
 
 
 def add_parser(subparsers) -> None:

@@ -42,14 +42,12 @@ def _float(text: str, what: str) -> float:
 
 
 def _measurement(map_path):
-    import xarray as xr
-
     from .compare import photo_footprints
-    with xr.open_dataset(map_path) as ds:
-        if "density_by_specimen" not in ds:
-            raise ValueError(f"{map_path}: no 'density_by_specimen' variable for the bootstrap")
-        idx = photo_footprints(ds)["index"]
-        return np.asarray(ds["density_by_specimen"], dtype=float)[:, idx]
+    from .densitymap import read_map
+
+    ds = read_map(map_path)
+    idx = photo_footprints(ds)["index"]
+    return np.asarray(ds["density_by_specimen"], dtype=float)[:, idx]
 
 
 def _init(args) -> int:
@@ -85,15 +83,16 @@ def _ask(args) -> int:
 
 
 def _compare(args) -> int:
-    import xarray as xr
+    from solver.fe.result import read_result
 
     from .compare import compare
+    from .densitymap import read_map
     point = {n: _float(v, f"--point {n}") for n, v in _pairs(args.point, "--point").items()}
-    with xr.open_dataset(args.result) as res, xr.open_dataset(args.map) as mp:
-        try:
-            out = compare(res, mp, n_sub=args.n_sub, method=args.method, measured=args.measured)
-        except ValueError as exc:
-            raise ValueError(f"{args.result} against {args.map}: {exc}") from None
+    res, mp = read_result(args.result), read_map(args.map)
+    try:
+        out = compare(res, mp, n_sub=args.n_sub, method=args.method, measured=args.measured)
+    except ValueError as exc:
+        raise ValueError(f"{args.result} against {args.map}: {exc}") from None
     out = {"point": point, **out}
     write_atomic(args.output, json.dumps(out, indent=1, sort_keys=True) + "\n")
     print(f"wrote {args.output}: {out['status']}")

@@ -8,6 +8,7 @@ import xarray as xr
 
 from capfit.cli import main
 from capfit.rsm import Optimizer
+from solver.fe.result import RESULT_VARIABLES
 
 P = {"R": (0.01, 1.5), "alpha": (0.01, 0.22)}
 START = {"R": 0.3, "alpha": 0.05}
@@ -61,6 +62,19 @@ def test_cli_bad_input_is_one_clear_line(tmp_path, capsys):
     assert "not pending" in capsys.readouterr().err
 
 
+def complete_result(res):
+    """A hand-made result given the variables and attributes the compare does not read (zeros),
+    which every result of python -m solver run has."""
+    n_el = res.sizes["element"]
+    shapes = {"stress": (("element", "component"), (n_el, 4)), "time": (("increment",), (1,)),
+              "punch_displacement": (("increment", "punch"), (1, 1)), "punch_force": (("increment", "punch"), (1, 1))}
+    for name in RESULT_VARIABLES:
+        if name not in res:
+            dims, shape = shapes.get(name, (("element",), (n_el,)))
+            res[name] = (dims, np.zeros(shape))
+    return res.assign_attrs(message="", case="{}", parameters="{}")
+
+
 def test_cli_compare_writes_values_for_tell(tmp_path):
     # one square element per mm on [0, 4] x [0, 3]; density linear in r
     n_r, n_z = 4, 3
@@ -73,7 +87,7 @@ def test_cli_compare_writes_values_for_tell(tmp_path):
                       "node_r": ("node", R.ravel()), "node_z": ("node", Z.ravel()),
                       "connectivity": (("element", "corner"), conn)},
                      coords={"r": ("element", rc), "z": ("element", zc)}, attrs={"status": "converged"})
-    res.to_netcdf(tmp_path / "result.nc")
+    complete_result(res).to_netcdf(tmp_path / "result.nc")
     pr, pz = np.array([0.5, 1.5, 2.5]), np.array([1.5, 1.5, 1.5])
     meas = np.array([[6.0, 6.2, 6.3], [6.1, 6.2, 6.2]])
     mp = xr.Dataset({"density": ("photo", meas.mean(0)), "density_by_specimen": (("specimen", "photo"), meas),

@@ -116,6 +116,25 @@ def test_second_invocation_runs_nothing(coarse):
     assert executed(log, "fe_run") == []
 
 
+def test_damaged_and_deleted_runs_are_recomputed_by_a_rerun(coarse, tmp_path):
+    """A finished result.nc truncated, another deleted: the ordinary rerun names both, sets the
+    damaged one aside, recomputes exactly those two FE runs, and the calibration is unchanged."""
+    wd = tmp_path / "wd"
+    shutil.copytree(coarse[0], wd, symlinks=True)
+    used = sorted({str(Path(RUNS) / p.parent.name / p.stem / "result.nc")
+                   for p in (wd / "results/coarse/calibration/compare").glob("*/*.json")})
+    damaged, deleted = wd / used[0], wd / used[-1]
+    damaged.write_bytes(damaged.read_bytes()[:20000])
+    deleted.unlink()
+    log = snakemake(wd)
+    assert f"FE result {used[0]}: not a readable netCDF file" in log and f"FE result {used[-1]}: missing" in log
+    assert sorted(executed(log, "fe_run")) == sorted(used[i] for i in (0, -1))
+    assert (wd / (used[0] + ".damaged")).exists() and damaged.exists() and deleted.exists()
+    assert (wd / "results/coarse/calibration.yaml").read_text() == \
+        (coarse[0] / "results/coarse/calibration.yaml").read_text()
+    assert "Nothing to be done" in snakemake(wd)
+
+
 def test_design_target_predicts_the_reported_interval(coarse):
     """snakemake design: the configured data's predicted half-width is the reported one (allowance
     included), no FE job runs, and the candidates are listed."""

@@ -78,20 +78,24 @@ def export_lines(card: MaterialCard, name: str = "POWDER", modulus_points: int =
     else:
         pb, ev = card.hardening.pb, card.hardening.ev_pl
     out += notes
-    out.append(f"*Material, name={name}")
+    tables = {}
     if el_grid:
-        out.append("*Elastic, dependencies=1")
-        out += [f"{fmt(_at(card.E, r, card))}, {fmt(card.nu(r))}, , {fmt(r)}" for r in el_grid]
+        tables["Elastic, dependencies=1"] = [f"{fmt(_at(card.E, r, card))}, {fmt(card.nu(r))}, , {fmt(r)}"
+                                             for r in el_grid]
     else:
-        out += ["*Elastic", f"{fmt(card.E.value)}, {fmt(card.nu.value)}"]
+        tables["Elastic"] = [f"{fmt(card.E.value)}, {fmt(card.nu.value)}"]
     tail = f"{fmt(card.ev_pl0)}, {fmt(card.alpha)}, {fmt(card.K)}"
     if cap_grid:
-        out.append("*Cap Plasticity, dependencies=1")
-        out += [f"{fmt(card.d(r))}, {fmt(card.beta(r))}, {fmt(card.R(r))}, {tail}, , {fmt(r)}" for r in cap_grid]
+        tables["Cap Plasticity, dependencies=1"] = [f"{fmt(card.d(r))}, {fmt(card.beta(r))}, {fmt(card.R(r))}, "
+                                                    f"{tail}, , {fmt(r)}" for r in cap_grid]
     else:
-        out += ["*Cap Plasticity", f"{fmt(card.d.value)}, {fmt(card.beta.value)}, {fmt(card.R.value)}, {tail}"]
-    out.append("*Cap Hardening")
-    out += [f"{fmt(p)}, {fmt(e)}" for p, e in zip(pb, ev)]
+        tables["Cap Plasticity"] = [f"{fmt(card.d.value)}, {fmt(card.beta.value)}, {fmt(card.R.value)}, {tail}"]
+    tables["Cap Hardening"] = [f"{fmt(p)}, {fmt(e)}" for p, e in zip(pb, ev)]
+    # the row counts, so that an import knows a deck cut short (capfit.abaqus.import_)
+    out += [f"** capfit: rows *{kw.split(',')[0]} = {len(rows)}" for kw, rows in tables.items()]
+    out.append(f"*Material, name={name}")
+    for kw, rows in tables.items():
+        out += [f"*{kw}", *rows]
     return out
 
 

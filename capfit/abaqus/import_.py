@@ -27,6 +27,7 @@ from solver.card import CardError, MaterialCard, load_material
 from .parse import Deck, DeckError, Keyword, integer_param, number, read_deck
 
 _META = re.compile(r"^capfit:\s*(fill_density|theoretical_density)\s*=\s*(\S+)")
+_ROWS = re.compile(r"^capfit:\s*rows\s*\*([A-Za-z ]+?)\s*=\s*(\d+)\s*$")
 
 CAP_COLUMNS = ("d", "beta", "R", "ev_pl0", "alpha", "K")
 ELASTIC_COLUMNS = ("E", "nu")
@@ -112,8 +113,9 @@ def _single(deck, kw, rows, name):
 
 
 def deck_to_dict(deck: Deck, material: str | None = None, fill_density: float | None = None,
-                 theoretical_density: float | None = None) -> dict:
-    """The card mapping of one material of a parsed deck (not yet validated)."""
+                 theoretical_density: float | None = None, notes: list | None = None) -> dict:
+    """The card mapping of one material of a parsed deck (not yet validated); what the import
+    cannot check (a table at the end of the file without a stated row count) is added to ``notes``."""
     blocks = material_blocks(deck)
     if not blocks:
         raise DeckError(f"{deck.source}: no *Material in the deck")
@@ -125,6 +127,9 @@ def deck_to_dict(deck: Deck, material: str | None = None, fill_density: float | 
     if material.upper() not in lookup:
         raise DeckError(f"{deck.source}: no material named {material!r} (found {', '.join(blocks)})")
     kws = blocks[lookup[material.upper()]]
+    found_notes = check_complete(deck, kws)
+    if notes is not None:
+        notes += found_notes
     found = {}
     for kw in kws:
         if kw.name in ("ELASTIC", "CAP PLASTICITY", "CAP HARDENING"):
@@ -177,11 +182,40 @@ def deck_to_dict(deck: Deck, material: str | None = None, fill_density: float | 
     return out
 
 
+def check_complete(deck: Deck, kws: list[Keyword]) -> list[str]:
+    """Refuse a deck cut short: a table whose row count differs from the one the export's header
+    states (``** capfit: rows *Cap Hardening = 51``), or a last line cut off mid-line (no line end).
+    Without a stated count a table that runs to the end of the file cannot be told from a complete
+    one: the returned notes say so."""
+    stated = {}
+    for line, text in deck.comments:
+        m = _ROWS.match(text)
+        if m:
+            stated[" ".join(m.group(1).upper().split())] = (int(m.group(2)), line)
+    for kw in kws:
+        if kw.name in stated:
+            n, line = stated[kw.name]
+            if len(kw.data) != n:
+                last = kw.data[-1].line if kw.data else kw.line
+                raise deck.error(last, f"*{kw.name.title()} has {len(kw.data)} rows but line {line} states {n}: "
+                                       "the deck is cut short (or was edited); export it again")
+    if deck.unterminated:
+        raise deck.error(deck.n_lines, "the last line has no line end: the deck looks cut short (a number "
+                                       "may be cut); if it is complete, end it with a newline")
+    notes = []
+    last = max(kws, key=lambda k: k.line)
+    if last.data and last.data[-1].line == deck.last_data_line and last.name not in stated:
+        notes.append(f"{deck.source}: *{last.name.title()} ({len(last.data)} rows) runs to the end of the file; "
+                     "a deck cut there cannot be told from a complete one: check its last row "
+                     f"(line {last.data[-1].line})")
+    return notes
+
+
 def import_card(path, material: str | None = None, fill_density: float | None = None,
-                theoretical_density: float | None = None) -> MaterialCard:
+                theoretical_density: float | None = None, notes: list | None = None) -> MaterialCard:
     """Read a deck and return the validated card; card errors are prefixed with the deck path."""
     deck = read_deck(path)
-    data = deck_to_dict(deck, material, fill_density, theoretical_density)
+    data = deck_to_dict(deck, material, fill_density, theoretical_density, notes)
     try:
         return load_material(data, source=f"{deck.source} (imported)")
     except CardError as exc:

@@ -41,6 +41,9 @@ class Deck:
     source: str
     keywords: tuple[Keyword, ...]
     comments: tuple[tuple[int, str], ...]   # (line, text after '**')
+    n_lines: int = 0                        # lines in the text
+    last_data_line: int = 0                 # line number of the last data line (0: none)
+    unterminated: bool = False              # the text ends in a data line without a line end
 
     def error(self, line: int, message: str) -> DeckError:
         return DeckError(f"{self.source}:{line}: {message}")
@@ -116,7 +119,10 @@ def parse_deck(text: str, source: str = "<deck>") -> Deck:
     if pending is not None:
         raise DeckError(f"{source}:{pending[0]}: keyword line ends with ',' but the deck ends")
     close()
-    return Deck(source, tuple(keywords), tuple(comments))
+    lines = text.splitlines()
+    last_data = max((d.line for k in keywords for d in k.data), default=0)
+    unterminated = bool(lines) and not text.endswith(("\n", "\r")) and last_data == len(lines)
+    return Deck(source, tuple(keywords), tuple(comments), len(lines), last_data, unterminated)
 
 
 def read_deck(path: str | Path) -> Deck:

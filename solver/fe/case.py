@@ -32,6 +32,8 @@ COLUMN_KEYS = ("r", "fill", "final", "compression_ratio", "motion")
 Z_TOL = 1.0e-9
 #: Distinct punch-face levels at fill must be at least this many mesh sizes apart.
 LEVEL_GAP = 0.05
+#: Default of mesh.max_elements: a mesh.size typed in the wrong unit is refused before allocating.
+MAX_ELEMENTS = 200_000
 
 
 class CaseError(CardError):
@@ -138,11 +140,13 @@ class MeshSpec:
     ``grading_r`` / ``grading_z``: ratio of the element size at the middle of a
     band (a column's width, or a z segment between punch-face levels) to the
     size at its ends; 1 = uniform, > 1 refines toward walls, punch faces and corners.
+    ``max_elements``: a larger mesh is refused when the case is read, before allocating.
     """
 
     size: float
     grading_r: float = 1.0
     grading_z: float = 1.0
+    max_elements: int = MAX_ELEMENTS
 
 
 @dataclass(frozen=True)
@@ -223,7 +227,9 @@ class Case:
         inc = asdict(self.increments)
         return {"material": self.material.to_dict(), "columns": cols, "core_rod": self.core_rod,
                 "friction": fr, "mesh": {"size": self.mesh.size, "grading": {"r": self.mesh.grading_r,
-                                                                              "z": self.mesh.grading_z}},
+                                                                              "z": self.mesh.grading_z},
+                                          **({"max_elements": self.mesh.max_elements}
+                                             if self.mesh.max_elements != MAX_ELEMENTS else {})},
                 "process": self.process, "unloading": self.unloading, "increments": inc,
                 "time_limit_s": self.time_limit_s}
 
@@ -234,6 +240,32 @@ class Case:
 #: design parameters that are not material-card values: ``mu``, the Coulomb friction of every wall
 #: (die, core rod and the side faces of neighbouring punches) as one constant
 FRICTION_PARAMETERS = ("mu",)
+
+
+def divisions(length: float, size: float) -> int:
+    """Number of elements of a band: ceil(length / size), at least 1."""
+    return max(1, math.ceil(length / size - 1e-9))
+
+
+def fill_levels(columns) -> list[float]:
+    """The distinct punch-face levels at fill, ascending (mm)."""
+    out: list[float] = []
+    for z in sorted(v for c in columns for v in (c.fill_lo, c.fill_hi)):
+        if not out or z - out[-1] > Z_TOL:
+            out.append(z)
+    return out
+
+
+def element_count(columns, size: float) -> int:
+    """Elements of the structured mesh of ``columns`` at element size ``size`` (solver.fe.mesh):
+    per column, radial divisions times the axial divisions of the fill segments it spans."""
+    levels = fill_levels(columns)
+    n = 0
+    for c in columns:
+        axial = sum(divisions(b - a, size) for a, b in zip(levels, levels[1:])
+                    if a >= c.fill_lo - Z_TOL and b <= c.fill_hi + Z_TOL)
+        n += divisions(c.r1 - c.r0, size) * axial
+    return n
 
 
 def with_design_values(case: Case, values) -> Case:
@@ -359,11 +391,16 @@ class _CaseValidator:
             punch = self.number("friction.punch", punch, 0.0, 1.0)
         return Friction(die, core, punch, side)
 
-    def mesh(self, value) -> MeshSpec:
-        value = self.mapping("mesh", value, ("size", "grading"))
+    def mesh(self, value, columns) -> MeshSpec:
+        value = self.mapping("mesh", value, ("size", "grading", "max_elements"))
         if "size" not in value:
             self.fail("mesh.size", "is required (target element size, mm)")
         size = self.number("mesh.size", value["size"], 0.0, math.inf, lo_open=True, unit="mm")
+        limit = self.integer("mesh.max_elements", value.get("max_elements", MAX_ELEMENTS), 1, 10**9)
+        n = element_count(columns, size)
+        if n > limit:
+            self.fail("mesh.size", f"= {size:g} mm gives {n} elements, more than mesh.max_elements = {limit} "
+                                   "(is the size in mm? raise max_elements in the case's mesh if meant)")
         grading = value.get("grading", 1.0)
         if isinstance(grading, dict):
             grading = self.mapping("mesh.grading", grading, ("r", "z"))
@@ -371,7 +408,7 @@ class _CaseValidator:
             gz = self.number("mesh.grading.z", grading.get("z", 1.0), 1.0, 10.0)
         else:
             gr = gz = self.number("mesh.grading", grading, 1.0, 10.0)
-        return MeshSpec(size, gr, gz)
+        return MeshSpec(size, gr, gz, limit)
 
     def increments(self, value) -> Incrementation:
         d = Incrementation()
@@ -524,7 +561,7 @@ class _CaseValidator:
         limit = data.get("time_limit_s")
         if limit is not None:
             limit = self.number("time_limit_s", limit, 0.0, math.inf, lo_open=True, unit="s")
-        mesh = self.mesh(data["mesh"])
+        mesh = self.mesh(data["mesh"], columns)
         self.levels(columns, mesh.size)
         return Case(material=self.material(data["material"]), columns=columns, core_rod=core_rod,
                     friction=friction, mesh=mesh, process=process,

@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .case import Case, Z_TOL
+from .case import Case, divisions, fill_levels
 
 
 @dataclass(frozen=True)
@@ -89,20 +89,6 @@ def graded(a: float, b: float, n: int, grading: float) -> np.ndarray:
     return x
 
 
-def divisions(length: float, size: float) -> int:
-    """Number of elements of a band: ceil(length / size), at least 1."""
-    return max(1, math.ceil(length / size - 1e-9))
-
-
-def _levels(case: Case) -> list[float]:
-    """The distinct punch-face levels at fill, ascending (mm)."""
-    out: list[float] = []
-    for z in sorted(v for c in case.columns for v in (c.fill_lo, c.fill_hi)):
-        if not out or z - out[-1] > Z_TOL:
-            out.append(z)
-    return out
-
-
 def _grid_index(levels, z):
     return min(range(len(levels)), key=lambda i: abs(levels[i] - z))
 
@@ -119,7 +105,7 @@ def build_mesh(case: Case) -> Mesh:
     r_grid = np.concatenate(r_parts)
     col_i.append(len(r_grid) - 1)               # col_i[k]..col_i[k+1]: column k's radial node indices
     # axial grid: segments between punch-face levels
-    levels = _levels(case)
+    levels = fill_levels(case.columns)
     z_parts, level_j = [np.array([levels[0]])], [0]
     for a, b in zip(levels, levels[1:]):
         z_parts.append(graded(a, b, divisions(b - a, spec.size), spec.grading_z)[1:])

@@ -1,7 +1,9 @@
 """The result of one compaction run as an xarray Dataset (the names of issue 3, section 3).
 
 ``to_dataset(case, mesh, solution) -> xarray.Dataset``; ``write_result(ds, path)``
-writes netCDF atomically; ``read_result(path)`` loads one back;
+writes netCDF atomically; ``read_result(path)`` loads one back, checked (a damaged file, or a
+dataset that is not a result, is a :class:`ResultFileError` naming the path);
+``result_damage(path)`` says cheaply (without reading the fields) why a file is no readable result;
 ``write_result_vtu(ds, path)`` writes the final mesh and fields for ParaView.
 
 Configuration: every per-element field and the coordinates ``r``, ``z``
@@ -120,10 +122,68 @@ def write_result(ds: xr.Dataset, path) -> None:
         ds.to_netcdf(tmp, format="NETCDF4", engine="netcdf4")
 
 
+class ResultFileError(ValueError):
+    """A file that is not a readable FE result: the message names the path and what is wrong."""
+
+
+#: what every result has, whatever its status
+RESULT_VARIABLES = tuple(ELEMENT_FIELDS) + ("surface", "stress", "volume", "connectivity", "node_r", "node_z",
+                                            "time") + tuple(HISTORY_FIELDS)
+RESULT_ATTRIBUTES = ("status", "message", "case", "parameters")
+#: how a result is made again (named in the errors)
+RECOMPUTE = "python -m solver run CASE.yaml -o RESULT.nc (in the workflow: rerun snakemake)"
+
+
+def check_result(ds: xr.Dataset, source) -> None:
+    """Refuse a dataset that is not a result of ``python -m solver run`` (e.g. a measured map)."""
+    missing_attrs = [a for a in RESULT_ATTRIBUTES if a not in ds.attrs]
+    missing = [v for v in RESULT_VARIABLES if v not in ds.variables]
+    if missing_attrs or missing:
+        what = "; ".join(x for x in (f"attributes {', '.join(missing_attrs)}" if missing_attrs else "",
+                                     f"variables {', '.join(missing)}" if missing else "") if x)
+        raise ResultFileError(f"{source}: not an FE result (it lacks {what}); expected the result.nc "
+                              f"written by python -m solver run")
+    if ds.attrs["status"] not in STATUSES:
+        raise ResultFileError(f"{source}: status {ds.attrs['status']!r} is none of {', '.join(STATUSES)}")
+
+
+def _open_failure(path, exc) -> str:
+    from pathlib import Path
+
+    p = Path(path)
+    if not p.exists():
+        return "no such file"
+    if p.stat().st_size == 0:
+        return "the file is empty"
+    return f"not a readable netCDF file ({exc}): damaged (e.g. truncated) or of another format"
+
+
+def result_damage(path) -> str | None:
+    """Why ``path`` is no readable FE result (opened, attributes and variable names checked, fields
+    not read), or None.  A truncated HDF5 file fails at open: HDF5 compares its size with the end
+    address its superblock records."""
+    import netCDF4
+
+    try:
+        with netCDF4.Dataset(path, "r") as nc:
+            attrs = set(nc.ncattrs())
+            names = set(nc.variables)
+    except (OSError, RuntimeError) as exc:
+        return _open_failure(path, exc)
+    lacking = [a for a in RESULT_ATTRIBUTES if a not in attrs] + [v for v in RESULT_VARIABLES if v not in names]
+    return f"not an FE result (it lacks {', '.join(lacking)})" if lacking else None
+
+
 def read_result(path) -> xr.Dataset:
-    """Load a result file fully into memory (the file is closed on return)."""
-    with xr.open_dataset(path, engine="netcdf4") as ds:
-        return ds.load()
+    """Load a result file fully into memory (the file is closed on return), checked: a damaged
+    file or another kind of dataset is a :class:`ResultFileError` naming the path."""
+    try:
+        with xr.open_dataset(path, engine="netcdf4") as ds:
+            ds = ds.load()
+    except (OSError, RuntimeError, ValueError) as exc:
+        raise ResultFileError(f"{path}: {_open_failure(path, exc)}; recompute it: {RECOMPUTE}") from None
+    check_result(ds, path)
+    return ds
 
 
 def write_result_vtu(ds: xr.Dataset, path) -> None:

@@ -2,16 +2,51 @@
 import hashlib
 import json
 import os
+import sys
 from pathlib import Path
 
 import yaml
+from snakemake.utils import validate
 
+from capfit.config_check import ConfigError, check_config, schema_error
 from capfit.workflow_io import parse_point, point_string, write_atomic
+
+
+SCHEMA = str(Path(workflow.basedir) / "config" / "schema.yaml")
+
+
+def refuse(message):
+    """A bad configuration: one line naming the config files and the key, no traceback."""
+    files = ", ".join(os.path.relpath(f) for f in workflow.configfiles) or "the config"
+    sys.exit(f"error in {files}: {message}")
+
+
+# the schema's violation in one line (Snakemake's own message dumps the schema), then its
+# defaults filled in, then what the schema cannot express (capfit.config_check)
+if schema_error(config, SCHEMA):
+    refuse(schema_error(config, SCHEMA))
+validate(config, SCHEMA)
+try:
+    check_config(config)
+except ConfigError as exc:
+    refuse(exc)
+
 
 CASE = config["case"]
 OUT = f"results/{CASE}"
 RUNS = "results/runs"              # FE runs of every case, keyed by content: reused across cases and reruns
 ROLES = [r for r in ("calibration", "verification") if r in config]
+
+# a finished run deleted or damaged since its comparison was made is recomputed (capfit.run_store):
+# its comparison is removed and made a target of rule all; only the main process looks (cluster
+# jobs parse this file too)
+RECOMPARE = []
+if workflow.is_main_process:
+    from capfit.run_store import dry_run_requested, recover_runs
+
+    for _path, _line in recover_runs(OUT, RUNS, dry_run=dry_run_requested(sys.argv)):
+        print(_line, file=sys.stderr)
+        RECOMPARE.append(_path)
 CAL = config["calibration"]
 NAMES = list(CAL["parameters"])    # calibrated parameters, in config order
 FIXED = {k: float(v) for k, v in CAL.get("fixed", {}).items()}
@@ -24,64 +59,6 @@ COARSENING = float(CAL["mesh_check"]["search_coarsening"])
 SEARCH_REFINEMENT = 1.0 / COARSENING if MESH_CHECK else 1.0   # mesh of the search, relative to the case's
 LAB_TESTS = CAL.get("lab_tests")   # material tests fitted with the map (simulated inside the optimiser steps)
 PRESS_RECORD = CAL.get("press_record")   # punch forces fitted with the map (extracted by the compare jobs)
-
-
-def check_calibration_config(cal):
-    """Refuse, before any work, what the schema cannot express (named by its config key)."""
-    both = sorted(set(cal["parameters"]) & set(cal.get("fixed", {})))
-    if both:
-        raise ValueError(f"config calibration: {', '.join(both)} both in calibration.parameters and in "
-                         "calibration.fixed; a parameter is either calibrated or fixed")
-    for n, q in cal["parameters"].items():
-        if not q["lower"] < q["upper"]:
-            raise ValueError(f"config calibration.parameters.{n}: lower ({q['lower']}) must be < upper ({q['upper']})")
-        if not q["lower"] <= q["start"] <= q["upper"]:
-            raise ValueError(f"config calibration.parameters.{n}.start = {q['start']} lies outside "
-                             f"[{q['lower']}, {q['upper']}]")
-    allowed = {"gauss_newton": ["wls"], "rsm": ["ssr", "r"]}[cal["method"]]
-    if cal["objective"] not in allowed:
-        raise ValueError(f"config calibration.objective = {cal['objective']!r} does not go with method "
-                         f"{cal['method']!r}; allowed: {', '.join(allowed)}")
-    if cal.get("lab_tests") and cal["method"] != "gauss_newton":
-        raise ValueError("config calibration.lab_tests needs method gauss_newton (the rsm method fits the map only)")
-    if cal.get("lab_tests"):
-        from capfit.labtests import LabTestError, read_lab_tests
-
-        try:
-            read_lab_tests(cal["lab_tests"])
-        except LabTestError as exc:
-            raise ValueError(f"config calibration.lab_tests: {exc}") from None
-    if cal.get("press_record"):
-        check_press_record(cal)
-    extra = sorted(set(cal.get("precision", {})) - set(cal["parameters"]))
-    if extra:
-        raise ValueError(f"config calibration.precision names {', '.join(extra)}, which are not calibrated "
-                         f"(calibration.parameters: {', '.join(cal['parameters'])})")
-
-
-def check_press_record(cal):
-    """The press record against the calibration case's punches and strokes, before any work."""
-    from capfit.press import PressRecordError, read_press_record
-    from solver.fe.case import load_case
-
-    if cal["method"] != "gauss_newton":
-        raise ValueError("config calibration.press_record needs method gauss_newton (the rsm method fits the map only)")
-    case = load_case(cal["fe_case"])
-    try:
-        readings = read_press_record(cal["press_record"], punch_names=case.punch_names)
-    except PressRecordError as exc:
-        raise ValueError(f"config calibration.press_record: {exc}") from None
-    for rd in readings:
-        side, k = rd.punch.split("_")
-        col = case.columns[int(k)]
-        stroke = abs(col.lower_z(1.0) - col.lower_z(0.0)) if side == "lower" else abs(col.upper_z(1.0) - col.upper_z(0.0))
-        if rd.displacement > stroke + 1e-9:
-            raise ValueError(f"config calibration.press_record: {cal['press_record']}, line {rd.line}, column "
-                             f"displacement_mm: {rd.displacement:g} mm is beyond the stroke of {rd.punch} "
-                             f"({stroke:g} mm in {cal['fe_case']})")
-
-
-check_calibration_config(CAL)
 
 
 def sha256_of(paths, root=None):
@@ -206,27 +183,6 @@ def compare_path(role, values, refinement=1.0, study=False):
 # ---- measurement --------------------------------------------------------------------------------
 def measurement(role):
     return config[role]["measurement"]
-
-
-def check_demo(role):
-    """A virtual experiment names its truth once: a file or parameters covering every calibrated one."""
-    demo = measurement(role).get("demo")
-    if demo is None or "manifest" in measurement(role):
-        return
-    if ("truth" in demo) == ("truth_parameters" in demo):
-        raise ValueError(f"config {role}.measurement.demo: give exactly one of truth (a file) and "
-                         "truth_parameters (values the workflow runs the FE case at)")
-    if "truth_parameters" in demo:
-        missing = [n for n in NAMES if n not in demo["truth_parameters"]]
-        if missing:
-            raise ValueError(f"config {role}.measurement.demo.truth_parameters lacks {', '.join(missing)} "
-                             f"(every calibrated parameter needs a true value)")
-    elif "truth_mesh" in demo:
-        raise ValueError(f"config {role}.measurement.demo.truth_mesh goes with truth_parameters, not with a truth file")
-
-
-for _role in ROLES:
-    check_demo(_role)
 
 
 def truth_run(role):

@@ -12,9 +12,9 @@ import os
 os.environ.setdefault("NUMBA_CACHE_DIR", os.path.abspath(snakemake.params.numba_cache))  # noqa: F821
 
 import numpy as np  # noqa: E402
-import xarray as xr
 
 from capfit.compare import photo_footprints
+from capfit.densitymap import read_map
 from capfit.estimate.gauss_newton import GaussNewton
 from capfit.estimate.loading import load_optimiser
 from capfit.labtests import LabTestError, lab_measurement, read_lab_tests, simulate
@@ -41,9 +41,9 @@ def with_lab(point, result):
 
 
 if k == 0:
-    with xr.open_dataset(sm.input.map) as mp:
-        idx = photo_footprints(mp)["index"]
-        measurement = np.asarray(mp["density_by_specimen"], float)[:, idx]
+    mp = read_map(sm.input.map)
+    idx = photo_footprints(mp)["index"]
+    measurement = np.asarray(mp["density_by_specimen"], float)[:, idx]
     cls = GaussNewton if p.method == "gauss_newton" else Optimizer
     extra = {"lab": lab_measurement(tests)} if tests else {}
     if "press_record" in sm.input.keys():

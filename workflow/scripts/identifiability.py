@@ -17,11 +17,11 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-import xarray as xr  # noqa: E402
 import yaml  # noqa: E402
 
 from capfit.compare import photo_footprints  # noqa: E402
-from capfit.workflow_io import parse_point, write_atomic  # noqa: E402
+from capfit.densitymap import read_map  # noqa: E402
+from capfit.workflow_io import write_atomic  # noqa: E402
 
 sm = snakemake  # noqa: F821  (injected by Snakemake)
 p = sm.params
@@ -39,9 +39,9 @@ def sim_at(point):
     return np.asarray(v["sim"], float)
 
 
-with xr.open_dataset(sm.input.map) as mp:
-    idx = photo_footprints(mp)["index"]
-    by_spec = np.asarray(mp["density_by_specimen"], float)[:, idx]
+mp = read_map(sm.input.map)
+idx = photo_footprints(mp)["index"]
+by_spec = np.asarray(mp["density_by_specimen"], float)[:, idx]
 n_spec = np.isfinite(by_spec).sum(axis=0)
 resid = by_spec - np.nanmean(by_spec, axis=0)
 s2 = float(np.nansum(resid ** 2) / np.sum(np.maximum(n_spec - 1, 0)) / np.mean(n_spec))

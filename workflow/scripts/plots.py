@@ -12,9 +12,9 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-import xarray as xr  # noqa: E402
 from matplotlib.patches import Rectangle  # noqa: E402
 
+from capfit.densitymap import read_map  # noqa: E402
 from capfit.estimate.loading import load_optimiser  # noqa: E402
 
 sm = snakemake  # noqa: F821  (injected by Snakemake)
@@ -23,7 +23,7 @@ sm = snakemake  # noqa: F821  (injected by Snakemake)
 def map_panels(map_path, compare_path, out, title):
     with open(compare_path) as fh:
         cmp = json.load(fh)
-    with xr.open_dataset(map_path) as mp:
+    with read_map(map_path) as mp:
         idx = np.asarray(cmp.get("photo", []), int)
         r, z = np.asarray(mp["r"])[idx], np.asarray(mp["z"])[idx]
         w, h = np.asarray(mp["width"])[idx], np.asarray(mp["height"])[idx]

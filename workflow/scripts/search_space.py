@@ -9,24 +9,23 @@ not used: logarithmic plastic strain is unbounded, so it is no physical limit.
 import csv
 import io
 
-import numpy as np
-import xarray as xr
 import yaml
 
 from capfit.workflow_io import write_atomic
+from solver.fe.result import read_result
 
 sm = snakemake  # noqa: F821  (injected by Snakemake)
 p = sm.params
 rows = []
 for point, path in zip(p.points, sm.input.results):
-    with xr.open_dataset(path) as ds:
-        ok = ds.attrs["status"] == "converged"
-        row = {**point, "status": ds.attrs["status"], "message": ds.attrs["message"],
-               "ev_pl_max": float(ds.ev_pl.max()), "ev_pl_min": float(ds.ev_pl.min()),
-               "pemag_max": float(ds.eq_plastic_strain.max()),
-               "jacobian_ratio_min": float(ds.jacobian_ratio.min()),
-               "wall_time_s": float(ds.attrs["wall_time_s"])}
-        row["acceptable"] = bool(ok and row["jacobian_ratio_min"] >= p.min_jacobian_ratio)
+    ds = read_result(path)
+    ok = ds.attrs["status"] == "converged"
+    row = {**point, "status": ds.attrs["status"], "message": ds.attrs["message"],
+           "ev_pl_max": float(ds.ev_pl.max()), "ev_pl_min": float(ds.ev_pl.min()),
+           "pemag_max": float(ds.eq_plastic_strain.max()),
+           "jacobian_ratio_min": float(ds.jacobian_ratio.min()),
+           "wall_time_s": float(ds.attrs["wall_time_s"])}
+    row["acceptable"] = bool(ok and row["jacobian_ratio_min"] >= p.min_jacobian_ratio)
     rows.append(row)
 buf = io.StringIO()
 w = csv.DictWriter(buf, fieldnames=list(rows[0]), lineterminator="\n")

@@ -10,14 +10,22 @@ import xarray as xr
 import yaml
 
 from capfit.cli import main as capfit_main
-from solver.card import load_material
+from capfit.run_store import quarantine
 from solver.fe.case import load_case
 
 sm = snakemake  # noqa: F821  (injected by Snakemake)
 demo = sm.params.demo
 out = Path(sm.output[0])
-with xr.open_dataset(sm.input.truth) as truth:
-    status, message = truth.attrs.get("status"), truth.attrs.get("message", "")
+try:
+    with xr.open_dataset(sm.input.truth, engine="netcdf4") as truth:
+        status, message = truth.attrs.get("status"), truth.attrs.get("message", "")
+except (OSError, RuntimeError, ValueError) as exc:
+    if Path(sm.input.truth).name == "result.nc":     # the workflow's own truth run: recomputed
+        moved = quarantine(sm.input.truth)
+        raise SystemExit(f"{sm.input.truth}: the truth run's result is damaged ({exc}); moved to {moved}; "
+                         "run snakemake again and it is recomputed") from None
+    raise SystemExit(f"{sm.input.truth} (config measurement.demo.truth): not a readable netCDF field "
+                     f"({exc})") from None
 if status is not None and status != "converged":
     # a truth run that did not finish is no truth (its message says why)
     raise SystemExit(f"the truth run {sm.input.truth} did not converge ({status}: {message}); "

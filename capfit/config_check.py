@@ -1,0 +1,208 @@
+"""The workflow's configuration checked before any work: every refusal names the config key.
+
+``schema_error(config, schema_path)``: the first violation of the JSON schema, as one line
+naming the key, the value and what is allowed (or None).  The Snakefile asks it before
+Snakemake's own validation (which fills the defaults) so that a user reads one clear line.
+
+``check_config(config)``: what the schema cannot express, on the validated config (defaults
+filled): a parameter both calibrated and fixed, bounds reversed, a start outside its bounds,
+a bound, start or fixed value the material card or the case refuses, a case file that does
+not load (a mesh too large included), files that do not exist, a manifest without its plan,
+a demo region outside the part's section, a truth given twice or not at all, lab tests and
+press records that do not fit the case.  Raises :class:`ConfigError`.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+from solver.card import CardError
+
+ROLES = ("calibration", "verification")
+
+
+class ConfigError(ValueError):
+    """A configuration the workflow cannot run: the message names the key and what is allowed."""
+
+
+def _key(path) -> str:
+    return ".".join(str(p) for p in path) or "(top level)"
+
+
+def schema_error(config: dict, schema_path) -> str | None:
+    """The schema's most relevant violation as 'config KEY = VALUE: what is wrong (allowed)'."""
+    import jsonschema
+    import yaml
+
+    schema = yaml.safe_load(Path(schema_path).read_text())
+    validator = jsonschema.Draft202012Validator(schema)
+    error = jsonschema.exceptions.best_match(validator.iter_errors(config))
+    if error is None:
+        return None
+    where = _key(error.absolute_path)
+    described = error.schema.get("description") if isinstance(error.schema, dict) else None
+    value = "" if not error.absolute_path else f" = {error.instance!r}"
+    if error.validator == "additionalProperties":
+        allowed = ", ".join(sorted(error.schema.get("properties", {})))
+        return f"config {where}: {error.message}" + (f" (allowed keys: {allowed})" if allowed else "")
+    return f"config {where}{value}: {error.message}" + (f" ({' '.join(described.split())})" if described else "")
+
+
+def _exists(path, key):
+    if not Path(path).is_file():
+        raise ConfigError(f"config {key} = {path!r}: no such file")
+
+
+def _case(path, key, mesh_size=None):
+    """The case of ``path`` (mesh size replaced if given); its errors named by ``key``."""
+    from solver.fe.case import load_case
+
+    _exists(path, key)
+    try:
+        case = load_case(path)
+        if mesh_size is not None:
+            data = case.to_dict()
+            data["mesh"]["size"] = float(mesh_size)
+            case = load_case(data, source=f"{path} with mesh.size {mesh_size:g} mm")
+    except CardError as exc:
+        raise ConfigError(f"config {key}: {exc}") from None
+    return case
+
+
+def _design_value(case, values, key):
+    """The case at design values; the card's or the case's refusal named by ``key``."""
+    from solver.fe.case import with_design_values
+
+    try:
+        with_design_values(case, values)
+    except CardError as exc:
+        raise ConfigError(f"config {key}: not a valid value of the material or the walls ({exc})") from None
+
+
+def _parameters(cal, case):
+    both = sorted(set(cal["parameters"]) & set(cal.get("fixed", {})))
+    if both:
+        raise ConfigError(f"config calibration: {', '.join(both)} both in calibration.parameters and in "
+                          "calibration.fixed; a parameter is either calibrated or fixed")
+    fixed = {k: float(v) for k, v in cal.get("fixed", {}).items()}
+    for name, value in fixed.items():
+        _design_value(case, {name: value}, f"calibration.fixed.{name} = {value:g}")
+    for n, q in cal["parameters"].items():
+        if not q["lower"] < q["upper"]:
+            raise ConfigError(f"config calibration.parameters.{n}: lower ({q['lower']}) must be < upper ({q['upper']})")
+        if not q["lower"] <= q["start"] <= q["upper"]:
+            raise ConfigError(f"config calibration.parameters.{n}.start = {q['start']} lies outside "
+                              f"[{q['lower']}, {q['upper']}]")
+        for bound in ("lower", "upper", "start"):
+            _design_value(case, {**fixed, n: q[bound]}, f"calibration.parameters.{n}.{bound} = {q[bound]:g}")
+    extra = sorted(set(cal.get("precision", {})) - set(cal["parameters"]))
+    if extra:
+        raise ConfigError(f"config calibration.precision names {', '.join(extra)}, which are not calibrated "
+                          f"(calibration.parameters: {', '.join(cal['parameters'])})")
+
+
+def _method(cal):
+    allowed = {"gauss_newton": ["wls"], "rsm": ["ssr", "r"]}[cal["method"]]
+    if cal["objective"] not in allowed:
+        raise ConfigError(f"config calibration.objective = {cal['objective']!r} does not go with method "
+                          f"{cal['method']!r}; allowed: {', '.join(allowed)}")
+    for key in ("lab_tests", "press_record"):
+        if cal.get(key) and cal["method"] != "gauss_newton":
+            raise ConfigError(f"config calibration.{key} needs method gauss_newton (the rsm method fits the map only)")
+
+
+def _lab_tests(cal):
+    from capfit.labtests import LabTestError, read_lab_tests
+
+    try:
+        read_lab_tests(cal["lab_tests"])
+    except LabTestError as exc:
+        raise ConfigError(f"config calibration.lab_tests: {exc}") from None
+
+
+def _press_record(cal, case):
+    """The press record against the calibration case's punches and strokes."""
+    from capfit.press import PressRecordError, read_press_record
+
+    try:
+        readings = read_press_record(cal["press_record"], punch_names=case.punch_names)
+    except PressRecordError as exc:
+        raise ConfigError(f"config calibration.press_record: {exc}") from None
+    for rd in readings:
+        side, k = rd.punch.split("_")
+        col = case.columns[int(k)]
+        face = col.lower_z if side == "lower" else col.upper_z
+        stroke = abs(face(1.0) - face(0.0))
+        if rd.displacement > stroke + 1e-9:
+            raise ConfigError(f"config calibration.press_record: {cal['press_record']}, line {rd.line}, column "
+                              f"displacement_mm: {rd.displacement:g} mm is beyond the stroke of {rd.punch} "
+                              f"({stroke:g} mm in {cal['fe_case']})")
+
+
+def _section(case):
+    """(r_min, r_max, z_min, z_max) of the part at the end of pressing, mm."""
+    cols = case.columns
+    return (min(c.r0 for c in cols), max(c.r1 for c in cols),
+            min(c.lower_z(1.0) for c in cols), max(c.upper_z(1.0) for c in cols))
+
+
+def _measurement(role, m, case, names, fixed):
+    key = f"{role}.measurement"
+    if ("manifest" in m) != ("plan" in m):
+        given, lacking = ("manifest", "plan") if "manifest" in m else ("plan", "manifest")
+        raise ConfigError(f"config {key}.{given} needs {key}.{lacking} (real micrographs: the manifest CSV "
+                          "and the plan YAML registering each specimen onto the section)")
+    if "manifest" in m:
+        for k in ("manifest", "plan"):
+            _exists(m[k], f"{key}.{k}")
+        return
+    demo = m.get("demo")
+    if demo is None:
+        raise ConfigError(f"config {key}: give manifest + plan (real micrographs) or demo (a virtual experiment)")
+    r0, r1, z0, z1 = _section(case)
+    for axis, lo, hi in (("r", r0, r1), ("z", z0, z1)):
+        a, b = demo["region"][axis]
+        if not a < b:
+            raise ConfigError(f"config {key}.demo.region.{axis} = [{a:g}, {b:g}]: the first value must be the smaller")
+        if a < lo - 1e-9 or b > hi + 1e-9:
+            raise ConfigError(f"config {key}.demo.region.{axis} = [{a:g}, {b:g}] mm leaves the part's section, "
+                              f"{axis} in [{lo:g}, {hi:g}] mm at the end of pressing ({case.source})")
+    if ("truth" in demo) == ("truth_parameters" in demo):
+        raise ConfigError(f"config {key}.demo: give exactly one of truth (a file) and "
+                          "truth_parameters (values the workflow runs the FE case at)")
+    if "truth" in demo:
+        if "truth_mesh" in demo:
+            raise ConfigError(f"config {key}.demo.truth_mesh goes with truth_parameters, not with a truth file")
+        _exists(demo["truth"], f"{key}.demo.truth")
+        return
+    truth = {k: float(v) for k, v in demo["truth_parameters"].items()}
+    missing = [n for n in names if n not in truth]
+    if missing:
+        raise ConfigError(f"config {key}.demo.truth_parameters lacks {', '.join(missing)} "
+                          f"(every calibrated parameter needs a true value)")
+    _design_value(case, {**fixed, **truth}, f"{key}.demo.truth_parameters")
+    size = demo.get("truth_mesh", 0.5 * case.mesh.size)
+    _case(case.source, f"{key}.demo.truth_mesh = {size:g} mm", mesh_size=size)
+
+
+def check_config(config: dict) -> None:
+    """Refuse, before any work, a configuration the schema accepts but the workflow cannot run."""
+    cal = config["calibration"]
+    _method(cal)
+    case = _case(cal["fe_case"], "calibration.fe_case")
+    _parameters(cal, case)
+    if cal["method"] == "gauss_newton" and cal["mesh_check"]["enabled"]:
+        c = cal["mesh_check"]["search_coarsening"]
+        _case(cal["fe_case"], f"calibration.mesh_check.search_coarsening = {c:g}", mesh_size=case.mesh.size * c)
+    if cal.get("lab_tests"):
+        _lab_tests(cal)
+    if cal.get("press_record"):
+        _press_record(cal, case)
+    fixed = {k: float(v) for k, v in cal.get("fixed", {}).items()}
+    names = list(cal["parameters"])
+    _measurement("calibration", cal["measurement"], case, names, fixed)
+    if "verification" in config:
+        v = config["verification"]
+        _measurement("verification", v["measurement"], _case(v["fe_case"], "verification.fe_case"), names, fixed)
+    for k, path in (config.get("material_tests") or {}).items():
+        if k in ("bars", "strength", "isostatic", "closed_die"):
+            _exists(path, f"material_tests.{k}")

@@ -1,0 +1,63 @@
+"""Finished FE runs that went missing or were damaged, set up to be recomputed by an ordinary rerun.
+
+Snakemake recomputes a missing file only for a job that must run anyway: while the comparison
+made from a run exists, a deleted or truncated ``results/runs/<key>/<point>/result.nc`` is
+never made again, and a damaged one breaks whichever job reads it next.  So at the start of a
+workflow run, :func:`recover_runs` looks at the run behind every comparison of the case
+(``results/<case>/<role>/compare/<key>/<point>.json``): a damaged result is moved aside to
+``result.nc.damaged`` (kept for inspection, never read again), and the comparison made from a
+missing or damaged result is removed (it is derived and recomputed identically).  Snakemake runs
+a job whose output is missing only when a job that needs it runs, so the workflow also makes each
+removed comparison a target of its default rule: the FE run and the comparison are recomputed, and
+the optimiser steps after them rerun only if the comparison came out different (Snakemake compares
+the checksums of small inputs).  Only the opening of each file is
+checked (about 2 ms: HDF5 refuses a truncated file at open); damage deeper inside is found
+where the fields are read, and :func:`quarantine` serves there too.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+from solver.fe.result import result_damage
+
+
+def quarantine(result: str | Path) -> Path:
+    """Move a damaged result aside (``result.nc.damaged``, numbered if taken); the new path."""
+    result = Path(result)
+    target = result.with_name(result.name + ".damaged")
+    n = 1
+    while target.exists():
+        target = result.with_name(f"{result.name}.damaged.{n}")
+        n += 1
+    result.rename(target)
+    return target
+
+
+def dry_run_requested(argv) -> bool:
+    """Whether Snakemake's command line asks for a dry run (``-n``, ``--dry-run``, ``--dryrun`` or a
+    cluster of short flags such as ``-np``): the Snakefile is read before Snakemake says so."""
+    for arg in argv[1:]:
+        if arg in ("--dry-run", "--dryrun"):
+            return True
+        if arg.startswith("-") and not arg.startswith("--") and arg[1:].isalpha() and "n" in arg[1:]:
+            return True
+    return False
+
+
+def recover_runs(out_dir, runs_dir, dry_run: bool = False) -> list[tuple[str, str]]:
+    """Find comparisons whose FE result is missing or damaged; unless ``dry_run``, quarantine the
+    damaged results and remove those comparisons.  (comparison path, report line) per run."""
+    lines = []
+    for comparison in sorted(Path(out_dir).glob("*/compare/*/*.json")):
+        key, point = comparison.parent.name, comparison.stem
+        result = Path(runs_dir) / key / point / "result.nc"
+        reason = "missing" if not result.exists() else result_damage(result)
+        if reason is None:
+            continue
+        action = "would be recomputed (dry run)" if dry_run else "is recomputed"
+        if not dry_run:
+            if result.exists():
+                action = f"moved to {quarantine(result).name}; the run {action}"
+            comparison.unlink()
+        lines.append((str(comparison), f"FE result {result}: {reason}; {action}, with the comparison {comparison}"))
+    return lines
