@@ -145,6 +145,30 @@ def _section(case):
             min(c.lower_z(1.0) for c in cols), max(c.upper_z(1.0) for c in cols))
 
 
+def _inside(region, case, key):
+    """Refuse a measured region (axis -> (lo, hi) mm) that leaves the part's final section."""
+    r0, r1, z0, z1 = _section(case)
+    for axis, lo, hi in (("r", r0, r1), ("z", z0, z1)):
+        a, b = region[axis]
+        if not a < b:
+            raise ConfigError(f"config {key}.{axis} = [{a:g}, {b:g}]: the first value must be the smaller")
+        if a < lo - 1e-9 or b > hi + 1e-9:
+            raise ConfigError(f"config {key}.{axis} = [{a:g}, {b:g}] mm leaves the part's section, "
+                              f"{axis} in [{lo:g}, {hi:g}] mm at the end of pressing ({case.source})")
+
+
+def _plan_inside(path, key, case):
+    """The plan's measured region (its edges) inside the part's section."""
+    from capfit.manifest import ManifestError, read_plan
+
+    try:
+        plan = read_plan(path)
+    except ManifestError as exc:
+        raise ConfigError(f"config {key}: {exc}") from None
+    if plan.edges is not None:
+        _inside(plan.edges, case, f"{key} ({path}) measurement.edges")
+
+
 def _measurement(role, m, case, names, fixed):
     key = f"{role}.measurement"
     if ("manifest" in m) != ("plan" in m):
@@ -154,18 +178,12 @@ def _measurement(role, m, case, names, fixed):
     if "manifest" in m:
         for k in ("manifest", "plan"):
             _exists(m[k], f"{key}.{k}")
+        _plan_inside(m["plan"], f"{key}.plan", case)
         return
     demo = m.get("demo")
     if demo is None:
         raise ConfigError(f"config {key}: give manifest + plan (real micrographs) or demo (a virtual experiment)")
-    r0, r1, z0, z1 = _section(case)
-    for axis, lo, hi in (("r", r0, r1), ("z", z0, z1)):
-        a, b = demo["region"][axis]
-        if not a < b:
-            raise ConfigError(f"config {key}.demo.region.{axis} = [{a:g}, {b:g}]: the first value must be the smaller")
-        if a < lo - 1e-9 or b > hi + 1e-9:
-            raise ConfigError(f"config {key}.demo.region.{axis} = [{a:g}, {b:g}] mm leaves the part's section, "
-                              f"{axis} in [{lo:g}, {hi:g}] mm at the end of pressing ({case.source})")
+    _inside(demo["region"], case, f"{key}.demo.region")
     if ("truth" in demo) == ("truth_parameters" in demo):
         raise ConfigError(f"config {key}.demo: give exactly one of truth (a file) and "
                           "truth_parameters (values the workflow runs the FE case at)")

@@ -77,7 +77,21 @@ def add_parser(subparsers) -> None:
     p.set_defaults(func=run)
 
 
+def _check_options(args) -> None:
+    """Options the generator would misread, named by flag before any file is written."""
+    from .cli import UserError
+
+    for flag, (lo, hi) in (("--r", args.r), ("--z", args.z)):
+        if not lo < hi:
+            raise UserError(f"{flag} {lo:g} {hi:g}: the first value must be the smaller (the region, mm)")
+    if not args.theoretical_density > 0:
+        raise UserError(f"--theoretical-density {args.theoretical_density:g}: must be > 0 g/cm3")
+    if min(args.photo) <= 0:
+        raise UserError(f"--photo {args.photo[0]:g} {args.photo[1]:g}: photo sizes must be > 0 mm")
+
+
 def run(args) -> int:
+    _check_options(args)
     density = field_from_expression(args.field) if args.field else field_from_netcdf(args.field_nc, args.variable)
     rng = np.random.default_rng([args.seed, 2**31])  # specimen offsets: a stream apart from the photos'
     specimens = tuple(Specimen(name, stage_offset=(round(0.1 * k, 3), round(0.05 * k, 3)),

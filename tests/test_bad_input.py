@@ -260,6 +260,11 @@ def _datasets():
     out["press: map given as the FE result"] = lambda t, g: Bad(
         "capfit", ["press", "simulate", str(ROOT / "data/ring/press_record.csv"), "--result", str(g["map"])],
         ["map.nc", "not an FE result"])
+    for flag, values, words in (("--r", ["9", "7.4"], ["--r 9 7.4"]), ("--theoretical-density", ["-1"], ["-1", "> 0"]),
+                                ("--photo", ["0", "0.5"], ["--photo"])):
+        out[f"synth: bad {flag}"] = (lambda flag, values, words: lambda t, g: Bad(
+            "capfit", ["synth", str(t / "photos"), "--field", "6.5", "--theoretical-density", "7.85", "--r", "7.4", "9",
+                       "--z", "17", "19", flag, *values], words, t / "photos"))(flag, values, words)
     out["abaqus dat: not a dat file"] = lambda t, g: Bad(
         "capfit", ["abaqus", "dat", str(_text(t, g)), "-o", str(t / "sim.nc")], ["notes.nc"], t / "sim.nc")
     return out
@@ -529,6 +534,22 @@ def test_bad_config(name, monkeypatch):
     assert problem is not None, f"{name}: accepted"
     assert problem.startswith("config ") and all(w in problem for w in words), problem
     assert "\n" not in problem
+
+
+def test_plan_region_outside_the_section(tmp_path, good, monkeypatch):
+    """Real micrographs: the plan's measured region (its edges) must lie in the part's section."""
+    monkeypatch.chdir(ROOT)
+    folder = _photos(tmp_path, good)
+    plan = yaml.safe_load((folder / "case.yaml").read_text())
+    plan["measurement"]["edges"]["z"] = [15.5, 30.0]
+    write_yaml(folder / "case.yaml", plan)
+
+    def edit(c):
+        m = c["calibration"]["measurement"]
+        m.pop("demo")
+        m.update(manifest=str(folder / "manifest.csv"), plan=str(folder / "case.yaml"))
+    problem = config_problem(_config_edit(edit))
+    assert problem is not None and "calibration.measurement.plan" in problem and "edges.z" in problem, problem
 
 
 def test_good_configs_pass(monkeypatch):
