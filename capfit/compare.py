@@ -144,12 +144,41 @@ def measures(sim, measured) -> dict:
     return out
 
 
+#: the configurations a map can be compared at: the result's last step, or the end of a named step
+CONFIGURATIONS = ("final", "pressed", "unloaded", "ejected")
+
+
+def at_step(result: xr.Dataset, at: str = "final") -> xr.Dataset:
+    """The result's density, ev_pl, stress and geometry at the end of step ``at`` (pressed,
+    unloaded, ejected: the ``step_*`` snapshots), or at its last step for ``final``.  The ejected
+    part is lowered by the ejection travel: its bottom face back where pressing left it, the frame
+    the measurement plan registers the section in."""
+    steps = [str(s) for s in result["step"].values] if "step" in result.coords else ["pressed"]
+    if at == "final":
+        at = steps[-1]
+    if at not in steps:
+        raise ValueError(f"the FE result has no {at!r} configuration (its steps end {', '.join(steps)}); "
+                         f"give the case the step, or compare at one of {', '.join(['final', *steps])}")
+    if "step" not in result.coords or (steps[-1] == at and at != "ejected"):
+        return result
+    snap = result.sel(step=at)
+    out = result.copy()
+    for name in ("density", "ev_pl", "stress", "node_r", "node_z"):
+        out[name] = snap[f"step_{name}"].variable.copy()
+    dz = result.attrs.get("ejection_travel_mm", 0.0) if at == "ejected" else 0.0
+    out["node_z"] = out["node_z"] - dz
+    out = out.assign_coords(r=("element", snap["step_r"].values), z=("element", snap["step_z"].values - dz))
+    # what the snapshot does not hold must not be read as if it did
+    return out.drop_vars([v for v in ("density_pl",) if v in out])
+
+
 def compare(result: xr.Dataset, map_ds: xr.Dataset, variable: str = "density", n_sub: int = 10,
-            method: str | None = None, measured: str = "density") -> dict:
+            method: str | None = None, measured: str = "density", at: str = "final") -> dict:
     """All measures of one FE result against a measured map (JSON-ready dict).
 
     ``variable``: the FE element field; ``measured``: the map variable compared
-    with ('density', the specimen mean, or 'density_fit', its polynomial fit).
+    with ('density', the specimen mean, or 'density_fit', its polynomial fit); ``at``: the
+    configuration (:data:`CONFIGURATIONS`, see :func:`at_step`).
 
     Keys: status; n, r, ssr, rmse, bias (against the specimen mean); by_specimen
     {r, ssr, rmse, bias, n: lists over specimens}; sim (simulated map at the
@@ -161,6 +190,9 @@ def compare(result: xr.Dataset, map_ds: xr.Dataset, variable: str = "density", n
     if status != "converged":
         why = result.attrs.get("message") or result.attrs.get("reason") or ""
         return {"status": "failed", "reason": f"FE status {status!r}" + (f": {why}" if why else "")}
+    result = at_step(result, at)
+    if variable not in result:
+        raise ValueError(f"the {at} configuration holds no {variable!r} (compare density there)")
     fp = photo_footprints(map_ds)
     sim = area_average(result, fp["r"], fp["z"], fp["width"], fp["height"], variable, n_sub, method)
     if measured not in map_ds:

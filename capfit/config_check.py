@@ -202,11 +202,25 @@ def _measurement(role, m, case, names, fixed):
     _case(case.source, f"{key}.demo.truth_mesh = {size:g} mm", mesh_size=size)
 
 
+#: the configurations of capfit.compare a case's steps provide
+STEP_CONFIGURATIONS = {"pressing": "pressed", "unloading": "unloaded", "ejection": "ejected"}
+
+
+def _compare_at(cal, case, key):
+    at = cal["compare"]["at"]
+    have = ["final"] + [STEP_CONFIGURATIONS[s] for s in case.steps]
+    if at not in have:
+        raise ConfigError(f"config calibration.compare.at = {at!r}: {key} ({case.source}) runs the steps "
+                          f"{', '.join(case.steps)}, so the allowed values are {', '.join(have)}; add the step "
+                          "to the case's steps (ejection needs die_top)")
+
+
 def check_config(config: dict) -> None:
     """Refuse, before any work, a configuration the schema accepts but the workflow cannot run."""
     cal = config["calibration"]
     _method(cal)
     case = _case(cal["fe_case"], "calibration.fe_case")
+    _compare_at(cal, case, "calibration.fe_case")
     _parameters(cal, case)
     if cal["method"] == "gauss_newton" and cal["mesh_check"]["enabled"]:
         c = cal["mesh_check"]["search_coarsening"]
@@ -220,7 +234,9 @@ def check_config(config: dict) -> None:
     _measurement("calibration", cal["measurement"], case, names, fixed)
     if "verification" in config:
         v = config["verification"]
-        _measurement("verification", v["measurement"], _case(v["fe_case"], "verification.fe_case"), names, fixed)
+        vcase = _case(v["fe_case"], "verification.fe_case")
+        _compare_at(cal, vcase, "verification.fe_case")
+        _measurement("verification", v["measurement"], vcase, names, fixed)
     for k, path in (config.get("material_tests") or {}).items():
         if k in ("bars", "strength", "isostatic", "closed_die"):
             _exists(path, f"material_tests.{k}")

@@ -90,7 +90,7 @@ def _compare(args) -> int:
     point = {n: _float(v, f"--point {n}") for n, v in _pairs(args.point, "--point").items()}
     res, mp = read_result(args.result), read_map(args.map)
     try:
-        out = compare(res, mp, n_sub=args.n_sub, method=args.method, measured=args.measured)
+        out = compare(res, mp, n_sub=args.n_sub, method=args.method, measured=args.measured, at=args.at)
     except ValueError as exc:
         raise ValueError(f"{args.result} against {args.map}: {exc}") from None
     out = {"point": point, **out}
@@ -184,6 +184,8 @@ def add_parser(subparsers) -> None:
     c.add_argument("-o", "--output", required=True, help="values JSON for 'rsm tell'")
     c.add_argument("--n-sub", type=int, default=10, help="sub-grid per photo side (default 10)")
     c.add_argument("--method", choices=("mesh", "interpolate"), help="default: mesh if polygons present")
+    c.add_argument("--at", default="final", choices=("final", "pressed", "unloaded", "ejected"),
+                   help="FE configuration: the result's last step (default) or the end of a named step")
     c.add_argument("--measured", default="density", choices=("density", "density_fit"),
                    help="measured map variable: specimen mean (default) or its polynomial fit")
     c.set_defaults(func=_compare)

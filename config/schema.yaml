@@ -172,7 +172,14 @@ properties:
               Compare the polynomial fits of both maps (the seed's choice) instead of the photo values.
           n_sub: {type: integer, minimum: 1, maximum: 50, default: 10,
                   description: samples per photo side for the FE area average}
-        default: {variable: density, fit: false, n_sub: 10}
+          at:
+            enum: [final, pressed, unloaded, ejected]
+            default: final
+            description: >
+              The FE configuration the micrographs are compared with: final (the end of the case's last
+              step; a case with steps [pressing, unloading, ejection] gives the ejected part, which is
+              what is cut and photographed), or the end of a named step the case runs (docs/cases.md).
+        default: {variable: density, fit: false, n_sub: 10, at: final}
         additionalProperties: false
       absobj: {type: number, exclusiveMinimum: 0, default: 0.001,
                description: "ABSOBJ: stop when the objective improves by less (objective units)"}

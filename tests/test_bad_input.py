@@ -23,6 +23,7 @@ import yaml
 from capfit.cli import main as capfit_main
 from capfit.config_check import ConfigError, check_config, schema_error
 from solver.cli import main as solver_main
+from solver.fe.case import STEPS
 
 ROOT = Path(__file__).resolve().parents[1]
 SCHEMA = ROOT / "config" / "schema.yaml"
@@ -120,6 +121,11 @@ CASES = {
                               ["columns[0].motion", "process: tables"]),
     "material file missing": (_set(("material",), "no-such-card.yaml"), ["no-such-card.yaml"]),
     "time limit negative": (_set(("time_limit_s",), -1), ["time_limit_s"]),
+    "ejection before unloading": (_set(("steps",), ["pressing", "ejection"]), ["steps", "needs unloading before it"]),
+    "ejection without a die top": (lambda d: (d.pop("unloading", None), _set(("steps",), list(STEPS))(d)),
+                                   ["die_top", "required with the ejection step"]),
+    "die top below the fill": (lambda d: (d.pop("unloading", None), _set(("steps",), list(STEPS))(d),
+                                          _set(("die_top",), 20.0)(d)), ["die_top", "below the top of the fill"]),
     "solid part with a bore": (_set(("core_rod",), False), ["columns[0].r", "core_rod"]),
 }
 
@@ -501,6 +507,8 @@ CONFIGS = {
                                              _demo(truth_parameters={"R": 0.6}, truth_mesh=0.0007)(c)),
                                   ["truth_mesh", "elements"]),
     "truth mesh with a truth file": (_demo(truth_mesh=0.3), ["truth_mesh", "truth_parameters"]),
+    "compare at a step the case does not run": (lambda c: c["calibration"].setdefault("compare", {}).update(at="ejected"),
+                                                 ["calibration.compare.at", "ejected", "pressed"]),
     "press plan given as the record": (_cal(press_record="data/ring/press_plan.csv"),
                                        ["calibration.press_record", "press_plan.csv"]),
     "verification case missing": (lambda c: c["verification"].update(fe_case="hub.yaml"),

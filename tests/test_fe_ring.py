@@ -240,7 +240,7 @@ def test_unloading_spring_back():
     """Unloading: the upper punch retracts 3 % of the height; the compact springs back a little
     (elastically, so far less than the punch travel), the upper punch force falls to zero, and mass
     is conserved."""
-    case = dataclasses.replace(ring_case(1.0, force=1e-6, displacement=1e-5), unloading=True)
+    case = dataclasses.replace(ring_case(1.0, force=1e-6, displacement=1e-5), steps=("pressing", "unloading"))
     mesh = build_mesh(case)
     sol = solve(case, mesh)
     assert sol.status == "converged", sol.message

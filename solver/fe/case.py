@@ -25,8 +25,10 @@ import numpy as np
 from ..card import CardError, MaterialCard, load_material, read_yaml
 
 PROCESSES = ("single", "double", "tables")
-TOP_KEYS = ("material", "columns", "core_rod", "friction", "mesh", "process", "unloading",
-            "increments", "time_limit_s")
+TOP_KEYS = ("material", "columns", "core_rod", "friction", "mesh", "process", "unloading", "steps",
+            "die_top", "increments", "time_limit_s")
+#: the process steps, in the only order they can run: each needs the ones before it
+STEPS = ("pressing", "unloading", "ejection")
 COLUMN_KEYS = ("r", "fill", "final", "compression_ratio", "motion")
 #: Two z values closer than this (mm) are the same level: faces flush, tables matching fill/final.
 Z_TOL = 1.0e-9
@@ -179,10 +181,16 @@ class Case:
     friction: Friction
     mesh: MeshSpec
     process: str = "double"
-    unloading: bool = False
+    steps: tuple[str, ...] = ("pressing",)
+    die_top: float | None = None       # z (mm) of the top edge of the die and core rod
     increments: Incrementation = Incrementation()
     time_limit_s: float | None = None
     source: str = "<inline>"
+
+    @property
+    def unloading(self) -> bool:
+        """Whether the run goes on after pressing (unloading, and ejection if asked)."""
+        return len(self.steps) > 1
 
     @property
     def punch_names(self) -> tuple[str, ...]:
@@ -230,7 +238,8 @@ class Case:
                                                                               "z": self.mesh.grading_z},
                                           **({"max_elements": self.mesh.max_elements}
                                              if self.mesh.max_elements != MAX_ELEMENTS else {})},
-                "process": self.process, "unloading": self.unloading, "increments": inc,
+                "process": self.process, "steps": list(self.steps),
+                **({"die_top": self.die_top} if self.die_top is not None else {}), "increments": inc,
                 "time_limit_s": self.time_limit_s}
 
 
@@ -541,6 +550,39 @@ class _CaseValidator:
                 self.fail(kb, f"= {zb:g} mm is {zb - za:.3g} mm from {ka} = {za:g} mm: make them equal "
                               f"(flush faces) or at least {LEVEL_GAP * size:g} mm ({LEVEL_GAP:g} x mesh.size) apart")
 
+    def steps(self, data, columns):
+        """(steps, die_top): the process steps (``unloading: true`` is [pressing, unloading])."""
+        unloading = self.boolean("unloading", data.get("unloading", False))
+        if "steps" in data and unloading:
+            self.fail("unloading", "give steps only (unloading: true means steps: [pressing, unloading])")
+        if "steps" not in data:
+            steps = STEPS[:2] if unloading else STEPS[:1]
+        else:
+            value = data.get("steps", ["pressing"])
+            if not isinstance(value, (list, tuple)) or not value or not all(isinstance(s, str) for s in value):
+                self.fail("steps", f"must be a list of step names out of {', '.join(STEPS)} (got {value!r})")
+            unknown = [s for s in value if s not in STEPS]
+            if unknown:
+                self.fail("steps", f"unknown step {unknown[0]!r}; the steps are {', '.join(STEPS)}")
+            if list(value) != list(STEPS[:len(value)]):
+                why = ("ejection needs unloading before it (the upper punches withdraw, then the lower ones "
+                       "push the part out)" if "ejection" in value and "unloading" not in value else
+                       "each step needs the ones before it")
+                self.fail("steps", f"{list(value)} is not a possible order: {why}; allowed: [pressing], "
+                                   "[pressing, unloading], [pressing, unloading, ejection]")
+            steps = tuple(value)
+        die_top = data.get("die_top")
+        if die_top is not None:
+            die_top = self.number("die_top", die_top, unit="mm")
+            fill_top = max(c.fill_hi for c in columns)
+            if die_top < fill_top - Z_TOL:
+                self.fail("die_top", f"= {die_top:g} mm is below the top of the fill ({fill_top:g} mm): the die "
+                                     "must hold the powder it is filled with")
+        elif "ejection" in steps:
+            self.fail("die_top", "is required with the ejection step: z (mm) of the die's top edge (and the core "
+                                 "rod's), where the part leaves the die; at least the top of the fill")
+        return steps, die_top
+
     def case(self, data: dict) -> Case:
         unknown = sorted(set(data) - set(TOP_KEYS), key=str)
         if unknown:
@@ -563,9 +605,10 @@ class _CaseValidator:
             limit = self.number("time_limit_s", limit, 0.0, math.inf, lo_open=True, unit="s")
         mesh = self.mesh(data["mesh"], columns)
         self.levels(columns, mesh.size)
+        steps, die_top = self.steps(data, columns)
         return Case(material=self.material(data["material"]), columns=columns, core_rod=core_rod,
                     friction=friction, mesh=mesh, process=process,
-                    unloading=self.boolean("unloading", data.get("unloading", False)),
+                    steps=steps, die_top=die_top,
                     increments=self.increments(data.get("increments", {})), time_limit_s=limit,
                     source=self.src)
 

@@ -24,7 +24,14 @@ estimate:
   and the wall in r;
 - unloading (``begin_unloading``): the upper punch faces become separable
   contacts (normal z) that retract; tied faces hold their nodes radially
-  while in contact.
+  while in contact;
+- ejection (``begin_ejection``): every punch moves up by the same travel (the
+  part rides on the lower ones, the upper ones keep clear); the die and the
+  core rod end at ``die_top``: a wall node above it is released and never comes
+  back in contact, so the part springs back as it leaves the die;
+- the free part (``begin_free``): the lower punch faces become frictionless
+  supports (z held, r free), so the ejected part relaxes radially as it would
+  lying on the punch.
 
 Start: every contact node slips with no direction yet (frictionless), so the
 first iterate is not pinned at the walls; its first slip sets the direction.
@@ -145,10 +152,18 @@ class Tooling:
             active=np.ones(m, dtype=bool), stick=np.zeros(m, dtype=bool), s=np.zeros(m), mu=np.zeros(m))
         self.mu_punch = mu_punch
         self.fixed_r = np.array(sorted(fixed_r), dtype=np.int64)
+        # punch-face nodes on the die or core rod: r held by the wall, until they rise above its top
+        die_core = {int(i) for kind in ("die", "core_rod") for i in sets.get(kind, ())}
+        self._on_wall_owned = np.array(sorted(i for i in owner if i in die_core), dtype=np.int64)
+        self._tied = tied
+        self._axis = sorted(axis)
         self._axis_or_wall = sorted(on_wall | axis)
         self._no_friction = np.zeros(m, dtype=bool)
         self.prescribed = dict(self.punch_nodes)   # punch faces whose z is prescribed
         self.retract = {}
+        self.eject = 0.0            # ejection travel of every punch over step time 2 -> 3, mm
+        self.wall_top = np.inf      # z of the die's and core rod's top edge once ejection starts, mm
+        self.free = False           # lower punch faces frictionless supports (the ejected part)
         self.case = case
         self.node_punch = owner
         # node -> adjacent elements, for the density a tabulated mu is read at
@@ -161,9 +176,24 @@ class Tooling:
     # ------------------------------------------------------------------
     def punch_z(self, name, t):
         """z (mm) of punch ``name`` at step time t: the case's motion on [0, 1], then (unloading,
-        1 < t <= 2) a linear retraction by ``self.retract[name]``."""
+        1 < t <= 2) a linear retraction by ``self.retract[name]``, then (ejection, 2 < t <= 3) a
+        rise of every punch by ``self.eject``; after 3 (the free part) the punches stay."""
         z = float(self.case.punch_z(name, min(t, 1.0)))
-        return z + max(t - 1.0, 0.0) * self.retract.get(name, 0.0)
+        z += min(max(t - 1.0, 0.0), 1.0) * self.retract.get(name, 0.0)
+        return z + min(max(t - 2.0, 0.0), 1.0) * self.eject
+
+    def begin_ejection(self, travel, die_top):
+        """From step time 2 every punch rises by ``travel`` (mm) over step time 2 -> 3; the die
+        and core rod walls end at ``die_top`` (mm)."""
+        self.eject, self.wall_top = float(travel), float(die_top)
+
+    def begin_free(self):
+        """The ejected part on the lower punches: their faces hold z only (frictionless)."""
+        self.free = True
+        axis = set(self._axis)
+        lower = {int(i) for name, idx in self.punch_nodes.items() if name.startswith("lower") for i in idx}
+        self.fixed_r = np.array(sorted(i for i in self.fixed_r.tolist() if i not in lower or i in axis),
+                                dtype=np.int64)
 
     def begin_unloading(self, travel):
         """From here on the upper punches retract by travel[name] (mm) over step time 1 -> 2 and
@@ -225,6 +255,9 @@ class Tooling:
         # a tied punch face never slips while in contact (only reached during unloading)
         fr.mu[fr.kind == "punch"] = np.inf if isinstance(self.case.friction.punch, str) else self.mu_punch
         fr.mu[self._no_friction[:fr.mu.size]] = 0.0
+        if self.free:     # the ejected part lies on the lower punches, frictionless
+            lower = np.array([k == "punch" and str(w).startswith("lower") for k, w in zip(fr.kind, fr.moves_with)])
+            fr.mu[lower] = 0.0
 
     def targets(self, t0, t1, x_n):
         """Prescribed dofs and their end-of-increment values for the current active set.
@@ -237,7 +270,7 @@ class Tooling:
                 dofs.append(2 * idx + 1)
                 vals.append(np.full(idx.size, self.punch_z(name, t1)))
         if self.fixed_r.size:
-            idx = self.fixed_r
+            idx = self._held_r(x_n)
             dofs.append(2 * idx)
             vals.append(x_n[idx, 0].copy())
         fr = self.fr
@@ -255,6 +288,17 @@ class Tooling:
         if not dofs:
             return np.zeros(0, np.int64), np.zeros(0)
         return np.concatenate(dofs).astype(np.int64), np.concatenate(vals)
+
+    def _held_r(self, x_n):
+        """The nodes whose r is held: ``fixed_r`` less the punch-face nodes on the die or core rod
+        that have risen above its top edge (a tied lower punch face still holds its own)."""
+        idx = self.fixed_r
+        if not np.isfinite(self.wall_top) or not self._on_wall_owned.size:
+            return idx
+        out = self._on_wall_owned[x_n[self._on_wall_owned, 1] > self.wall_top]
+        if self._tied and not self.free:
+            out = np.array([i for i in out if not self.node_punch[int(i)].startswith("lower")], dtype=np.int64)
+        return idx[~np.isin(idx, out)] if out.size else idx
 
     def _wall_step(self, sel, t0, t1):
         """Tangential displacement of the wall over the increment for the selected entries (mm)."""
@@ -294,7 +338,14 @@ class Tooling:
         wall[:] = self._wall_step(sel, t0, t1)
         slip = x_1[nodes, tcomp] - x_n[nodes, tcomp] - wall
         gap = fr.side * (x_1[nodes, ncomp] - self._normal_target(sel, t1))
+        # above the die's (core rod's) top edge there is no wall: released for good
+        gone = ((fr.kind == "die") | (fr.kind == "core_rod")) & (x_1[nodes, 1] > self.wall_top)
         for j in range(nodes.size):
+            if gone[j]:
+                if fr.active[j]:
+                    fr.active[j] = False
+                    changed = True
+                continue
             if fr.can_separate[j]:
                 if not fr.active[j]:
                     if contact and gap[j] > GAP_TOL:

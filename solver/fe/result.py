@@ -7,8 +7,15 @@ dataset that is not a result, is a :class:`ResultFileError` naming the path);
 ``write_result_vtu(ds, path)`` writes the final mesh and fields for ParaView.
 
 Configuration: every per-element field and the coordinates ``r``, ``z``
-refer to the final configuration -- the end of pressing, or after spring-back
-when the case has ``unloading: true`` (attribute ``configuration`` says which).
+refer to the final configuration -- the end of the case's last step: pressing,
+unloading or ejection (attribute ``configuration`` says which).  Dimension
+``step`` keeps the end of each finished step (``step_density``, ``step_stress``,
+``step_r``, ``step_z``, ``step_node_r``, ``step_node_z``, ``step_ev_pl``); attributes
+give each step's part dimensions (``<step>_height_mm``, ``_outer_radius_mm``,
+``_inner_radius_mm``), the spring-back against the pressed part
+(``springback_axial_percent``, ``springback_radial_percent``), the largest
+ejection force (``ejection_force_max_kN``, the lower punches' sum) and the count
+of elements at crack risk (``crack_risk_time``, ``crack_risk_surface``).
 ``r``, ``z`` are the elements' isoparametric centres (mean of the corners).
 
 Dimensions: ``element`` (n_el), ``node`` (n_nodes), ``corner`` (4),
@@ -106,12 +113,64 @@ def to_dataset(case, mesh, solution) -> xr.Dataset:
              "wall_time_s": float(solution.wall_time_s)}
     for k, v in sorted(dict(getattr(solution, "timings", {}) or {}).items()):
         attrs[f"timing_{k}_s"] = float(v)
+    step_data, step_coords, step_attrs = _steps(solution, mesh.elements)
+    data.update(step_data)
+    coords.update(step_coords)
+    attrs.update(step_attrs)
     return xr.Dataset(data, coords=coords, attrs=attrs)
+
+
+def _steps(solution, elements) -> tuple[dict, dict, dict]:
+    """(data, coords, attrs) of the step snapshots: the fields at the end of every finished step
+    (dimension ``step``: pressed, unloaded, ejected), spring-back against the pressed part, the
+    ejection force and the crack-risk indicator."""
+    snaps = list(getattr(solution, "steps", None) or [])
+    data, coords, attrs = {}, {}, {}
+    if snaps:
+        names = [s["name"] for s in snaps]
+        coords["step"] = ("step", np.array(names, dtype=object), {"units": "1", "long_name": "end of process step"})
+        nodes = np.stack([s["nodes"] for s in snaps])
+        centre = np.stack([element_centre(n, elements) for n in nodes])
+        data["step_time"] = ("step", np.array([s["time"] for s in snaps]), {"units": "1", "long_name": "step time"})
+        data["step_density"] = (("step", "element"), np.stack([s["density"] for s in snaps]),
+                                {"units": "g/cm3", "long_name": "density at the end of the step"})
+        data["step_ev_pl"] = (("step", "element"), np.stack([s["ev_pl"] for s in snaps]),
+                              {"units": "1", "long_name": "volumetric inelastic strain at the end of the step"})
+        data["step_stress"] = (("step", "element", "component"), np.stack([s["stress"] for s in snaps]),
+                               {"units": "MPa", "long_name": "Cauchy stress at the end of the step, tension positive"})
+        data["step_r"] = (("step", "element"), centre[..., 0], {"units": "mm", "long_name": "element centre radius"})
+        data["step_z"] = (("step", "element"), centre[..., 1], {"units": "mm", "long_name": "element centre height"})
+        data["step_node_r"] = (("step", "node"), nodes[..., 0], {"units": "mm", "long_name": "node radius"})
+        data["step_node_z"] = (("step", "node"), nodes[..., 1], {"units": "mm", "long_name": "node height"})
+        for s, n in zip(names, nodes):
+            attrs[f"{s}_height_mm"] = float(n[:, 1].max() - n[:, 1].min())
+            attrs[f"{s}_outer_radius_mm"] = float(n[:, 0].max())
+            attrs[f"{s}_inner_radius_mm"] = float(n[:, 0].min())
+        if len(snaps) > 1:
+            first, last = names[0], names[-1]
+            for what, key in (("axial", "height"), ("radial", "outer_radius")):
+                attrs[f"springback_{what}_percent"] = 100.0 * (attrs[f"{last}_{key}_mm"] / attrs[f"{first}_{key}_mm"] - 1)
+    crack = getattr(solution, "crack_time", None)
+    if crack is not None:
+        data["crack_risk_time"] = ("element", np.asarray(crack, float),
+                                   {"units": "1", "long_name": "step time at which the stress first reached the "
+                                    "shear, transition, corner or apex surface after pressing (NaN: never)"})
+        data["crack_risk_surface"] = ("element", np.asarray(solution.crack_surface, np.int8),
+                                      {"units": "1", "long_name": "the surface reached then (0: never)"})
+        attrs["crack_risk_elements"] = int(np.isfinite(crack).sum())
+    t = np.asarray(solution.time)
+    eject = (t > 2.0) & (t <= 3.0)
+    if "ejected" in [s["name"] for s in snaps]:
+        attrs["ejection_travel_mm"] = float(getattr(solution, "ejection_travel", 0.0))
+    if eject.any():
+        lower = [k for k, n in enumerate(solution.punch_names) if str(n).startswith("lower")]
+        attrs["ejection_force_max_kN"] = float(np.asarray(solution.punch_force)[eject][:, lower].sum(axis=1).max())
+    return data, coords, attrs
 
 
 def _configuration(case, solution, status) -> str:
     if status == "converged":
-        return "after unloading" if case.unloading else "end of pressing"
+        return {1: "end of pressing", 2: "after unloading", 3: "after ejection (free part)"}[len(case.steps)]
     t = np.asarray(solution.time)
     return f"last converged increment (step time {t[-1]:.6g})" if t.size else "fill (no increment converged)"
 

@@ -29,11 +29,24 @@ increments, wall-clock limit, any unexpected error) returns a Solution with
 ``status='failed'``, a message saying what to change, and the fields of the
 last converged increment; ``solve`` never raises.
 
-Results refer to the configuration at the end of pressing, or, with
-``unloading: true``, at the end of an unloading step (step time 1 -> 2): the
-upper punches retract by ``UNLOAD_TRAVEL`` of their column's final height, the
-powder springs back elastically inside the die, separating from them; the
-lower punches stay.
+Process steps (``case.steps``), in step time:
+
+- pressing, 0 -> 1: the case's punch motions;
+- unloading, 1 -> 2: the upper punches retract by ``UNLOAD_TRAVEL`` of their
+  column's final height; the powder springs back inside the die, separating
+  from them; the lower punches stay;
+- ejection, 2 -> 3: every punch rises by the same travel, until the lowest
+  lower punch face is ``EJECT_CLEARANCE`` of the part's height above the die's
+  top edge (``case.die_top``); wall nodes above that edge are released (the
+  part springs back as it leaves the die), die and core-rod friction act while
+  in contact; then 3 -> 4, the free part: the lower punch faces become
+  frictionless supports and the part relaxes.
+
+Results refer to the configuration at the end of the last step; ``steps``
+keeps a snapshot at the end of each (pressed, unloaded, ejected), and
+``crack_time`` / ``crack_surface`` record, per element, when (step time) and on
+which surface (shear, transition, corner, apex) its stress first reached a
+failure surface after pressing: where green parts crack.
 """
 from __future__ import annotations
 
@@ -64,6 +77,12 @@ JACOBIAN_RATIO_MIN = 0.02
 #: unloading: each upper punch retracts by this fraction of its column's final height (3 % is
 #: several times the elastic spring-back of iron powder compacts, ~ sigma/E ~ 0.5 %)
 UNLOAD_TRAVEL = 0.03
+#: ejection ends with the part's bottom this fraction of its height above the die's top edge
+EJECT_CLEARANCE = 0.02
+#: the surfaces a stress state reaches when a green compact would crack (not elastic, not the cap)
+CRACK_SURFACES = (1, 3, 4, 5)
+#: step time at the end of each step -> the snapshot's name
+STEP_ENDS = {"pressing": (1.0, "pressed"), "unloading": (2.0, "unloaded"), "ejection": (4.0, "ejected")}
 
 
 @dataclass
@@ -76,7 +95,10 @@ class Solution:
     (n_inc,) / (n_inc, n_punch): time (step fraction), punch_displacement (mm,
     travel into the powder, positive), punch_force (kN, 360 degrees,
     compressive positive).  timings: seconds in assembly (kinematics and
-    element loops), return_mapping, contact, linear_solve.
+    element loops), return_mapping, contact, linear_solve.  steps: one dict per
+    finished step (name 'pressed' / 'unloaded' / 'ejected', time, nodes (n_nodes, 2),
+    density (n_el,), stress (n_el, 4), ev_pl (n_el,)); crack_time (n_el,) step time
+    (NaN: never), crack_surface (n_el,) int8 (0: never), see the module docstring.
     """
 
     nodes_final: np.ndarray
@@ -100,6 +122,10 @@ class Solution:
     n_newton_iterations: int
     wall_time_s: float
     timings: dict = field(default_factory=dict)
+    steps: list = field(default_factory=list)
+    crack_time: np.ndarray | None = None
+    crack_surface: np.ndarray | None = None
+    ejection_travel: float = 0.0
 
 
 class _IncrementFailed(Exception):
@@ -124,7 +150,8 @@ def solve(case, mesh, progress=None, point_update=None) -> Solution:
     try:
         run = _Run(case, mesh, progress, point_update, t_wall)
         run.press()
-        done = "pressing and unloading completed" if getattr(case, "unloading", False) else "pressing completed"
+        done = ("pressing", "pressing and unloading", "pressing, unloading and ejection")[len(case.steps) - 1]
+        done += " completed"
         return run.solution("converged", done)
     except _RunFailed as exc:
         return run.solution("failed", str(exc))
@@ -172,7 +199,12 @@ class _Run:
         self.density_n = np.full(n_el, self.card.fill_density)
         self.Q_n = np.zeros((n_el, 2))
         self.surface_n = np.zeros(n_el, np.int8)
+        self.steps = []
+        self.crack_time = np.full(n_el, np.nan)
+        self.crack_surface = np.zeros(n_el, np.int8)
         self.f_n = np.zeros(self.n_dof)
+        self.force_sum = 0.0        # sum over converged increments of their force scale, N
+        self.fscale = 0.0
         self.t = 0.0
         self.hist_t, self.hist_d, self.hist_f = [], [], []
         self.n_inc = 0
@@ -209,19 +241,16 @@ class _Run:
         case, inc = self.case, self.case.increments
         from .elastic import young_poisson_many
 
-        unload = bool(getattr(case, "unloading", False))
-        t_end = 2.0 if unload else 1.0
-        breaks = sorted({0.0, 1.0, t_end, *[b for c in case.columns for b in c.breakpoints()]})
+        t_end = STEP_ENDS[case.steps[-1]][0]
+        breaks = sorted({0.0, *[b for b in (1.0, 2.0, 3.0, 4.0) if b <= t_end],
+                         *[b for c in case.columns for b in c.breakpoints()]})
         dt = min(inc.initial, inc.maximum)
         easy = 0
         dt_prev = None
         tol = inc.tolerances
         while self.t < t_end - 1e-12:
-            if unload and self.t >= 1.0 and not self.tooling.retract:
-                # unloading: the upper punches retract; the predictor restarts from rest
-                self.tooling.begin_unloading({n: UNLOAD_TRAVEL * (c.final_hi - c.final_lo)
-                                              for k, c in enumerate(case.columns) for n in [f"upper_{k}"]})
-                dt_prev = None
+            if self.begin_step():
+                dt_prev = None          # a new step: the predictor restarts from rest
                 dt = min(inc.initial, inc.maximum)
             if self.n_inc >= inc.max_increments:
                 raise _RunFailed(f"maximum number of increments ({inc.max_increments}) reached at step time "
@@ -262,6 +291,24 @@ class _Run:
                 self.progress({"increment": self.n_inc, "time_fraction": self.t, "dt": dt_prev,
                                "newton_iterations": iters, "residual": resid})
 
+    def begin_step(self) -> bool:
+        """Start the step the step time has reached (unloading at 1, ejection at 2, the free part
+        at 3); True if one started."""
+        case, tool, t = self.case, self.tooling, self.t
+        if "unloading" in case.steps and t >= 1.0 - 1e-12 and not tool.retract:
+            tool.begin_unloading({f"upper_{k}": UNLOAD_TRAVEL * (c.final_hi - c.final_lo)
+                                  for k, c in enumerate(case.columns)})
+            return True
+        if "ejection" in case.steps and t >= 2.0 - 1e-12 and not tool.eject:
+            bottom = min(tool.punch_z(n, 2.0) for n in case.punch_names if n.startswith("lower"))
+            height = max(c.final_hi - c.final_lo for c in case.columns)
+            tool.begin_ejection(case.die_top - bottom + EJECT_CLEARANCE * height, case.die_top)
+            return True
+        if "ejection" in case.steps and t >= 3.0 - 1e-12 and not tool.free:
+            tool.begin_free()
+            return True
+        return False
+
     def increment(self, t0, t1, scale, tol, max_newton):
         tool = self.tooling
         x1 = self.x_n + scale * self.x_prev_step
@@ -294,6 +341,11 @@ class _Run:
             tc = _time.perf_counter()
             f = self.f
             fscale = max(np.abs(f).sum() / max(np.count_nonzero(f), 1), 1e-30)
+            if t0 >= 1.0 - 1e-12:
+                # after pressing the forces die away (a free part carries none): like ABAQUS, judge the
+                # residual against the force averaged over the history, not against round-off
+                fscale = max(fscale, self.force_sum / max(self.n_inc, 1))
+            self.fscale = fscale
             # early iterations: let the stick/slip and contact set follow the iterate (a
             # stuck wall would otherwise pin the powder while the punch moves)
             if 2 <= n_iter <= ACTIVE_SET_ITERATIONS and set_changes < MAX_SET_CHANGES:
@@ -380,6 +432,7 @@ class _Run:
         self.Q_n = self.Q1.copy()
         self.density_n = self.card.fill_density * self.V0 / self.V1
         self.f_n = self.f.copy()
+        self.force_sum += self.fscale
         self.jac_ratio = ratio
         self.t = t1
         self.n_inc += 1
@@ -389,6 +442,16 @@ class _Run:
         self.hist_d.append(np.array([(1.0 if n.startswith("lower") else -1.0) *
                                      (tool.punch_z(n, t1) - tool.punch_z(n, 0.0)) for n in names]))
         self.hist_f.append(self.tooling.reactions(self.f))
+        if t1 > 1.0 + 1e-12:        # after pressing: a failure surface reached is a crack risk
+            new = np.isin(self.surface_n, CRACK_SURFACES) & np.isnan(self.crack_time)
+            self.crack_time[new] = t1
+            self.crack_surface[new] = self.surface_n[new]
+        for step in self.case.steps:
+            t_step, name = STEP_ENDS[step]
+            if abs(t1 - t_step) < 1e-12:
+                self.steps.append({"name": name, "time": t1, "nodes": self.x_n.copy(),
+                                   "density": self.density_n.copy(), "stress": self.stress_n[:, :4].copy(),
+                                   "ev_pl": self.ev_pl_n.copy()})
 
     def solution(self, status, message) -> Solution:
         card = self.card
@@ -413,4 +476,6 @@ class _Run:
             punch_force=np.array(self.hist_f).reshape(-1, len(self.case.punch_names)),
             punch_names=list(self.case.punch_names), status=status, message=message,
             n_increments=self.n_inc, n_newton_iterations=self.n_newton,
-            wall_time_s=_time.perf_counter() - self.t_wall, timings=dict(self.timings))
+            wall_time_s=_time.perf_counter() - self.t_wall, timings=dict(self.timings), steps=list(self.steps),
+            crack_time=self.crack_time.copy(), crack_surface=self.crack_surface.copy(),
+            ejection_travel=float(self.tooling.eject))

@@ -61,6 +61,7 @@ rule compare:
         variable=CAL["compare"]["variable"],
         fit=CAL["compare"]["fit"],
         n_sub=CAL["compare"]["n_sub"],
+        at=CAL["compare"]["at"],
         order=lambda wc: measurement(wc.role)["order"],
     log:
         f"{OUT}/logs/{{role}}/compare/{{fekey}}/{{point}}.log",

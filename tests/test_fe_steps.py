@@ -1,0 +1,132 @@
+"""Unloading, ejection and the free part (solver.fe.solve, case key ``steps``) against closed forms.
+
+A solid cylinder (r 0-5 mm, 10 -> 8 mm high) pressed in a frictionless closed die is in uniaxial
+strain: every element has the same state, so the elastic spring-back has a closed form.  Pressed
+this lightly (105 MPa) its unloading and ejection stay elastic (no element reaches the shear
+surface, which harder pressing does at the die's edge); with a constant E the closed form holds
+exactly whatever the increments.  Newton runs to tight tolerances so that round-off, not the
+convergence criterion, sets the agreement.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from solver.fe.case import load_case
+from solver.fe.element import volumes
+from solver.fe.mesh import build_mesh
+from solver.fe.solve import solve
+
+E, NU = 60000.0, 0.29
+M = E * (1 - NU) / ((1 + NU) * (1 - 2 * NU))        # constrained (oedometric) modulus
+
+
+def cylinder(steps, mu=0.0, d=26.2, modulus=E, size=1.0):
+    card = {"d": d, "beta": 77.1, "R": 0.88, "alpha": 0.09, "K": 1.0, "ev_pl0": 0.01,
+            "hardening": {"W": 0.9073, "D": 0.0031}, "E": modulus, "nu": NU,
+            "fill_density": 3.2, "theoretical_density": 7.85}
+    case = {"material": card, "columns": [{"r": [0.0, 5.0], "fill": [0.0, 10.0], "final": [1.0, 9.0]}],
+            "friction": {"die": mu, "punch": "tied"}, "mesh": {"size": size}, "process": "double",
+            "increments": {"tolerances": {"force": 1e-9, "displacement": 1e-8}},
+            "steps": list(steps), "die_top": 10.0}
+    case = load_case(case)
+    mesh = build_mesh(case)
+    sol = solve(case, mesh)
+    assert sol.status == "converged", sol.message
+    return case, mesh, sol
+
+
+def snap(sol, name):
+    return next(s for s in sol.steps if s["name"] == name)
+
+
+def height(nodes):
+    return nodes[:, 1].max() - nodes[:, 1].min()
+
+
+def test_elastic_unloading_of_a_frictionless_closed_die_is_the_closed_form():
+    """Unloaded in the die, each element recovers the axial log strain -sigma_z / M, and its radial
+    stress falls by nu / (1 - nu) sigma_z (uniaxial strain, E at the compacted density)."""
+    _, _, sol = cylinder(("pressing", "unloading"))
+    p, u = snap(sol, "pressed"), snap(sol, "unloaded")
+    sz, sr = p["stress"][:, 1], p["stress"][:, 0]
+    assert np.ptp(sz) < 1e-9 * abs(sz).max()                # uniform: the closed form applies
+    strain = math.log(height(u["nodes"]) / height(p["nodes"]))
+    expected = -sz.mean() / M
+    print(f"axial spring-back {strain:.9f}, closed form {expected:.9f}")
+    assert strain == pytest.approx(expected, rel=1e-6)
+    assert np.abs(u["stress"][:, 1]).max() < 1e-9 * abs(sz).max()      # the upper punch is gone
+    residual = sr - NU / (1 - NU) * sz
+    assert np.allclose(u["stress"][:, 0], residual, rtol=1e-6, atol=0)
+
+
+def test_mass_is_conserved_through_every_step():
+    case, mesh, sol = cylinder(("pressing", "unloading", "ejection"), mu=0.1)
+    mass = case.material.fill_density * volumes(mesh.nodes, mesh.elements)[0].sum()
+    assert [s["name"] for s in sol.steps] == ["pressed", "unloaded", "ejected"]
+    for s in sol.steps:
+        V, _ = volumes(s["nodes"], mesh.elements)
+        assert abs((s["density"] * V).sum() / mass - 1) < 1e-9, s["name"]
+
+
+def test_frictionless_press_and_eject_leaves_a_free_part():
+    """Uniform density, elastic release: the ejected part carries no stress and no punch force,
+    and it has left the die (its bottom above the die's top edge)."""
+    case, _, sol = cylinder(("pressing", "unloading", "ejection"))
+    pressed = np.abs(snap(sol, "pressed")["stress"]).max()
+    free = np.abs(snap(sol, "ejected")["stress"]).max()
+    print(f"largest stress: pressed {pressed:.1f} MPa, ejected {free:.3g} MPa")
+    assert free < 1e-4 * pressed
+    assert np.abs(sol.punch_force[-1]).max() < 1e-9 * np.abs(sol.punch_force).max()
+    assert sol.nodes_final[:, 1].min() > case.die_top
+    assert np.isnan(sol.crack_time).all()
+    # the radial release of a uniform elastic part: eps_r = -(1 - nu) sigma_r / E with sigma_z = 0,
+    # from the unloaded state (log strain, as the stress update)
+    sr = snap(sol, "unloaded")["stress"][:, 0].mean()
+    grow = math.log(sol.nodes_final[:, 0].max() / 5.0)
+    print(f"radial spring-back {grow:.9f}, closed form {-(1 - NU) * sr / E:.9f}")
+    # 6e-5 apart: passing the die's edge the elements rotate a little, and the hypoelastic update
+    # is path-dependent at the order of rotation x elastic strain
+    assert grow == pytest.approx(-(1 - NU) * sr / E, rel=1e-4)
+
+
+def test_ejection_force_is_friction_times_the_residual_wall_pressure():
+    """The largest ejection force of a nearly uniform cylinder (mu 0.05) against mu times the mean
+    radial stress of the unloaded part times the wall area (within 5 %; measured 5.0 % low on a
+    0.5 mm mesh, 2.5 % on this 0.25 mm one: the die-edge corners converge with the mesh)."""
+    mu = 0.05
+    _, mesh, sol = cylinder(("pressing", "unloading", "ejection"), mu=mu, size=0.25)
+    u = snap(sol, "unloaded")
+    V, _ = volumes(u["nodes"], mesh.elements)
+    sr = (u["stress"][:, 0] * V).sum() / V.sum()
+    radius, h = u["nodes"][:, 0].max(), height(u["nodes"])
+    expected = mu * -sr * 2 * math.pi * radius * h / 1000.0      # kN
+    eject = (sol.time > 2.0) & (sol.time <= 3.0)
+    peak = sol.punch_force[eject, 0].max()
+    print(f"ejection force {peak:.4f} kN; mu x wall pressure x wall area {expected:.4f} kN")
+    assert peak == pytest.approx(expected, rel=0.05)
+
+
+@pytest.mark.parametrize("steps, key, words", [
+    (["pressing", "ejection"], "steps", "needs unloading before it"),
+    (["unloading"], "steps", "each step needs the ones before it"),
+    (["pressing", "unloading", "ejection", "sintering"], "steps", "unknown step"),
+])
+def test_impossible_step_orders_are_refused(steps, key, words):
+    with pytest.raises(Exception) as info:
+        cylinder(steps)
+    assert f"key '{key}'" in str(info.value) and words in str(info.value)
+
+
+def test_ejection_needs_a_die_top_that_holds_the_fill():
+    base = {"material": {"d": 26.2, "beta": 77.1, "R": 0.88, "alpha": 0.09, "hardening": {"W": 0.9073, "D": 0.0031},
+                         "E": E, "nu": NU, "fill_density": 3.2, "theoretical_density": 7.85},
+            "columns": [{"r": [0.0, 5.0], "fill": [0.0, 20.0], "final": [3.0, 11.0]}],
+            "friction": {"die": 0.1, "punch": "tied"}, "mesh": {"size": 1.0},
+            "steps": ["pressing", "unloading", "ejection"]}
+    with pytest.raises(Exception, match="key 'die_top': is required with the ejection step"):
+        load_case(base)
+    with pytest.raises(Exception, match="key 'die_top': = 15 mm is below the top of the fill"):
+        load_case({**base, "die_top": 15.0})
