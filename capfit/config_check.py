@@ -123,11 +123,23 @@ def _press_record(cal, case):
     """The press record against the calibration case's punches and strokes."""
     from capfit.press import PressRecordError, read_press_record
 
+    from solver.fe.solve import EJECT_CLEARANCE
+
+    names = list(case.punch_names) + (["ejection"] if "ejection" in case.steps else [])
     try:
-        readings = read_press_record(cal["press_record"], punch_names=case.punch_names)
+        readings = read_press_record(cal["press_record"], punch_names=names)
     except PressRecordError as exc:
-        raise ConfigError(f"config calibration.press_record: {exc}") from None
+        hint = "" if "ejection" in case.steps else " (an ejection row needs steps [pressing, unloading, ejection])"
+        raise ConfigError(f"config calibration.press_record: {exc}{hint}") from None
     for rd in readings:
+        if rd.punch == "ejection":
+            bottom = min(c.lower_z(1.0) for c in case.columns)
+            travel = case.die_top - bottom + EJECT_CLEARANCE * max(c.final_hi - c.final_lo for c in case.columns)
+            if rd.displacement > travel + 1e-9:
+                raise ConfigError(f"config calibration.press_record: {cal['press_record']}, line {rd.line}, column "
+                                  f"displacement_mm: {rd.displacement:g} mm is beyond the ejection travel "
+                                  f"({travel:g} mm in {cal['fe_case']})")
+            continue
         side, k = rd.punch.split("_")
         col = case.columns[int(k)]
         face = col.lower_z if side == "lower" else col.upper_z

@@ -10,7 +10,11 @@ A press record (CSV, one row per reading; lines starting with ``#`` are comments
 ``punch`` coordinate); ``displacement_mm`` the punch's travel from the fill position (> 0,
 increasing within each punch); ``force_kN`` the compaction force the press measured (> 0) and
 ``sigma_kN`` its standard deviation (> 0).  The simulated force is the FE run's force history
-of that punch, interpolated linearly at the record's displacements.
+of that punch during pressing, interpolated linearly at the record's displacements.
+
+``punch`` may also be ``ejection`` (a case with the ejection step): ``displacement_mm`` is then the
+ejection travel since the ejection began and ``force_kN`` the force of the lower punches pushing
+the part out (their sum), which depends on the residual radial stress and the wall friction.
 
 Noise: state what the load cell and the reading give.  The errors of a press record are
 partly common to all its rows (a load-cell calibration error scales the whole curve), which
@@ -31,6 +35,8 @@ from .csv_rows import number as _number
 from .csv_rows import read_rows
 
 COLUMNS = ("punch", "displacement_mm", "force_kN", "sigma_kN")
+#: the pseudo-punch of the ejection force (the lower punches together, during the ejection step)
+EJECTION = "ejection"
 
 
 class PressRecordError(ValueError):
@@ -72,19 +78,39 @@ def read_press_record(path, punch_names=None, require_values: bool = True) -> li
     return out
 
 
+def _curve(result, punch):
+    """(travel, force) of a punch during pressing, or of the ejection (the lower punches' sum),
+    each starting at (0, 0) or at the ejection's start."""
+    names = [str(n) for n in np.asarray(result["punch"])]
+    t = np.asarray(result["time"], float)
+    disp = np.asarray(result["punch_displacement"], float)
+    force = np.asarray(result["punch_force"], float)
+    if punch == EJECTION:
+        during = (t >= 2.0 - 1e-12) & (t <= 3.0 + 1e-12)
+        lower = [k for k, n in enumerate(names) if n.startswith("lower")]
+        if not during.any() or not lower:
+            return None
+        return disp[during, lower[0]] - disp[during, lower[0]][0], force[during][:, lower].sum(axis=1)
+    if punch not in names:
+        return None
+    j = names.index(punch)
+    pressing = t <= 1.0 + 1e-12
+    return np.concatenate([[0.0], disp[pressing, j]]), np.concatenate([[0.0], force[pressing, j]])
+
+
 def simulate_press(result, readings, source: str = "press record") -> np.ndarray:
     """The FE force (kN) of each reading's punch at its displacement: result is an FE result Dataset."""
     names = [str(n) for n in np.asarray(result["punch"])]
-    disp = np.asarray(result["punch_displacement"], float)
-    force = np.asarray(result["punch_force"], float)
     out = np.empty(len(readings))
     for i, rd in enumerate(readings):
-        if rd.punch not in names:
+        curve = _curve(result, rd.punch)
+        if curve is None:
+            allowed = names + ([EJECTION] if _curve(result, EJECTION) is not None else [])
             raise PressRecordError(f"{source}, line {rd.line}, column punch: {rd.punch!r} is not a punch of the "
-                                   f"FE result; allowed: {', '.join(names)}")
-        j = names.index(rd.punch)
-        d = np.concatenate([[0.0], disp[:, j]])
-        f = np.concatenate([[0.0], force[:, j]])
+                                   f"FE result; allowed: {', '.join(allowed)}"
+                                   + (" (ejection needs a case whose steps include ejection)"
+                                      if rd.punch == EJECTION else ""))
+        d, f = curve
         if not rd.displacement <= d[-1] + 1e-9:
             raise PressRecordError(f"{source}, line {rd.line}, column displacement_mm: {rd.displacement:g} mm is "
                                    f"beyond the punch's stroke in the FE case ({d[-1]:g} mm)")

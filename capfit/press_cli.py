@@ -23,7 +23,7 @@ def _run(args) -> int:
     if args.action == "synth" and res.attrs["status"] != "converged":
         raise UserError(f"{args.result}: the FE run did not converge ({res.attrs['message']}); no press record "
                         "can be synthesised from it")
-    names = [str(n) for n in res["punch"].values]
+    names = [str(n) for n in res["punch"].values] + (["ejection"] if "ejection_travel_mm" in res.attrs else [])
     try:
         record = read_press_record(args.record, punch_names=names, require_values=args.action == "simulate")
     except PressRecordError as exc:

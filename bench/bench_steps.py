@@ -1,0 +1,111 @@
+"""Unloading and ejection of the ring (config/cases/ring.yaml at R 0.88, alpha 0.09): what the steps
+cost, what they change, and how that converges.
+
+    python bench/bench_steps.py [--sizes 0.49 0.245] [--maxima 0.1 0.05 0.025]
+
+Prints, per mesh size: the solver wall time pressing only and with [pressing, unloading,
+ejection] (die top at the fill's top, 31 mm), the added fraction, the axial and radial
+spring-back, the largest ejection force, the elements at crack risk, and the difference of the
+simulated map (the default config's photo grid, 0.50 x 0.65 mm over r 7.35-11.2, z 15.5-23.25)
+pressed vs ejected (RMS, max); then the same on the default mesh for increasing increment
+maxima, with the observed order of the spring-back's increment convergence.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from capfit.compare import area_average, at_step
+from solver.fe.case import load_case
+from solver.fe.mesh import build_mesh
+from solver.fe.result import to_dataset
+from solver.fe.solve import solve
+
+ROOT = Path(__file__).resolve().parents[1]
+REGION = {"r": (7.35, 11.2), "z": (15.5, 23.25)}
+PHOTO = (0.50, 0.65)
+
+
+def ring(size=None, maximum=None, steps=("pressing",)):
+    data = yaml.safe_load((ROOT / "config/cases/ring.yaml").read_text())
+    data["material"] = str((ROOT / "config/cases" / data["material"]).resolve())
+    data.pop("unloading", None)
+    data["steps"] = list(steps)
+    if "ejection" in steps:
+        data["die_top"] = max(c["fill"][1] for c in data["columns"])
+    if size is not None:
+        data["mesh"]["size"] = size
+    if maximum is not None:
+        data.setdefault("increments", {})["maximum"] = maximum
+        data["increments"]["initial"] = min(data["increments"].get("initial", 0.01), maximum)
+    return load_case(data)
+
+
+def run(case):
+    mesh = build_mesh(case)
+    t0 = time.perf_counter()
+    sol = solve(case, mesh)
+    wall = time.perf_counter() - t0
+    assert sol.status == "converged", sol.message
+    return to_dataset(case, mesh, sol), wall
+
+
+def photo_grid():
+    nr = int(round((REGION["r"][1] - REGION["r"][0]) / PHOTO[0]))
+    nz = int(round((REGION["z"][1] - REGION["z"][0]) / PHOTO[1]))
+    r = REGION["r"][0] + (np.arange(nr) + 0.5) * (REGION["r"][1] - REGION["r"][0]) / nr
+    z = REGION["z"][0] + (np.arange(nz) + 0.5) * (REGION["z"][1] - REGION["z"][0]) / nz
+    R, Z = np.meshgrid(r, z, indexing="ij")
+    w = np.full(R.size, (REGION["r"][1] - REGION["r"][0]) / nr)
+    h = np.full(R.size, (REGION["z"][1] - REGION["z"][0]) / nz)
+    return R.ravel(), Z.ravel(), w, h
+
+
+def summary(ds):
+    r, z, w, h = photo_grid()
+    pressed = area_average(at_step(ds, "pressed"), r, z, w, h)
+    ejected = area_average(at_step(ds, "ejected"), r, z, w, h)
+    d = ejected - pressed
+    a = ds.attrs
+    return {"axial": a["springback_axial_percent"], "radial": a["springback_radial_percent"],
+            "eject": a["ejection_force_max_kN"], "crack": a["crack_risk_elements"], "n_el": ds.sizes["element"],
+            "rms": float(np.sqrt(np.mean(d ** 2))), "max": float(np.abs(d).max()), "mean": float(d.mean())}
+
+
+def order(a, b, c):
+    """Observed order of three results at steps h, h/2, h/4."""
+    return math.log(abs(a - b) / abs(b - c), 2) if abs(b - c) > 0 else float("nan")
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sizes", type=float, nargs="+", default=[0.49, 0.245])
+    ap.add_argument("--maxima", type=float, nargs="+", default=[0.1, 0.05, 0.025])
+    args = ap.parse_args()
+    print("size_mm elements press_s steps_s added  axial_% radial_% eject_kN crack  map_d_rms map_d_max map_d_mean")
+    for size in args.sizes:
+        _, t_press = run(ring(size))
+        ds, t_steps = run(ring(size, steps=("pressing", "unloading", "ejection")))
+        s = summary(ds)
+        print(f"{size:7.4f} {s['n_el']:8d} {t_press:7.2f} {t_steps:7.2f} {t_steps / t_press - 1:5.0%} "
+              f"{s['axial']:8.4f} {s['radial']:8.4f} {s['eject']:8.3f} {s['crack']:5d}  "
+              f"{s['rms']:9.4f} {s['max']:9.4f} {s['mean']:+10.4f}")
+    print("\nincrement convergence on the default mesh")
+    print("maximum  axial_%  radial_%  eject_kN  map_d_rms")
+    rows = []
+    for m in args.maxima:
+        ds, _ = run(ring(maximum=m, steps=("pressing", "unloading", "ejection")))
+        rows.append(summary(ds))
+        print(f"{m:7.4f} {rows[-1]['axial']:8.4f} {rows[-1]['radial']:9.4f} {rows[-1]['eject']:9.3f} {rows[-1]['rms']:10.4f}")
+    if len(rows) >= 3:
+        for key in ("axial", "radial", "eject"):
+            print(f"observed order of {key}: {order(*(r[key] for r in rows[-3:])):.2f}")
+
+
+if __name__ == "__main__":
+    main()
