@@ -126,7 +126,11 @@ def test_damaged_and_deleted_runs_are_recomputed_by_a_rerun(coarse, tmp_path):
     damaged, deleted = wd / used[0], wd / used[-1]
     damaged.write_bytes(damaged.read_bytes()[:20000])
     deleted.unlink()
+    t0 = time.perf_counter()
     log = snakemake(wd)
+    ran = {r: len(executed(log, r)) for r in ("fe_run", "compare", "measure", "virtual_experiment", "calibration_step",
+                                              "mesh_check_step", "calibration", "verification", "plots")}
+    print(f"rerun after damage: {time.perf_counter() - t0:.1f} s, jobs {ran}")
     assert f"FE result {used[0]}: not a readable netCDF file" in log and f"FE result {used[-1]}: missing" in log
     assert sorted(executed(log, "fe_run")) == sorted(used[i] for i in (0, -1))
     assert (wd / (used[0] + ".damaged")).exists() and damaged.exists() and deleted.exists()
