@@ -186,6 +186,12 @@ class Tooling:
         """From step time 2 every punch rises by ``travel`` (mm) over step time 2 -> 3; the die
         and core rod walls end at ``die_top`` (mm)."""
         self.eject, self.wall_top = float(travel), float(die_top)
+        # the part is about to slide up the walls: start them slipping with no direction yet, as at
+        # the start of pressing (a stuck wall node would pin the powder above the rising punch)
+        fr = self.fr
+        walls = (fr.kind == "die") | (fr.kind == "core_rod")
+        fr.stick[walls] = False
+        fr.s[walls] = 0.0
 
     def begin_free(self):
         """The ejected part on the lower punches: their faces hold z only (frictionless)."""
