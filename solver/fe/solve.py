@@ -40,7 +40,7 @@ Process steps (``case.steps``), in step time:
   top edge (``case.die_top``); wall nodes above that edge are released (the
   part springs back as it leaves the die), die and core-rod friction act while
   in contact; then 3 -> 4, the free part: the lower punch faces become
-  frictionless supports and the part relaxes.
+  frictionless supports and the part relaxes, in one increment (no punch moves).
 
 Results refer to the configuration at the end of the last step; ``steps``
 keeps a snapshot at the end of each (pressed, unloaded, ejected), and
@@ -251,7 +251,9 @@ class _Run:
         while self.t < t_end - 1e-12:
             if self.begin_step():
                 dt_prev = None          # a new step: the predictor restarts from rest
-                dt = min(inc.initial, inc.maximum)
+                # the free part moves no punch: its whole load is the release at its start, so one
+                # increment carries it (more would only repeat the converged state)
+                dt = 1.0 if self.tooling.free else min(inc.initial, inc.maximum)
             if self.n_inc >= inc.max_increments:
                 raise _RunFailed(f"maximum number of increments ({inc.max_increments}) reached at step time "
                                  f"{self.t:.4g}; raise increments.max_increments or increments.minimum")
