@@ -50,6 +50,8 @@ from numba import njit
 STICK_TOL = 1.0e-9
 #: a released node re-enters contact once it crosses the wall by this much (mm): the largest penetration
 GAP_TOL = 1.0e-9
+#: after pressing, a node re-sticks at most this often in one increment; then it stays slipping
+MAX_STICK_FLIPS = 3
 
 
 @njit(cache=True)
@@ -164,6 +166,7 @@ class Tooling:
         self.eject = 0.0            # ejection travel of every punch over step time 2 -> 3, mm
         self.wall_top = np.inf      # z of the die's and core rod's top edge once ejection starts, mm
         self.free = False           # lower punch faces frictionless supports (the ejected part)
+        self._flips = np.zeros(0, dtype=np.int64)   # re-sticks per node in the current increment
         self.case = case
         self.node_punch = owner
         # node -> adjacent elements, for the density a tabulated mu is read at
@@ -334,6 +337,11 @@ class Tooling:
             return False
         changed = False
         tiny = 1e-9 * force_scale
+        if self._flips.size != fr.node.size:
+            self._flips = np.zeros(fr.node.size, dtype=np.int64)
+        # after pressing, a node that keeps re-sticking within one increment is left slipping (the
+        # part springing back on the core rod chattered until the increment failed)
+        chatter = t0 >= 1.0 - 1e-12
         N = -fr.side * f[fr.ndof]
         T = f[fr.tdof]
         nodes = fr.node
@@ -378,7 +386,10 @@ class Tooling:
                     fr.s[j] = -np.sign(T[j])
                     changed = True
             elif fr.s[j] * slip[j] < 0.0:
+                if chatter and self._flips[j] >= MAX_STICK_FLIPS:
+                    continue        # chattering: it stays slipping for the rest of the increment
                 fr.stick[j] = True
+                self._flips[j] += 1
                 changed = True
         return changed
 
@@ -392,7 +403,9 @@ class Tooling:
         return out
 
     def snapshot(self):
+        """The active set at the start of an increment attempt (which starts its chatter count)."""
         fr = self.fr
+        self._flips = np.zeros(fr.node.size, dtype=np.int64)
         return fr.active.copy(), fr.stick.copy(), fr.s.copy()
 
     def restore(self, snap):
