@@ -17,9 +17,6 @@ from pathlib import Path
 
 from solver.card import CardError
 
-ROLES = ("calibration", "verification")
-
-
 class ConfigError(ValueError):
     """A configuration the workflow cannot run: the message names the key and what is allowed."""
 
@@ -121,20 +118,17 @@ def _lab_tests(cal):
 
 def _press_record(cal, case):
     """The press record against the calibration case's punches and strokes."""
-    from capfit.press import PressRecordError, read_press_record
+    from capfit.press import EJECTION, PressRecordError, read_press_record
 
-    from solver.fe.solve import EJECT_CLEARANCE
-
-    names = list(case.punch_names) + (["ejection"] if "ejection" in case.steps else [])
+    names = list(case.punch_names) + ([EJECTION] if "ejection" in case.steps else [])
     try:
         readings = read_press_record(cal["press_record"], punch_names=names)
     except PressRecordError as exc:
         hint = "" if "ejection" in case.steps else " (an ejection row needs steps [pressing, unloading, ejection])"
         raise ConfigError(f"config calibration.press_record: {exc}{hint}") from None
     for rd in readings:
-        if rd.punch == "ejection":
-            bottom = min(c.lower_z(1.0) for c in case.columns)
-            travel = case.die_top - bottom + EJECT_CLEARANCE * max(c.final_hi - c.final_lo for c in case.columns)
+        if rd.punch == EJECTION:
+            travel = case.ejection_travel
             if rd.displacement > travel + 1e-9:
                 raise ConfigError(f"config calibration.press_record: {cal['press_record']}, line {rd.line}, column "
                                   f"displacement_mm: {rd.displacement:g} mm is beyond the ejection travel "
@@ -214,13 +208,11 @@ def _measurement(role, m, case, names, fixed):
     _case(case.source, f"{key}.demo.truth_mesh = {size:g} mm", mesh_size=size)
 
 
-#: the configurations of capfit.compare a case's steps provide
-STEP_CONFIGURATIONS = {"pressing": "pressed", "unloading": "unloaded", "ejection": "ejected"}
-
-
 def _compare_at(cal, case, key):
+    from solver.fe.case import STEP_STATE
+
     at = cal["compare"]["at"]
-    have = ["final"] + [STEP_CONFIGURATIONS[s] for s in case.steps]
+    have = ["final"] + [STEP_STATE[s] for s in case.steps]
     if at not in have:
         raise ConfigError(f"config calibration.compare.at = {at!r}: {key} ({case.source}) runs the steps "
                           f"{', '.join(case.steps)}, so the allowed values are {', '.join(have)}; add the step "

@@ -31,6 +31,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from solver.fe.case import EJECTION_SPAN
+
 from .csv_rows import number as _number
 from .csv_rows import read_rows
 
@@ -86,7 +88,7 @@ def _curve(result, punch):
     disp = np.asarray(result["punch_displacement"], float)
     force = np.asarray(result["punch_force"], float)
     if punch == EJECTION:
-        during = (t >= 2.0 - 1e-12) & (t <= 3.0 + 1e-12)
+        during = (t >= EJECTION_SPAN[0] - 1e-12) & (t <= EJECTION_SPAN[1] + 1e-12)
         lower = [k for k, n in enumerate(names) if n.startswith("lower")]
         if not during.any() or not lower:
             return None
@@ -98,14 +100,18 @@ def _curve(result, punch):
     return np.concatenate([[0.0], disp[pressing, j]]), np.concatenate([[0.0], force[pressing, j]])
 
 
+def record_names(result) -> list[str]:
+    """The names a press record may give for an FE result: its punches, and ``ejection`` if it ejects."""
+    return [str(n) for n in np.asarray(result["punch"])] + ([EJECTION] if _curve(result, EJECTION) is not None else [])
+
+
 def simulate_press(result, readings, source: str = "press record") -> np.ndarray:
     """The FE force (kN) of each reading's punch at its displacement: result is an FE result Dataset."""
-    names = [str(n) for n in np.asarray(result["punch"])]
     out = np.empty(len(readings))
     for i, rd in enumerate(readings):
         curve = _curve(result, rd.punch)
         if curve is None:
-            allowed = names + ([EJECTION] if _curve(result, EJECTION) is not None else [])
+            allowed = record_names(result)
             raise PressRecordError(f"{source}, line {rd.line}, column punch: {rd.punch!r} is not a punch of the "
                                    f"FE result; allowed: {', '.join(allowed)}"
                                    + (" (ejection needs a case whose steps include ejection)"

@@ -15,7 +15,8 @@ from .cli import UserError
 def _run(args) -> int:
     from solver.fe.result import read_result
 
-    from .press import PressRecordError, read_press_record, simulate_press, synthesise_press, write_press_record
+    from .press import (PressRecordError, read_press_record, record_names, simulate_press, synthesise_press,
+                        write_press_record)
 
     if args.action == "synth" and (args.output is None or args.seed is None):
         raise UserError("synth needs -o RECORD.csv and --seed N")
@@ -23,9 +24,8 @@ def _run(args) -> int:
     if args.action == "synth" and res.attrs["status"] != "converged":
         raise UserError(f"{args.result}: the FE run did not converge ({res.attrs['message']}); no press record "
                         "can be synthesised from it")
-    names = [str(n) for n in res["punch"].values] + (["ejection"] if "ejection_travel_mm" in res.attrs else [])
     try:
-        record = read_press_record(args.record, punch_names=names, require_values=args.action == "simulate")
+        record = read_press_record(args.record, punch_names=record_names(res), require_values=args.action == "simulate")
     except PressRecordError as exc:
         raise UserError(str(exc)) from None
     if args.action == "simulate":

@@ -29,6 +29,12 @@ TOP_KEYS = ("material", "columns", "core_rod", "friction", "mesh", "process", "u
             "die_top", "increments", "time_limit_s")
 #: the process steps, in the only order they can run: each needs the ones before it
 STEPS = ("pressing", "unloading", "ejection")
+#: the state each step ends in (the result's ``step`` names, calibration.compare.at)
+STEP_STATE = {"pressing": "pressed", "unloading": "unloaded", "ejection": "ejected"}
+#: step times of the ejection's push (the free part follows, 3 -> 4)
+EJECTION_SPAN = (2.0, 3.0)
+#: ejection ends with the part's bottom this fraction of its height above the die's top edge
+EJECT_CLEARANCE = 0.02
 COLUMN_KEYS = ("r", "fill", "final", "compression_ratio", "motion")
 #: Two z values closer than this (mm) are the same level: faces flush, tables matching fill/final.
 Z_TOL = 1.0e-9
@@ -191,6 +197,14 @@ class Case:
     def unloading(self) -> bool:
         """Whether the run goes on after pressing (unloading, and ejection if asked)."""
         return len(self.steps) > 1
+
+    @property
+    def ejection_travel(self) -> float:
+        """How far every punch rises in the ejection (mm): the lowest lower punch face, where
+        pressing left it, to ``EJECT_CLEARANCE`` of the part's height above the die top."""
+        bottom = min(c.lower_z(1.0) for c in self.columns)
+        height = max(c.final_hi - c.final_lo for c in self.columns)
+        return self.die_top - bottom + EJECT_CLEARANCE * height
 
     @property
     def punch_names(self) -> tuple[str, ...]:

@@ -209,7 +209,7 @@ class Tooling:
         their face nodes may separate (contact force tensile -> released); a tied face holds its
         nodes radially while they touch.  Lower punches stay where pressing left them."""
         fr = self.fr
-        tied = isinstance(self.case.friction.punch, str)
+        tied = self._tied
         fixed_r = set(self.fixed_r.tolist())
         keep_r = set(self._axis_or_wall)
         new = []
@@ -262,7 +262,7 @@ class Tooling:
             if sel.any():
                 fr.mu[sel] = self.case.friction.mu(kind, rel[sel])
         # a tied punch face never slips while in contact (only reached during unloading)
-        fr.mu[fr.kind == "punch"] = np.inf if isinstance(self.case.friction.punch, str) else self.mu_punch
+        fr.mu[fr.kind == "punch"] = np.inf if self._tied else self.mu_punch
         fr.mu[self._no_friction[:fr.mu.size]] = 0.0
         if self.free:     # the ejected part lies on the lower punches, frictionless
             lower = np.array([k == "punch" and str(w).startswith("lower") for k, w in zip(fr.kind, fr.moves_with)])

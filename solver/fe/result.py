@@ -37,6 +37,7 @@ import numpy as np
 import xarray as xr
 
 from ..material.codes import SURFACE_NAMES
+from .case import EJECTION_SPAN
 from .mesh import atomic_output, element_centre, element_volume, write_cells
 
 #: per-element variables: name -> (units, long name)
@@ -159,7 +160,7 @@ def _steps(solution, elements) -> tuple[dict, dict, dict]:
                                       {"units": "1", "long_name": "the surface reached then (0: never)"})
         attrs["crack_risk_elements"] = int(np.isfinite(crack).sum())
     t = np.asarray(solution.time)
-    eject = (t > 2.0) & (t <= 3.0)
+    eject = (t > EJECTION_SPAN[0]) & (t <= EJECTION_SPAN[1])
     if "ejected" in [s["name"] for s in snaps]:
         attrs["ejection_travel_mm"] = float(getattr(solution, "ejection_travel", 0.0))
     if eject.any():

@@ -36,7 +36,7 @@ Process steps (``case.steps``), in step time:
   column's final height; the powder springs back inside the die, separating
   from them; the lower punches stay;
 - ejection, 2 -> 3: every punch rises by the same travel, until the lowest
-  lower punch face is ``EJECT_CLEARANCE`` of the part's height above the die's
+  lower punch face is ``case.EJECT_CLEARANCE`` of the part's height above the die's
   top edge (``case.die_top``); wall nodes above that edge are released (the
   part springs back as it leaves the die), die and core-rod friction act while
   in contact; then 3 -> 4, the free part: the lower punch faces become
@@ -59,6 +59,7 @@ import scipy.sparse as sp
 from scipy.sparse.linalg import splu
 
 from .assembly import assemble, kinematics_pass, pattern
+from .case import STEP_STATE
 from .contact import Tooling, constrain
 from .element import jacobians, volumes
 
@@ -77,12 +78,10 @@ JACOBIAN_RATIO_MIN = 0.02
 #: unloading: each upper punch retracts by this fraction of its column's final height (3 % is
 #: several times the elastic spring-back of iron powder compacts, ~ sigma/E ~ 0.5 %)
 UNLOAD_TRAVEL = 0.03
-#: ejection ends with the part's bottom this fraction of its height above the die's top edge
-EJECT_CLEARANCE = 0.02
 #: the surfaces a stress state reaches when a green compact would crack (not elastic, not the cap)
 CRACK_SURFACES = (1, 3, 4, 5)
-#: step time at the end of each step -> the snapshot's name
-STEP_ENDS = {"pressing": (1.0, "pressed"), "unloading": (2.0, "unloaded"), "ejection": (4.0, "ejected")}
+#: step time at the end of each step (the ejection's includes the free part)
+STEP_ENDS = {"pressing": 1.0, "unloading": 2.0, "ejection": 4.0}
 
 
 @dataclass
@@ -241,7 +240,7 @@ class _Run:
         case, inc = self.case, self.case.increments
         from .elastic import young_poisson_many
 
-        t_end = STEP_ENDS[case.steps[-1]][0]
+        t_end = STEP_ENDS[case.steps[-1]]
         breaks = sorted({0.0, *[b for b in (1.0, 2.0, 3.0, 4.0) if b <= t_end],
                          *[b for c in case.columns for b in c.breakpoints()]})
         dt = min(inc.initial, inc.maximum)
@@ -302,9 +301,7 @@ class _Run:
                                   for k, c in enumerate(case.columns)})
             return True
         if "ejection" in case.steps and t >= 2.0 - 1e-12 and not tool.eject:
-            bottom = min(tool.punch_z(n, 2.0) for n in case.punch_names if n.startswith("lower"))
-            height = max(c.final_hi - c.final_lo for c in case.columns)
-            tool.begin_ejection(case.die_top - bottom + EJECT_CLEARANCE * height, case.die_top)
+            tool.begin_ejection(case.ejection_travel, case.die_top)
             return True
         if "ejection" in case.steps and t >= 3.0 - 1e-12 and not tool.free:
             tool.begin_free()
@@ -449,9 +446,8 @@ class _Run:
             self.crack_time[new] = t1
             self.crack_surface[new] = self.surface_n[new]
         for step in self.case.steps:
-            t_step, name = STEP_ENDS[step]
-            if abs(t1 - t_step) < 1e-12:
-                self.steps.append({"name": name, "time": t1, "nodes": self.x_n.copy(),
+            if abs(t1 - STEP_ENDS[step]) < 1e-12:
+                self.steps.append({"name": STEP_STATE[step], "time": t1, "nodes": self.x_n.copy(),
                                    "density": self.density_n.copy(), "stress": self.stress_n[:, :4].copy(),
                                    "ev_pl": self.ev_pl_n.copy()})
 

@@ -23,8 +23,9 @@ def refuse(message):
 
 # the schema's violation in one line (Snakemake's own message dumps the schema), then its
 # defaults filled in, then what the schema cannot express (capfit.config_check)
-if schema_error(config, SCHEMA):
-    refuse(schema_error(config, SCHEMA))
+_problem = schema_error(config, SCHEMA)
+if _problem:
+    refuse(_problem)
 validate(config, SCHEMA)
 try:
     check_config(config)
