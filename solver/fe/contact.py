@@ -402,6 +402,18 @@ class Tooling:
             out[k] = (-fz if name.startswith("upper") else fz) / 1000.0
         return out
 
+    # the axisymmetric constraints act on the global (r, z) dofs: the dof axes are the global ones
+    @staticmethod
+    def local_vector(v):
+        """v (n_dof,) on the constraints' dof axes: here v itself."""
+        return v
+
+    global_vector = local_vector
+
+    @staticmethod
+    def local_matrix(indptr, indices, data):
+        """The tangent's CSR data on the constraints' dof axes, in place: here unchanged."""
+
     def snapshot(self):
         """The active set at the start of an increment attempt (which starts its chatter count)."""
         fr = self.fr

@@ -58,10 +58,8 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import splu
 
-from .assembly import assemble, kinematics_pass, pattern
 from .case import STEP_STATE
-from .contact import Tooling, constrain
-from .element import jacobians, volumes
+from .contact import constrain
 
 #: SuperLU column ordering: the mesh numbers nodes along the short side (banded), so the natural
 #: order beats the minimum-degree ones (bench/bench_fe.py prints all four)
@@ -161,12 +159,25 @@ def solve(case, mesh, progress=None, point_update=None) -> Solution:
         return run.solution("failed", msg)
 
 
+def discretise(case, mesh, timings):
+    """The discretisation and tooling of ``mesh``: axisymmetric Q4 (solver.fe) or, for a mesh of a
+    prismatic part, 3-D hexahedra (solver.fe3d)."""
+    if np.asarray(mesh.nodes).shape[1] == 3:
+        from ..fe3d.discretisation import Prismatic
+        from ..fe3d.contact import Tooling3D
+        return Prismatic(mesh, timings), Tooling3D(case, mesh)
+    from .contact import Tooling
+    from .discretisation import Axisymmetric
+    return Axisymmetric(mesh, timings), Tooling(case, mesh)
+
+
 def _empty_solution(case, mesh, msg, wall):
     n_el = len(mesh.elements)
+    n_stress = 6 if np.asarray(mesh.nodes).shape[1] == 3 else 4
     nan = np.full(n_el, np.nan)
     names = list(case.punch_names)
     return Solution(np.asarray(mesh.nodes, float).copy(), nan, nan, nan, nan, nan, nan, nan,
-                    np.zeros(n_el, np.int8), nan, np.full((n_el, 4), np.nan), np.zeros(0),
+                    np.zeros(n_el, np.int8), nan, np.full((n_el, n_stress), np.nan), np.zeros(0),
                     np.zeros((0, len(names))), np.zeros((0, len(names))), names, "failed", msg, 0, 0, wall,
                     {"assembly": 0.0, "return_mapping": 0.0, "contact": 0.0, "linear_solve": 0.0})
 
@@ -180,15 +191,15 @@ class _Run:
         self.case, self.progress, self.t_wall = case, progress, t_wall
         self.card = case.material
         self.arrays = self.card.arrays
-        self.elements = np.ascontiguousarray(mesh.elements, dtype=np.int64)
-        self.x_fill = np.ascontiguousarray(mesh.nodes, dtype=np.float64)
-        n_el = self.elements.shape[0]
-        self.n_dof = 2 * self.x_fill.shape[0]
-        self.indptr, self.indices, self.pos, self.diag = pattern(self.elements, self.x_fill.shape[0])
-        self.V0, _ = volumes(self.x_fill, self.elements)
-        self.J0 = jacobians(self.x_fill, self.elements)
-        self.tooling = Tooling(case, mesh)
         self.timings = {"assembly": 0.0, "return_mapping": 0.0, "contact": 0.0, "linear_solve": 0.0}
+        self.disc, self.tooling = discretise(case, mesh, self.timings)
+        disc = self.disc
+        self.elements = disc.elements
+        self.x_fill = disc.x_fill
+        n_el = self.elements.shape[0]
+        self.n_dof = disc.n_dof
+        self.indptr, self.indices, self.diag = disc.indptr, disc.indices, disc.diag
+        self.V0 = disc.V0
         # committed state
         self.x_n = self.x_fill.copy()
         self.x_prev_step = np.zeros_like(self.x_n)
@@ -196,7 +207,7 @@ class _Run:
         self.ev_pl_n = np.full(n_el, self.card.ev_pl0)
         self.eps_pl_n = np.zeros((n_el, 6))
         self.density_n = np.full(n_el, self.card.fill_density)
-        self.Q_n = np.zeros((n_el, 2))
+        self.Q_n = np.zeros(disc.hourglass_shape)
         self.surface_n = np.zeros(n_el, np.int8)
         self.steps = []
         self.crack_time = np.full(n_el, np.nan)
@@ -208,33 +219,15 @@ class _Run:
         self.hist_t, self.hist_d, self.hist_f = [], [], []
         self.n_inc = 0
         self.n_newton = 0
-        # work arrays
-        self.de = np.empty((n_el, 6))
-        self.s_rot = np.empty((n_el, 6))
-        self.e_rot = np.empty((n_el, 6))
-        self.b_end = np.empty((n_el, 3, 4))
-        self.b_mid = np.empty((n_el, 3, 4))
-        self.V1 = np.empty(n_el)
-        self.grad = np.empty((n_el, 5))
-        self.data = np.zeros(self.indices.size)
-        self.f = np.empty(self.n_dof)
-        self.Q1 = np.empty((n_el, 2))
+        self.f = disc.f
+        self.data = disc.data
 
     # ------------------------------------------------------------------
     def evaluate(self, x1, with_matrix=True):
         """Internal force (and tangent) at trial coordinates x1; returns the PointUpdate."""
-        t0 = _time.perf_counter()
-        kinematics_pass(self.x_n, x1, self.elements, self.stress_n, self.eps_pl_n, self.de, self.s_rot,
-                        self.e_rot, self.b_end, self.b_mid, self.V1, self.grad)
-        t1 = _time.perf_counter()
-        res = self.update(self.arrays, self.de, self.s_rot, self.ev_pl_n, self.e_rot, self.density_n)
-        t2 = _time.perf_counter()
-        assemble(self.x_n, x1, self.elements, self.b_end, self.b_mid, self.V1, self.grad, res.stress, res.tangent,
-                 self.s_rot, self.Q_n, self.E_n, self.nu_n, self.pos, self.f, self.data, self.Q1, with_matrix)
-        t3 = _time.perf_counter()
-        self.timings["assembly"] += (t1 - t0) + (t3 - t2)
-        self.timings["return_mapping"] += t2 - t1
-        return res
+        return self.disc.evaluate(self.x_n, x1, self.stress_n, self.eps_pl_n, self.ev_pl_n, self.density_n,
+                                  self.Q_n, self.E_n, self.nu_n,
+                                  lambda *a: self.update(self.arrays, *a), with_matrix)
 
     def press(self):
         case, inc = self.case, self.case.increments
@@ -334,9 +327,8 @@ class _Run:
                 e = bad[0]
                 why = {1: "return mapping did not converge", 2: "theoretical density reached",
                        3: "invalid (NaN) strain"}.get(int(res.status[e]), "material failure")
-                raise _IncrementFailed(f"{why} in {bad.size} element(s), first {e} at r = "
-                                       f"{self.x_n[self.elements[e], 0].mean():.3f} mm, z = "
-                                       f"{self.x_n[self.elements[e], 1].mean():.3f} mm")
+                raise _IncrementFailed(f"{why} in {bad.size} element(s), first {e} at "
+                                       f"{self.disc.where(e, self.x_n)}")
             tc = _time.perf_counter()
             f = self.f
             fscale = max(np.abs(f).sum() / max(np.count_nonzero(f), 1), 1e-30)
@@ -352,15 +344,19 @@ class _Run:
                     set_changes += 1
                     r_prev, du_prev = math.inf, None
             dofs, vals = tool.targets(t0, t1, self.x_n)
-            R = f.copy()
+            # the constraints act on the tooling's dof axes (3-D walls: normal, tangent, z)
+            f_c = tool.local_vector(f)
+            x_c = tool.local_vector(x1.ravel())
+            R = f_c.copy()
             data = self.data.copy()
+            tool.local_matrix(self.indptr, self.indices, data)
             t_rows, n_rows, coef = tool.slip_rows()
-            constrain(self.indptr, data, self.diag, R, f, t_rows, n_rows, coef, dofs,
-                      vals - x1.ravel()[dofs])
+            constrain(self.indptr, data, self.diag, R, f_c, t_rows, n_rows, coef, dofs,
+                      vals - x_c[dofs])
             free = np.ones(self.n_dof, dtype=bool)
             free[dofs] = False
             rnorm = np.abs(R[free]).max() / fscale if free.any() else 0.0
-            fixed_err = np.abs(vals - x1.ravel()[dofs]).max() if dofs.size else 0.0
+            fixed_err = np.abs(vals - x_c[dofs]).max() if dofs.size else 0.0
             self.timings["contact"] += _time.perf_counter() - tc
             if not math.isfinite(rnorm):
                 raise _IncrementFailed("residual is not finite (NaN)")
@@ -405,16 +401,16 @@ class _Run:
             self.timings["linear_solve"] += _time.perf_counter() - tl
             if not np.all(np.isfinite(du)):
                 raise _IncrementFailed("linear solve returned NaN")
-            x_prev, du_prev, r_prev, step = x1, du.reshape(-1, 2), rnorm, 1.0
+            du = tool.global_vector(du)
+            x_prev, du_prev, r_prev, step = x1, du.reshape(-1, self.disc.dim), rnorm, 1.0
             fixed_prev = 0.0 if fixed_err <= 1e-12 * max(incr, 1.0) else fixed_err
             x1 = x1 + du_prev
 
     def check_distortion(self, x1):
-        ratio = (jacobians(x1, self.elements) / self.J0).min(axis=1)
+        ratio = self.disc.jacobian_ratio(x1)
         worst = int(np.argmin(ratio))
         if not ratio[worst] >= JACOBIAN_RATIO_MIN:
-            c = x1[self.elements[worst]].mean(axis=0)
-            raise _IncrementFailed(f"element {worst} at r = {c[0]:.3f} mm, z = {c[1]:.3f} mm is distorted "
+            raise _IncrementFailed(f"element {worst} at {self.disc.where(worst, x1)} is distorted "
                                    f"(jacobian ratio {ratio[worst]:.3g} < {JACOBIAN_RATIO_MIN}); refine or "
                                    f"grade the mesh toward the punch/die corners")
         self.jac_ratio_trial = ratio
@@ -428,8 +424,8 @@ class _Run:
         self.ev_pl_n = res.ev_pl.copy()
         self.eps_pl_n = res.eps_pl.copy()
         self.surface_n = res.surface.copy()
-        self.Q_n = self.Q1.copy()
-        self.density_n = self.card.fill_density * self.V0 / self.V1
+        self.Q_n = self.disc.Q1.copy()
+        self.density_n = self.card.fill_density * self.V0 / self.disc.V1
         self.f_n = self.f.copy()
         self.force_sum += self.fscale
         self.jac_ratio = ratio
@@ -448,12 +444,13 @@ class _Run:
         for step in self.case.steps:
             if abs(t1 - STEP_ENDS[step]) < 1e-12:
                 self.steps.append({"name": STEP_STATE[step], "time": t1, "nodes": self.x_n.copy(),
-                                   "density": self.density_n.copy(), "stress": self.stress_n[:, :4].copy(),
+                                   "density": self.density_n.copy(),
+                                   "stress": self.disc.stress_out(self.stress_n).copy(),
                                    "ev_pl": self.ev_pl_n.copy()})
 
     def solution(self, status, message) -> Solution:
         card = self.card
-        V, _ = volumes(self.x_n, self.elements)
+        V = self.disc.volumes(self.x_n)
         density = card.fill_density * self.V0 / V
         s = self.stress_n
         p = -(s[:, 0] + s[:, 1] + s[:, 2]) / 3.0
@@ -464,12 +461,12 @@ class _Run:
         pb = np.array([card.pb(v) for v in self.ev_pl_n])
         jr = getattr(self, "jac_ratio", None)
         if jr is None:
-            jr = (jacobians(self.x_n, self.elements) / self.J0).min(axis=1)
+            jr = self.disc.jacobian_ratio(self.x_n)
         return Solution(
             nodes_final=self.x_n.copy(), density=density,
             density_pl=card.fill_density * np.exp(self.ev_pl_n - card.ev_pl0), ev_pl=self.ev_pl_n.copy(),
             eq_plastic_strain=peq, p=p, q=q, pb=pb, surface=self.surface_n.astype(np.int8),
-            jacobian_ratio=jr, stress=s[:, :4].copy(), time=np.array(self.hist_t),
+            jacobian_ratio=jr, stress=self.disc.stress_out(s).copy(), time=np.array(self.hist_t),
             punch_displacement=np.array(self.hist_d).reshape(-1, len(self.case.punch_names)),
             punch_force=np.array(self.hist_f).reshape(-1, len(self.case.punch_names)),
             punch_names=list(self.case.punch_names), status=status, message=message,
