@@ -25,7 +25,7 @@ import numpy as np
 from ..card import CardError, MaterialCard, load_material, read_yaml
 
 PROCESSES = ("single", "double", "tables")
-TOP_KEYS = ("material", "columns", "core_rod", "friction", "mesh", "process", "unloading", "steps",
+TOP_KEYS = ("geometry", "material", "columns", "core_rod", "friction", "mesh", "process", "unloading", "steps",
             "die_top", "increments", "time_limit_s")
 #: the process steps, in the only order they can run: each needs the ones before it
 STEPS = ("pressing", "unloading", "ejection")
@@ -316,6 +316,14 @@ def load_case(case: str | Path | dict, source: str | None = None) -> Case:
     base = Path(case).parent if isinstance(case, (str, Path)) else Path(".")
     if not isinstance(data, dict):
         raise CaseError(f"{src}: a case is a mapping of keys {', '.join(TOP_KEYS)}")
+    if "geometry" in data:
+        if data["geometry"] == "prismatic":
+            from ..fe3d.case import read_prism_case
+            return read_prism_case(_CaseValidator(src, base), data)
+        if data["geometry"] != "axisymmetric":
+            raise CaseError(f"{src}: key 'geometry': must be axisymmetric (the default: columns are radial "
+                            f"bands) or prismatic (an outline extruded along z) (got {data['geometry']!r})")
+        data = {k: v for k, v in data.items() if k != "geometry"}
     return _CaseValidator(src, base).case(data)
 
 
@@ -460,14 +468,19 @@ class _CaseValidator:
             self.fail(f"{key}.time", f"must run from 0 (fill) to 1 (end of pressing) (got {list(time)})")
         return Motion(time, z)
 
-    def column(self, k, value, process) -> Column:
+    def column(self, k, value, process, radial=True) -> Column:
+        """Column k; ``radial=False`` (a prismatic part): its region is ``regions[k]``, so no ``r``
+        (r0 = r1 = NaN)."""
         key = f"columns[{k}]"
-        value = self.mapping(key, value, COLUMN_KEYS)
-        if "r" not in value:
+        value = self.mapping(key, value, COLUMN_KEYS if radial else COLUMN_KEYS[1:])
+        if not radial:
+            r0 = r1 = math.nan
+        elif "r" not in value:
             self.fail(f"{key}.r", "is required ([inner, outer] radius, mm)")
-        r0, r1 = self.pair(f"{key}.r", value["r"])
-        if r0 < 0:
-            self.fail(f"{key}.r", f"radii must be >= 0 mm (got {r0:g})")
+        else:
+            r0, r1 = self.pair(f"{key}.r", value["r"])
+            if r0 < 0:
+                self.fail(f"{key}.r", f"radii must be >= 0 mm (got {r0:g})")
         motions = {}
         if "motion" in value:
             if process != "tables":

@@ -25,56 +25,80 @@ import time as _time
 
 import numpy as np
 
-from .assembly import assemble, kinematics_pass, pattern
-from .element import jacobians, volumes
 
+class Discretisation:
+    """Uniform-strain elements with one material point: the state and work arrays of the element
+    passes.  A subclass names its kernel modules (``kernels() -> (assembly, element)``: ``pattern``,
+    ``kinematics_pass``, ``assemble``; ``volumes``, ``jacobians``, numba functions of one signature
+    per dimension) and its shapes."""
 
-class Axisymmetric:
-    """Q4 uniform-strain elements (element.py) on a :class:`solver.fe.mesh.Mesh`."""
-
-    dim = 2
+    dim = 0                 # dofs per node
+    nodes_per_element = 0
+    gradient_size = 0       # entries of the midpoint gradient kept for the tangent
+    hourglass_tail = ()     # per-element hourglass force state: (n_el, *hourglass_tail)
 
     def __init__(self, mesh, timings):
+        assembly, element = self.kernels()
+        self._kinematics_pass, self._assemble = assembly.kinematics_pass, assembly.assemble
+        self._volumes, self._jacobians = element.volumes, element.jacobians
         self.elements = np.ascontiguousarray(mesh.elements, dtype=np.int64)
         self.x_fill = np.ascontiguousarray(mesh.nodes, dtype=np.float64)
         n_el = self.elements.shape[0]
-        self.n_dof = 2 * self.x_fill.shape[0]
-        self.indptr, self.indices, self.pos, self.diag = pattern(self.elements, self.x_fill.shape[0])
-        self.V0, _ = volumes(self.x_fill, self.elements)
-        self.J0 = jacobians(self.x_fill, self.elements)
-        self.hourglass_shape = (n_el, 2)
+        self.n_dof = self.dim * self.x_fill.shape[0]
+        self.indptr, self.indices, self.pos, self.diag = assembly.pattern(self.elements, self.x_fill.shape[0])
+        self.V0, _ = self._volumes(self.x_fill, self.elements)
+        self.J0 = self._jacobians(self.x_fill, self.elements)
+        self.hourglass_shape = (n_el, *self.hourglass_tail)
         self.timings = timings
         self.de = np.empty((n_el, 6))
         self.s_rot = np.empty((n_el, 6))
         self.e_rot = np.empty((n_el, 6))
-        self.b_end = np.empty((n_el, 3, 4))
-        self.b_mid = np.empty((n_el, 3, 4))
+        self.b_end = np.empty((n_el, 3, self.nodes_per_element))
+        self.b_mid = np.empty((n_el, 3, self.nodes_per_element))
         self.V1 = np.empty(n_el)
-        self.grad = np.empty((n_el, 5))
+        self.grad = np.empty((n_el, self.gradient_size))
         self.data = np.zeros(self.indices.size)
         self.f = np.empty(self.n_dof)
-        self.Q1 = np.empty((n_el, 2))
+        self.Q1 = np.empty(self.hourglass_shape)
+
+    @staticmethod
+    def kernels():
+        raise NotImplementedError
 
     def evaluate(self, x_n, x1, stress_n, eps_pl_n, ev_pl_n, density_n, Q_n, E_n, nu_n, update, with_matrix=True):
-        """Internal force (and tangent) at trial coordinates x1 (n_nodes, 2) mm; returns the PointUpdate."""
+        """Internal force (and tangent) at trial coordinates x1 (n_nodes, dim) mm; returns the PointUpdate."""
         t0 = _time.perf_counter()
-        kinematics_pass(x_n, x1, self.elements, stress_n, eps_pl_n, self.de, self.s_rot, self.e_rot,
-                        self.b_end, self.b_mid, self.V1, self.grad)
+        self._kinematics_pass(x_n, x1, self.elements, stress_n, eps_pl_n, self.de, self.s_rot, self.e_rot,
+                              self.b_end, self.b_mid, self.V1, self.grad)
         t1 = _time.perf_counter()
         res = update(self.de, self.s_rot, ev_pl_n, self.e_rot, density_n)
         t2 = _time.perf_counter()
-        assemble(x_n, x1, self.elements, self.b_end, self.b_mid, self.V1, self.grad, res.stress, res.tangent,
-                 self.s_rot, Q_n, E_n, nu_n, self.pos, self.f, self.data, self.Q1, with_matrix)
+        self._assemble(x_n, x1, self.elements, self.b_end, self.b_mid, self.V1, self.grad, res.stress, res.tangent,
+                       self.s_rot, Q_n, E_n, nu_n, self.pos, self.f, self.data, self.Q1, with_matrix)
         t3 = _time.perf_counter()
         self.timings["assembly"] += (t1 - t0) + (t3 - t2)
         self.timings["return_mapping"] += t2 - t1
         return res
 
     def volumes(self, x):
-        return volumes(x, self.elements)[0]
+        return self._volumes(x, self.elements)[0]
 
     def jacobian_ratio(self, x):
-        return (jacobians(x, self.elements) / self.J0).min(axis=1)
+        return (self._jacobians(x, self.elements) / self.J0).min(axis=1)
+
+
+class Axisymmetric(Discretisation):
+    """Q4 uniform-strain elements (element.py) on a :class:`solver.fe.mesh.Mesh`."""
+
+    dim = 2
+    nodes_per_element = 4
+    gradient_size = 5
+    hourglass_tail = (2,)
+
+    @staticmethod
+    def kernels():
+        from . import assembly, element
+        return assembly, element
 
     def where(self, e, x):
         c = x[self.elements[e]].mean(axis=0)
