@@ -286,29 +286,35 @@ MESHES = _meshes()
 @pytest.mark.parametrize("mesh", list(MESHES))
 @pytest.mark.parametrize("scale", [1e-6, 1e-4])
 def test_taylor_elastic(mesh, scale):
-    """Elastic, prestress sigma/E ~ 0.5 (initial-stress and rotation parts matter), a random increment of
-    relative size `scale`: the remainder of the full tangent (material + geometric + rotation + hourglass)
-    falls as h^2.  Measured orders 2.00, 2.00 (hex and mesh, both scales)."""
+    """Elastic, prestress sigma/E ~ 0.5 (initial-stress and rotation parts matter), start-of-increment
+    hourglass forces, a random increment of relative size `scale`: the remainder of the full tangent
+    (material + geometric + rotation + hourglass) falls as h^2 (measured orders 1.99-2.00)."""
     nodes, el = MESHES[mesh]
     rng = np.random.default_rng(7)
     prob = Static(nodes, el, card=dict(CARD, E=1000.0))
     prob.stress[:] = PRESTRESS
+    prob.Q[:] = 20.0 * rng.standard_normal(prob.Q.shape)        # ~ k x 5 % of the element size
     x1 = nodes + scale * rng.standard_normal(nodes.shape)
     r, order, _, _ = prob.taylor(x1, rng.standard_normal(nodes.shape), HS)
     assert order.min() > 1.9, (r, order)
 
 
 @pytest.mark.parametrize("mesh", list(MESHES))
-def test_taylor_elastic_finite_rotation(mesh):
-    """A 30 degree rigid rotation in the increment (plus a strain of 1e-6), no hourglass stiffness (E_n = 0):
-    the kinematic parts of the tangent are exact at finite rotation (Omega = (I - W/2)^-1 dW (I + W/2)^-1
-    and Bh turned by the half rotation), order 2.  (With hourglass stiffness the left-out change of gamma
-    with x times the rotation's displacement makes it first order: relative defect ~ 5e-3 here.)"""
+@pytest.mark.parametrize("hourglass", [False, True])
+def test_taylor_elastic_finite_rotation(mesh, hourglass):
+    """A 30 degree rigid rotation in the increment (plus a strain of 1e-6): the tangent is exact at finite
+    rotation, order 2 (measured 2.00): Omega = (I - W/2)^-1 dW (I + W/2)^-1, Bh turned by the half
+    rotation, and the hourglass part with the change of gamma and k with x (with k gamma gamma^T
+    alone, as in 2-D, the rotation's displacement times d gamma/dx made it first order, relative
+    defect 0.10-0.13).  hourglass=False: E_n = 0, no hourglass stiffness."""
     nodes, el = MESHES[mesh]
     rng = np.random.default_rng(8)
     prob = Static(nodes, el, card=dict(CARD, E=1000.0))
     prob.stress[:] = PRESTRESS
-    prob.E[:] = 0.0
+    if hourglass:
+        prob.Q[:] = 20.0 * rng.standard_normal(prob.Q.shape)
+    else:
+        prob.E[:] = 0.0
     c = nodes.mean(axis=0)
     x1 = c + (nodes - c) @ rotation([1.0, 2.0, -1.0], math.radians(30)).T + 1e-6 * rng.standard_normal(nodes.shape)
     r, order, _, _ = prob.taylor(x1, rng.standard_normal(nodes.shape), HS)
@@ -317,8 +323,8 @@ def test_taylor_elastic_finite_rotation(mesh):
 
 def test_taylor_elastic_finite_increment():
     """A random increment of relative size 1e-2: the left-out derivatives (log map ~ d^2/4, half rotation
-    ~ |de|, hourglass gamma and k ~ |du|/L) make the remainder first order for small h; its relative size
-    |r| / (h |K dx|) is ~ 1e-2 (measured 1.3e-2 at h = 2.5e-5)."""
+    ~ |de|) make the remainder first order for small h; its relative size |r| / (h |K dx|) is ~ 1e-2
+    (measured 6.4e-3 at h = 2.5e-5)."""
     nodes, el = MESHES["mesh"]
     rng = np.random.default_rng(9)
     prob = Static(nodes, el, card=dict(CARD, E=1000.0))
@@ -326,7 +332,7 @@ def test_taylor_elastic_finite_increment():
     x1 = nodes + 1e-2 * rng.standard_normal(nodes.shape)
     r, order, rel, _ = prob.taylor(x1, rng.standard_normal(nodes.shape), (1e-4, 5e-5, 2.5e-5))
     assert 0.9 < order.min() and order.max() < 1.2, (r, order)
-    assert rel < 2e-2, rel
+    assert rel < 1e-2, rel
 
 
 @pytest.fixture(scope="module")
@@ -360,15 +366,14 @@ def test_taylor_dpc_cap_irrotational(cap_problem):
 
 
 def test_taylor_dpc_cap_generic(cap_problem):
-    """Full DPC material on the cap, a random perturbation: first order, with a relative defect of ~1e-2
-    (measured 9.8e-3): d sigma / d(rotated sigma_n) is taken as the identity (exact only for elastic
-    points; error ~ |sigma|/E = 5e-3 here) and the hourglass vectors' change with x is left out
-    (~ 0.25 x the strain increment)."""
+    """Full DPC material on the cap, a random perturbation: d sigma / d(rotated sigma_n) is taken as the
+    identity (exact only for elastic points), so the remainder tends to first order as h -> 0 (measured
+    orders 1.37, 1.12), with a small relative defect (measured 5.9e-4 at h = 2.5e-5; |sigma|/E = 5.4e-3)."""
     prob, x1, _ = cap_problem
     rng = np.random.default_rng(10)
     r, order, rel, same = prob.taylor(x1, rng.standard_normal(x1.shape), (1e-4, 5e-5, 2.5e-5))
     assert same
-    assert rel < 2e-2, (r, order, rel)
+    assert rel < 2e-3, (r, order, rel)
 
 
 # ----------------------------------------------------------------------------------------------------------

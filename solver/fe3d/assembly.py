@@ -25,7 +25,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .element import element_nodes, geometric_stiffness, gradients, hourglass
+from .element import element_nodes, geometric_from_pairs, gradients, hourglass, hourglass_stiffness, pair_vectors
 from .kinematics import half_rotation, midpoint_gradient, rotate, strain_rotation
 
 
@@ -146,15 +146,18 @@ def assemble(x_n, x_1, elements, b_end, b_mid, V_end, grad, stress, tangent, str
     of V Bbar^T sigma at fixed sigma, element.geometric_stiffness) + the
     linearised stress rotation (d(dR sigma_n dR^T) = Omega S - S Omega,
     Omega = d(dR) dR^T = (I - W/2)^-1 dW (I + W/2)^-1 exactly, S the rotated
-    start stress, d sigma / d S taken as the identity) + hourglass (k gamma
-    gamma^T per direction).  The midpoint gradient changes with x_{n+1} as
-    dG = (I - G/2) dH, dH = sum_b dx_b (x) b_mid,b (the pointwise identity,
-    applied to the averages); Bh = sym(Rh dG Rh^T), Rh the half rotation held
-    fixed.  Left out, as in 2-D: the log map's derivative (relative size
-    ~ d^2/4, d the strain increment), the half rotation's derivative (relative
-    ~ |de|), and the hourglass vectors' and stiffness's change with x (relative
-    ~ |Q| / (k L)).  (The 2-D tangent also leaves out Rh in Bh, an error of
-    relative size ~ the rotation increment, and uses dW for Omega.)
+    start stress, d sigma / d S taken as the identity, exact for elastic
+    points) + hourglass (the exact derivative of the hourglass force, including
+    the change of gamma and k with x: element.hourglass_stiffness).  The
+    midpoint gradient changes with x_{n+1} as dG = (I - G/2) dH, dH = sum_b
+    dx_b (x) b_mid,b (the pointwise identity, applied to the averages);
+    Bh = sym(Rh dG Rh^T), Rh the half rotation held fixed.  Left out, as in
+    2-D: the log map's derivative (relative size ~ d^2/4, d the strain
+    increment) and the half rotation's derivative (relative ~ |de|).  (The
+    2-D tangent also leaves out Rh in Bh, an error of relative size ~ the
+    rotation increment, uses dW for Omega and k gamma gamma^T for the
+    hourglass, which in 3-D gave relative errors ~ 0.1 for a 30 degree rotation
+    in the increment.)
     """
     f[:] = 0.0
     if with_matrix:
@@ -172,6 +175,7 @@ def assemble(x_n, x_1, elements, b_end, b_mid, V_end, grad, stress, tangent, str
     om = np.empty(3)
     OS = np.empty((3, 3))
     de = np.empty(6)
+    wp = np.empty((8, 8, 3))
     for e in range(elements.shape[0]):
         V = V_end[e]
         s00 = stress[e, 0]
@@ -298,16 +302,9 @@ def assemble(x_n, x_1, elements, b_end, b_mid, V_end, grad, stress, tangent, str
                 Ke[3 * a, col] = t00 * b0 + t01 * b1 + t02 * b2
                 Ke[3 * a + 1, col] = t01 * b0 + t11 * b1 + t12 * b2
                 Ke[3 * a + 2, col] = t02 * b0 + t12 * b1 + t22 * b2
-        geometric_stiffness(xe, stress[e], Ke)
-        for a in range(8):
-            for b in range(8):
-                s = 0.0
-                for al in range(4):
-                    s += gam[al, a] * gam[al, b]
-                kab = khg * s
-                Ke[3 * a, 3 * b] += kab
-                Ke[3 * a + 1, 3 * b + 1] += kab
-                Ke[3 * a + 2, 3 * b + 2] += kab
+        pair_vectors(xe, wp)
+        geometric_from_pairs(wp, stress[e], Ke)
+        hourglass_stiffness(xe, b_end[e], V, khg, gam, wp, du, Q_new[e], Ke)
         for r in range(24):
             for col in range(24):
                 data[pos[e, r, col]] += Ke[r, col]

@@ -52,7 +52,9 @@ normal-strain energy, which only helps suppress them.  An elongated box
 (sides L_x, L_y, L_z) is stiffer in the mode that bends along x by
 (1 + (L_x/L_y)^2 + (L_x/L_z)^2)/3, the counterpart of 2-D's (1 + aspect^2)/2.
 As in 2-D the hourglass forces are not rotated with the material (a rigid
-rotation itself creates none, gamma being orthogonal to it).
+rotation itself creates none, gamma being orthogonal to it).  Unlike the 2-D
+element's k gamma gamma^T, the hourglass tangent here is the exact derivative
+of the hourglass force (``hourglass_stiffness``).
 """
 from __future__ import annotations
 
@@ -214,6 +216,34 @@ def jacobians(nodes, elements):
 
 
 @njit(cache=True)
+def pair_vectors(xe, w):
+    """w (8, 8, 3) mm2: w[a, b] = sum_d TRIPLE[a, b, d] x_d, so that d(V b_a)/dx_(b, c) = e_c x w[a, b].
+
+    Antisymmetric in (a, b); with it V b_a = (1/2) sum_b x_b x w[a, b] and dV/dx_b = V b_b.
+    """
+    for a in range(8):
+        w[a, a, 0] = 0.0
+        w[a, a, 1] = 0.0
+        w[a, a, 2] = 0.0
+        for b in range(a + 1, 8):
+            w0 = 0.0
+            w1 = 0.0
+            w2 = 0.0
+            for d in range(8):
+                t = TRIPLE[a, b, d]
+                if t != 0.0:
+                    w0 += t * xe[d, 0]
+                    w1 += t * xe[d, 1]
+                    w2 += t * xe[d, 2]
+            w[a, b, 0] = w0
+            w[a, b, 1] = w1
+            w[a, b, 2] = w2
+            w[b, a, 0] = -w0
+            w[b, a, 1] = -w1
+            w[b, a, 2] = -w2
+
+
+@njit(cache=True)
 def geometric_stiffness(xe, s, Kg):
     """Kg (24, 24) N/mm += d(V Bbar^T sigma)/dx at fixed Cauchy stress s (6,) MPa [xx, yy, zz, xy, yz, xz].
 
@@ -226,6 +256,14 @@ def geometric_stiffness(xe, s, Kg):
     initial-stress stiffness of the uniform-strain element, including the change
     of volume and of the gradient operator.
     """
+    w = np.empty((8, 8, 3))
+    pair_vectors(xe, w)
+    geometric_from_pairs(w, s, Kg)
+
+
+@njit(cache=True)
+def geometric_from_pairs(w, s, Kg):
+    """``geometric_stiffness`` from the pair vectors w (8, 8, 3) of ``pair_vectors``."""
     s00 = s[0]
     s11 = s[1]
     s22 = s[2]
@@ -235,15 +273,9 @@ def geometric_stiffness(xe, s, Kg):
     P = np.empty((3, 3))
     for a in range(8):
         for b in range(a + 1, 8):
-            w0 = 0.0
-            w1 = 0.0
-            w2 = 0.0
-            for d in range(8):
-                t = TRIPLE[a, b, d]
-                if t != 0.0:
-                    w0 += t * xe[d, 0]
-                    w1 += t * xe[d, 1]
-                    w2 += t * xe[d, 2]
+            w0 = w[a, b, 0]
+            w1 = w[a, b, 1]
+            w2 = w[a, b, 2]
             # P = sigma [w]_x, [w]_x = [[0, -w2, w1], [w2, 0, -w0], [-w1, w0, 0]]
             P[0, 0] = s01 * w2 - s02 * w1
             P[0, 1] = -s00 * w2 + s02 * w0
@@ -258,3 +290,142 @@ def geometric_stiffness(xe, s, Kg):
                 for c in range(3):
                     Kg[3 * a + i, 3 * b + c] -= P[i, c]
                     Kg[3 * b + i, 3 * a + c] += P[i, c]
+
+
+@njit(cache=True)
+def hourglass_stiffness(xe, b, V, khg, gamma, w, du, Q, Ke):
+    """Ke (24, 24) N/mm += the exact derivative of the hourglass force f_a = sum_alpha Q_alpha gamma_alpha,a.
+
+    Q_alpha = Q_alpha,n + k q_alpha, q_alpha = sum_a gamma_alpha,a du_a.  xe (8, 3) mm the end
+    configuration, b (3, 8) its averaged gradients, V mm3, khg, gamma from ``hourglass``, w (8, 8, 3)
+    from ``pair_vectors``, du (8, 3) mm the increment's displacement, Q (4, 3) N the new hourglass
+    forces.  With H_alpha = sum_d h_alpha,d x_d and db_a/dx_b = (e_c x w_ab - V b_a b_c,b)/V:
+
+        d gamma_alpha,a / dx_(b, c) = -h_alpha,b b_c,a + (H_alpha . b_a) b_c,b - (w_ab x H_alpha)_c / V,
+        d k / dx_(b, c) = k/(V beta) (2 sum_a (w_ab x b_a)_c - V beta b_c,b),  beta = sum_a |b_a|^2,
+
+    so the tangent is k gamma gamma^T (per direction) + Q d gamma/dx + gamma (dk/dx q + k d gamma/dx . du).
+    The 2-D element keeps only the first term; in 3-D the others matter: a finite rigid rotation in the
+    increment makes d gamma/dx . du of the order of the angle (a 30 degree turn left a relative tangent
+    error of 0.1 without them), and Q accumulates over the increments.
+    """
+    H = np.empty((4, 3))
+    HB = np.empty((4, 8))
+    for al in range(4):
+        for c in range(3):
+            t = 0.0
+            for a in range(8):
+                t += HG[al, a] * xe[a, c]
+            H[al, c] = t
+        for a in range(8):
+            HB[al, a] = H[al, 0] * b[0, a] + H[al, 1] * b[1, a] + H[al, 2] * b[2, a]
+    beta = 0.0
+    for c in range(3):
+        for a in range(8):
+            beta += b[c, a] * b[c, a]
+    kap = khg / (V * beta)
+    kV = khg / V
+    iV = 1.0 / V
+    # q = gamma du; L = sum_d du_d (x) b_d (end configuration); Z_alpha = L H_alpha
+    q = np.empty((4, 3))
+    L = np.empty((3, 3))
+    Z = np.empty((4, 3))
+    for i in range(3):
+        for al in range(4):
+            t = 0.0
+            for a in range(8):
+                t += gamma[al, a] * du[a, i]
+            q[al, i] = t
+        for c in range(3):
+            t = 0.0
+            for d in range(8):
+                t += du[d, i] * b[c, d]
+            L[i, c] = t
+    for al in range(4):
+        for i in range(3):
+            Z[al, i] = L[i, 0] * H[al, 0] + L[i, 1] * H[al, 1] + L[i, 2] * H[al, 2]
+    # sums over the four modes: P[i, b] = sum Q_i h_b, R[i, a] = sum Q_i (H . b_a), M[i] = sum Q_i H,
+    # GH[a, b] = sum gamma_a h_b, GG[a, b] = sum gamma_a gamma_b, GZ[a] = sum gamma_a Z, GV[a] = sum gamma_a H,
+    # gq[a] = sum gamma_a q
+    P = np.zeros((3, 8))
+    R = np.zeros((3, 8))
+    M = np.zeros((3, 3))
+    GH = np.zeros((8, 8))
+    GG = np.zeros((8, 8))
+    GZ = np.zeros((8, 3))
+    GV = np.zeros((8, 3))
+    gq = np.zeros((8, 3))
+    for al in range(4):
+        for i in range(3):
+            Qi = Q[al, i]
+            for a in range(8):
+                P[i, a] += Qi * HG[al, a]
+                R[i, a] += Qi * HB[al, a]
+            for j in range(3):
+                M[i, j] += Qi * H[al, j]
+        for a in range(8):
+            ga = gamma[al, a]
+            for bb in range(8):
+                GH[a, bb] += ga * HG[al, bb]
+                GG[a, bb] += ga * gamma[al, bb]
+            for i in range(3):
+                GZ[a, i] += ga * Z[al, i]
+                GV[a, i] += ga * H[al, i]
+                gq[a, i] += ga * q[al, i]
+    # Y[i, b] = sum_d du_d,i w_db; dk (24,) = d k / dx
+    Y = np.zeros((3, 8, 3))
+    dk = np.empty(24)
+    for bb in range(8):
+        s0 = 0.0
+        s1 = 0.0
+        s2 = 0.0
+        for d in range(8):
+            w0 = w[d, bb, 0]
+            w1 = w[d, bb, 1]
+            w2 = w[d, bb, 2]
+            for i in range(3):
+                u = du[d, i]
+                Y[i, bb, 0] += u * w0
+                Y[i, bb, 1] += u * w1
+                Y[i, bb, 2] += u * w2
+            # (w_db x b_d)
+            s0 += w1 * b[2, d] - w2 * b[1, d]
+            s1 += w2 * b[0, d] - w0 * b[2, d]
+            s2 += w0 * b[1, d] - w1 * b[0, d]
+        dk[3 * bb] = kap * (2.0 * s0 - V * beta * b[0, bb])
+        dk[3 * bb + 1] = kap * (2.0 * s1 - V * beta * b[1, bb])
+        dk[3 * bb + 2] = kap * (2.0 * s2 - V * beta * b[2, bb])
+    for a in range(8):
+        g0 = GV[a, 0]
+        g1 = GV[a, 1]
+        g2 = GV[a, 2]
+        for bb in range(8):
+            wx = w[a, bb, 0]
+            wy = w[a, bb, 1]
+            wz = w[a, bb, 2]
+            kgh = khg * GH[a, bb]
+            b0 = b[0, bb]
+            b1 = b[1, bb]
+            b2 = b[2, bb]
+            for i in range(3):
+                # k sum_alpha gamma_alpha,a (d gamma_alpha / dx . du_i) + Q_i d gamma_a / dx + dk gq
+                y0 = Y[i, bb, 0]
+                y1 = Y[i, bb, 1]
+                y2 = Y[i, bb, 2]
+                m0 = M[i, 0]
+                m1 = M[i, 1]
+                m2 = M[i, 2]
+                zb = khg * GZ[a, i] + R[i, a]
+                pb = P[i, bb]
+                gqa = gq[a, i]
+                r = 3 * a + i
+                Ke[r, 3 * bb] += (-kgh * L[i, 0] + b0 * zb - kV * (y1 * g2 - y2 * g1) - b[0, a] * pb
+                                  - iV * (wy * m2 - wz * m1) + dk[3 * bb] * gqa)
+                Ke[r, 3 * bb + 1] += (-kgh * L[i, 1] + b1 * zb - kV * (y2 * g0 - y0 * g2) - b[1, a] * pb
+                                      - iV * (wz * m0 - wx * m2) + dk[3 * bb + 1] * gqa)
+                Ke[r, 3 * bb + 2] += (-kgh * L[i, 2] + b2 * zb - kV * (y0 * g1 - y1 * g0) - b[2, a] * pb
+                                      - iV * (wx * m1 - wy * m0) + dk[3 * bb + 2] * gqa)
+            kg = khg * GG[a, bb]
+            Ke[3 * a, 3 * bb] += kg
+            Ke[3 * a + 1, 3 * bb + 1] += kg
+            Ke[3 * a + 2, 3 * bb + 2] += kg
