@@ -324,7 +324,6 @@ def hourglass_stiffness(xe, b, V, khg, gamma, w, du, Q, Ke):
         for a in range(8):
             beta += b[c, a] * b[c, a]
     kap = khg / (V * beta)
-    kV = khg / V
     iV = 1.0 / V
     # q = gamma du; L = sum_d du_d (x) b_d (end configuration); Z_alpha = L H_alpha
     q = np.empty((4, 3))
@@ -344,17 +343,10 @@ def hourglass_stiffness(xe, b, V, khg, gamma, w, du, Q, Ke):
     for al in range(4):
         for i in range(3):
             Z[al, i] = L[i, 0] * H[al, 0] + L[i, 1] * H[al, 1] + L[i, 2] * H[al, 2]
-    # sums over the four modes: P[i, b] = sum Q_i h_b, R[i, a] = sum Q_i (H . b_a), M[i] = sum Q_i H,
-    # GH[a, b] = sum gamma_a h_b, GG[a, b] = sum gamma_a gamma_b, GZ[a] = sum gamma_a Z, GV[a] = sum gamma_a H,
-    # gq[a] = sum gamma_a q
+    # sums over the four modes: P[i, b] = sum Q_i h_b, R[i, a] = sum Q_i (H . b_a), M[i] = sum Q_i H
     P = np.zeros((3, 8))
     R = np.zeros((3, 8))
     M = np.zeros((3, 3))
-    GH = np.zeros((8, 8))
-    GG = np.zeros((8, 8))
-    GZ = np.zeros((8, 3))
-    GV = np.zeros((8, 3))
-    gq = np.zeros((8, 3))
     for al in range(4):
         for i in range(3):
             Qi = Q[al, i]
@@ -363,15 +355,6 @@ def hourglass_stiffness(xe, b, V, khg, gamma, w, du, Q, Ke):
                 R[i, a] += Qi * HB[al, a]
             for j in range(3):
                 M[i, j] += Qi * H[al, j]
-        for a in range(8):
-            ga = gamma[al, a]
-            for bb in range(8):
-                GH[a, bb] += ga * HG[al, bb]
-                GG[a, bb] += ga * gamma[al, bb]
-            for i in range(3):
-                GZ[a, i] += ga * Z[al, i]
-                GV[a, i] += ga * H[al, i]
-                gq[a, i] += ga * q[al, i]
     # Y[i, b] = sum_d du_d,i w_db; dk (24,) = d k / dx
     Y = np.zeros((3, 8, 3))
     dk = np.empty(24)
@@ -395,37 +378,48 @@ def hourglass_stiffness(xe, b, V, khg, gamma, w, du, Q, Ke):
         dk[3 * bb] = kap * (2.0 * s0 - V * beta * b[0, bb])
         dk[3 * bb + 1] = kap * (2.0 * s1 - V * beta * b[1, bb])
         dk[3 * bb + 2] = kap * (2.0 * s2 - V * beta * b[2, bb])
+    # dQ[alpha, i, (b, c)] = dk q + k (gamma_b delta_ic + sum_d d gamma_d / dx_(b, c) du_d,i)
+    dQ = np.empty((4, 3, 24))
+    for al in range(4):
+        h0 = H[al, 0]
+        h1 = H[al, 1]
+        h2 = H[al, 2]
+        for i in range(3):
+            qa = q[al, i]
+            za = Z[al, i]
+            for bb in range(8):
+                hb = HG[al, bb]
+                y0 = Y[i, bb, 0]
+                y1 = Y[i, bb, 1]
+                y2 = Y[i, bb, 2]
+                dQ[al, i, 3 * bb] = dk[3 * bb] * qa + khg * (-hb * L[i, 0] + b[0, bb] * za
+                                                             - iV * (y1 * h2 - y2 * h1))
+                dQ[al, i, 3 * bb + 1] = dk[3 * bb + 1] * qa + khg * (-hb * L[i, 1] + b[1, bb] * za
+                                                                     - iV * (y2 * h0 - y0 * h2))
+                dQ[al, i, 3 * bb + 2] = dk[3 * bb + 2] * qa + khg * (-hb * L[i, 2] + b[2, bb] * za
+                                                                     - iV * (y0 * h1 - y1 * h0))
+                dQ[al, i, 3 * bb + i] += khg * gamma[al, bb]
+    # Ke[(a, i), :] += sum_alpha gamma_alpha,a dQ[alpha, i, :]  (rows of 24: vectorises)
     for a in range(8):
-        g0 = GV[a, 0]
-        g1 = GV[a, 1]
-        g2 = GV[a, 2]
+        for i in range(3):
+            r = 3 * a + i
+            for al in range(4):
+                g = gamma[al, a]
+                for col in range(24):
+                    Ke[r, col] += g * dQ[al, i, col]
+    # + Q d gamma / dx: -b_c,a P_i,b + b_c,b R_i,a - (w_ab x M_i)_c / V
+    for a in range(8):
         for bb in range(8):
             wx = w[a, bb, 0]
             wy = w[a, bb, 1]
             wz = w[a, bb, 2]
-            kgh = khg * GH[a, bb]
-            b0 = b[0, bb]
-            b1 = b[1, bb]
-            b2 = b[2, bb]
             for i in range(3):
-                # k sum_alpha gamma_alpha,a (d gamma_alpha / dx . du_i) + Q_i d gamma_a / dx + dk gq
-                y0 = Y[i, bb, 0]
-                y1 = Y[i, bb, 1]
-                y2 = Y[i, bb, 2]
                 m0 = M[i, 0]
                 m1 = M[i, 1]
                 m2 = M[i, 2]
-                zb = khg * GZ[a, i] + R[i, a]
                 pb = P[i, bb]
-                gqa = gq[a, i]
+                ra = R[i, a]
                 r = 3 * a + i
-                Ke[r, 3 * bb] += (-kgh * L[i, 0] + b0 * zb - kV * (y1 * g2 - y2 * g1) - b[0, a] * pb
-                                  - iV * (wy * m2 - wz * m1) + dk[3 * bb] * gqa)
-                Ke[r, 3 * bb + 1] += (-kgh * L[i, 1] + b1 * zb - kV * (y2 * g0 - y0 * g2) - b[1, a] * pb
-                                      - iV * (wz * m0 - wx * m2) + dk[3 * bb + 1] * gqa)
-                Ke[r, 3 * bb + 2] += (-kgh * L[i, 2] + b2 * zb - kV * (y0 * g1 - y1 * g0) - b[2, a] * pb
-                                      - iV * (wx * m1 - wy * m0) + dk[3 * bb + 2] * gqa)
-            kg = khg * GG[a, bb]
-            Ke[3 * a, 3 * bb] += kg
-            Ke[3 * a + 1, 3 * bb + 1] += kg
-            Ke[3 * a + 2, 3 * bb + 2] += kg
+                Ke[r, 3 * bb] += -b[0, a] * pb + b[0, bb] * ra - iV * (wy * m2 - wz * m1)
+                Ke[r, 3 * bb + 1] += -b[1, a] * pb + b[1, bb] * ra - iV * (wz * m0 - wx * m2)
+                Ke[r, 3 * bb + 2] += -b[2, a] * pb + b[2, bb] * ra - iV * (wx * m1 - wy * m0)
