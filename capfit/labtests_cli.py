@@ -4,7 +4,8 @@
     python -m capfit labtests synth PLAN --material CARD --set R=0.88 --set alpha=0.09 --seed 1 -o OUT.csv
 
 ``simulate`` prints each test's simulated value (and the measured one, with its residual in
-sigma); ``synth`` writes the plan's tests as measured on the virtual material (simulated values
+sigma; for a strength test also the compact's density and where its peak lies: on the shear
+line, on the transition arc or at the cap's corner); ``synth`` writes the plan's tests as measured on the virtual material (simulated values
 plus Gaussian noise of each row's sigma, seeded): a virtual lab's material tests.
 """
 from __future__ import annotations
@@ -30,15 +31,20 @@ def _card(args):
 
 
 def _run(args) -> int:
-    from .labtests import LabTestError, read_lab_tests, simulate, synthesise, write_lab_tests
+    from .labtests import LabTestError, read_lab_tests, simulate_details, synthesise, write_lab_tests
 
     try:
         card = _card(args)
         if args.action == "simulate":
             tests = read_lab_tests(args.sheet, require_values=False)
-            for t, q in zip(tests, simulate(card, tests)):
+            for t, d in zip(tests, simulate_details(card, tests)):
+                q = d[t.quantity]
                 extra = "" if t.value != t.value else f"  measured {t.value:.4g}, residual {(q - t.value) / t.sigma:+.2f} sigma"
-                print(f"line {t.line}: {t.label} = {q:.4g}{extra}")
+                if "surface" in d:
+                    where = {"shear": "on the shear line", "transition": "on the transition arc",
+                             "cap": "at the cap's corner"}[d["surface"]]
+                    extra += f"  (compact {d['compact_density_g_cm3']:.4g} g/cm3; peak {where})"
+                print(f"line {t.line}: {t.label} = {q:.6g}{extra}")
             return 0
         if args.output is None or args.seed is None:
             raise UserError("synth needs -o OUT.csv and --seed N")
@@ -54,7 +60,8 @@ def add_parser(subparsers) -> None:
     p = subparsers.add_parser("labtests", help="simulate or synthesise material tests (lab-test sheets)",
                               description=__doc__.splitlines()[0])
     p.add_argument("action", choices=("simulate", "synth"))
-    p.add_argument("sheet", help="lab-test sheet (CSV: test,preload_MPa,pressure_MPa,strain,quantity,value,sigma)")
+    p.add_argument("sheet", help="lab-test sheet (CSV: test,preload_MPa,pressure_MPa,strain,quantity,value,sigma; test one of "
+                        "constant_p_shear, triaxial, closed_die, uniaxial, brazilian)")
     p.add_argument("--material", required=True, help="material card (YAML)")
     p.add_argument("--set", action="append", metavar="NAME=VALUE", help="replace a card value (repeatable)")
     p.add_argument("--seed", type=int, help="seed of the measurement noise (synth)")

@@ -22,7 +22,7 @@ GOOD = "constant_p_shear,300,40,0.01,q_MPa,180.0,3.0"
     (HEADER + "\n", ["header but no rows"]),
     ("test,preload_MPa,pressure_MPa,strain,quantity,value\n" + GOOD[:-4], ["line 1", "missing column", "sigma"]),
     (HEADER.replace("preload_MPa", "preload_kPa") + "\n" + GOOD, ["line 1", "preload_MPa", "preload_kPa"]),
-    (HEADER + "\n" + GOOD.replace("constant_p_shear", "brazilian"), ["line 2", "column test", "brazilian"]),
+    (HEADER + "\n" + GOOD.replace("constant_p_shear", "oedometer"), ["line 2", "column test", "oedometer"]),
     (HEADER + "\n" + GOOD.replace("q_MPa", "q_kPa"), ["line 2", "column quantity", "q_kPa"]),
     (HEADER + "\n" + GOOD.replace("180.0", "abc"), ["line 2", "column value", "not a number"]),
     (HEADER + "\n" + GOOD.replace("180.0", "nan"), ["line 2", "column value"]),
