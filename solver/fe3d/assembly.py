@@ -159,9 +159,11 @@ def assemble(x_n, x_1, elements, b_end, b_mid, V_end, grad, stress, tangent, str
     hourglass, which in 3-D gave relative errors ~ 0.1 for a 30 degree rotation
     in the increment.)
     """
-    f[:] = 0.0
+    for k in range(f.shape[0]):
+        f[k] = 0.0
     if with_matrix:
-        data[:] = 0.0
+        for k in range(data.shape[0]):
+            data[k] = 0.0
     xe = np.empty((8, 3))
     du = np.empty((8, 3))
     gam = np.empty((4, 8))
@@ -342,18 +344,12 @@ def rotate_blocks(indptr, indices, data, T, rows_mask):
                 q = indptr[3 * i + r] + p
                 for s in range(3):
                     B[r, s] = data[q + s]
-            if mi:
-                for r in range(3):
-                    for s in range(3):
-                        C[r, s] = T[i, r, 0] * B[0, s] + T[i, r, 1] * B[1, s] + T[i, r, 2] * B[2, s]
-            else:
-                C[:, :] = B
-            if mj:
-                for r in range(3):
-                    for s in range(3):
-                        B[r, s] = C[r, 0] * T[j, s, 0] + C[r, 1] * T[j, s, 1] + C[r, 2] * T[j, s, 2]
-            else:
-                B[:, :] = C
+            for r in range(3):
+                for s in range(3):
+                    C[r, s] = (T[i, r, 0] * B[0, s] + T[i, r, 1] * B[1, s] + T[i, r, 2] * B[2, s]) if mi else B[r, s]
+            for r in range(3):
+                for s in range(3):
+                    B[r, s] = (C[r, 0] * T[j, s, 0] + C[r, 1] * T[j, s, 1] + C[r, 2] * T[j, s, 2]) if mj else C[r, s]
             for r in range(3):
                 q = indptr[3 * i + r] + p
                 for s in range(3):

@@ -122,7 +122,9 @@ def gradients(xe, b):
     """
     J = np.empty((3, 3))
     C = np.empty((3, 3))
-    b[:, :] = 0.0
+    for c in range(3):
+        for a in range(8):
+            b[c, a] = 0.0
     V = 0.0
     jmin = 1.0e300
     for g in range(8):
