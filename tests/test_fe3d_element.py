@@ -357,7 +357,7 @@ def cap_problem():
 
 def test_taylor_dpc_cap_irrotational(cap_problem):
     """Full DPC material on the cap, a homogeneous symmetric perturbation (no spin: the rotation terms
-    vanish): material C_alg + geometric + hourglass tangent give order 2 (measured 2.00, 1.99)."""
+    vanish): material C_alg + geometric + hourglass tangent give order 2 (measured 1.99, 1.99)."""
     prob, x1, c = cap_problem
     S = np.array([[0.3, 0.1, -0.2], [0.1, -0.5, 0.15], [-0.2, 0.15, 0.4]])
     r, order, _, same = prob.taylor(x1, (x1 - c) @ S.T, (1e-4, 5e-5, 2.5e-5))
