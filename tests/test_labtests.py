@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from capfit.estimate import GaussNewton
-from capfit.labtests import LabTest, LabTestError, read_lab_tests, simulate, synthesise
+from capfit.labtests import LabTest, LabTestError, read_lab_tests, simulate, simulate_details, synthesise
 from solver.card import load_material
 
 CARD = "config/ring-material.yaml"
@@ -40,6 +40,60 @@ def test_bad_sheets_name_file_line_and_column(tmp_path, text, words):
         read_lab_tests(path)
     msg = str(exc.value)
     assert str(path) in msg and all(w in msg for w in words), msg
+
+
+DIE = "closed_die,,300,,radial_stress_MPa,210.0,4.0"
+BRAZ = "brazilian,300,,,strength_MPa,37.0,1.5"
+
+
+@pytest.mark.parametrize("row, words", [
+    ("oedometer,,300,,radial_stress_MPa,210,4", ["line 2", "column test", "oedometer", "closed_die"]),
+    (DIE.replace("radial_stress_MPa", "axial_stress_MPa"), ["line 2", "column quantity", "axial_stress_MPa",
+                                                            "radial_stress_MPa, density_g_cm3"]),
+    (DIE.replace("radial_stress_MPa", "q_MPa"), ["line 2", "column quantity", "not a quantity of a closed_die",
+                                                 "measured by constant_p_shear, triaxial"]),
+    (BRAZ.replace("strength_MPa", "density_g_cm3"), ["line 2", "column quantity", "brazilian",
+                                                     "measured by closed_die"]),
+    (DIE.replace(",4.0", ",nan"), ["line 2", "column sigma"]),
+    (DIE.replace(",4.0", ",inf"), ["line 2", "column sigma"]),
+    (DIE.replace(",4.0", ",-4"), ["line 2", "column sigma", "outside"]),
+    (DIE.replace(",4.0", ",0"), ["line 2", "column sigma", "outside (0"]),
+    (DIE.replace("210.0", "inf"), ["line 2", "column value"]),
+    (DIE.replace(",,300,,", ",,0,,"), ["line 2", "column pressure_MPa", "outside (0, 2000]"]),
+    (DIE.replace(",,300,,", ",,-50,,"), ["line 2", "column pressure_MPa", "outside (0, 2000]"]),
+    (DIE.replace(",,300,,", ",,2500,,"), ["line 2", "column pressure_MPa", "2000 MPa"]),
+    (DIE.replace(",,300,,", ",,,,"), ["line 2", "column pressure_MPa", "not a number"]),
+    (DIE.replace(",,300,,", ",100,300,,"), ["line 2", "column preload_MPa", "does not use preload_MPa"]),
+    (DIE.replace(",,300,,", ",,300,0.01,"), ["line 2", "column strain", "does not use strain"]),
+    (BRAZ.replace("300,,,", "300,,0.02,"), ["line 2", "column strain", "brazilian test does not use strain"]),
+    (BRAZ.replace("300,,,", "300,40,,"), ["line 2", "column pressure_MPa", "does not use pressure_MPa"]),
+    (BRAZ.replace("300,,,", ",,,"), ["line 2", "column preload_MPa", "not a number"]),
+    (BRAZ.replace("300,,,", "3000,,,"), ["line 2", "column preload_MPa", "2000 MPa"]),
+    ("uniaxial,0,,,strength_MPa,60,2", ["line 2", "column preload_MPa", "outside (0, 2000]"]),
+    ("closed_die,,300,,density_g_cm3,6050,20", ["line 2", "column value", "kg/m3"]),
+    ("closed_die,,300,,radial_stress_MPa,210000,4000", ["line 2", "column value", "kPa"]),
+    ("closed_die,,300,abc,radial_stress_MPa,210,4", ["line 2", "column strain", "not a number"]),
+])
+def test_bad_rows_of_the_new_kinds_name_file_line_and_column(tmp_path, row, words):
+    path = tmp_path / "die.csv"
+    path.write_text(HEADER + "\n" + row + "\n")
+    with pytest.raises(LabTestError) as exc:
+        read_lab_tests(path)
+    msg = str(exc.value)
+    assert msg.startswith(str(path)) and all(w in msg for w in words), msg
+
+
+def test_unused_columns_may_be_empty_or_zero_and_old_sheets_stay_valid(tmp_path):
+    path = tmp_path / "ok.csv"
+    path.write_text(HEADER + "\nclosed_die,0,300,0,radial_stress_MPa,210,4\nbrazilian,300,0,,strength_MPa,37,1.5\n")
+    die, braz = read_lab_tests(path)
+    assert die.pressure == 300.0 and math.isnan(die.preload) and math.isnan(die.strain)
+    assert braz.preload == 300.0 and math.isnan(braz.pressure) and math.isnan(braz.strain)
+    assert die.source == str(path) and die.where == f"{path}, line 2"
+    for sheet in ("data/ring/lab_tests.csv", "data/ring/lab_tests_plan.csv"):
+        assert all(t.kind == "constant_p_shear" for t in read_lab_tests(sheet, require_values=False))
+    for sheet in ("tests/data/lab_tests/die_and_strength_plan.csv", "tests/data/lab_tests/uniaxial_beta60_plan.csv"):
+        assert read_lab_tests(sheet, require_values=False)
 
 
 def test_cli_reports_a_bad_sheet_without_traceback(tmp_path):
@@ -178,3 +232,230 @@ def test_design_predicts_the_reported_intervals_and_ranks_candidates():
             if label.startswith("+"):
                 assert r["half_width"][n] <= conf[n] * (1 + 1e-9)
     assert rows["configured data"]["meets"] == all(summ["identifiable"].values())
+
+
+# ---- the new kinds: closed die, uniaxial and Brazilian strength ---------------------------------
+NAN = math.nan
+
+
+def die(p, quantity="radial_stress_MPa", sigma=1.0):
+    return LabTest("closed_die", NAN, p, NAN, quantity, NAN, sigma, 2)
+
+
+def strength(kind, preload, sigma=1.0):
+    return LabTest(kind, preload, NAN, NAN, "strength_MPa", NAN, sigma, 2)
+
+
+def c_K(K):
+    """t / q at the Brazilian centre, (r/q)^3 = -35 / (13 sqrt 13)."""
+    return 0.5 * (1 + 1 / K + (1 - 1 / K) * 35 / (13 * math.sqrt(13)))
+
+
+def test_elastic_closed_die_gives_the_elastic_stress_ratio():
+    """Below the initial cap (pb = 3.6 MPa at ev_pl0) the die step is elastic: sigma_r / sigma_z =
+    nu / (1 - nu) exactly (rate-form elasticity with E(rho): the ratio does not depend on E); the
+    unloading returns the stress to zero."""
+    from solver.driver import run_path
+
+    for nu in (0.29, 0.38):
+        card = load_material(CARD).with_values(nu=nu)
+        assert (run_path(card, [{"steps": 4, "stress": {"zz": -1.0}}]).surface == "elastic").all()
+        radial, rho, residual = simulate(card, [die(1.0, q) for q in ("radial_stress_MPa", "density_g_cm3",
+                                                                     "residual_radial_stress_MPa")])
+        assert radial == pytest.approx(nu / (1 - nu), rel=1e-12)
+        assert abs(residual) < 1e-12 and card.fill_density < rho < card.fill_density * 1.001
+
+
+def test_closed_die_unloading_is_elastic_for_the_ring_card():
+    """Unloading in the die with the lateral strain held: elastic, so the residual radial stress is
+    the radial stress less nu/(1 - nu) times the axial stress (to the driver's tolerance)."""
+    card = load_material(CARD)
+    for p in (100.0, 600.0):
+        radial, residual = simulate(card, [die(p), die(p, "residual_radial_stress_MPa")])
+        assert residual == pytest.approx(radial - 0.29 / 0.71 * p, rel=1e-8)
+        assert 0 < residual < radial < p
+
+
+def test_closed_die_density_and_radial_stress_rise_monotonically_with_pressure():
+    card = load_material(CARD)
+    pressures = [2.0, 5.0, 10.0, 30.0, 100.0, 200.0, 400.0, 700.0, 1000.0]
+    rho = simulate(card, [die(p, "density_g_cm3") for p in pressures])
+    radial = simulate(card, [die(p) for p in pressures])
+    assert np.all(np.diff(rho) > 0) and np.all(np.diff(radial) > 0)
+    assert card.fill_density < rho[0] and rho[-1] < card.theoretical_density
+    # under load the density includes the elastic strain, which the rate-form elasticity of the soft
+    # early compact makes large: at 1500 MPa the ring card is above theoretical density (the card's law)
+    assert simulate(card, [die(1500.0, "density_g_cm3")])[0] > card.theoretical_density
+
+
+def test_closed_die_extrapolation_has_converged(monkeypatch):
+    """The die values are the Richardson extrapolation of N and 2N increments: doubling N moves them
+    by less than 2e-5 (relative), 5 times less than the plain 2N run's own error."""
+    import capfit.labtests as lt
+
+    card = load_material(CARD)
+    plan = [die(600.0, q) for q in ("radial_stress_MPa", "density_g_cm3", "residual_radial_stress_MPa")]
+    base = simulate(card, plan)
+    monkeypatch.setattr(lt, "DIE_STEPS", tuple(2 * n for n in lt.DIE_STEPS))
+    finer = simulate(card, plan)
+    plain = [lt._closed_die_run(card, 600.0, 2 * lt.DIE_STEPS[0], 2 * lt.DIE_STEPS[1])[0][q] for q in
+             ("radial_stress_MPa", "density_g_cm3")]
+    assert np.all(np.abs(finer / base - 1) < 2e-5)
+    assert np.all(np.abs(np.array(plain) / finer[:2] - 1) > 5 * np.abs(finer[:2] / base[:2] - 1))
+
+
+def test_closed_die_that_pulls_off_the_wall_is_refused():
+    """With a small cap eccentricity the radial stress turns tensile (dpc-model.md check 2): the powder
+    would leave a frictionless wall, so the lateral strain would not be zero."""
+    card = load_material(CARD).with_values(R=0.05, alpha=0.01)
+    with pytest.raises(LabTestError, match="line 2.*radial stress turns tensile"):
+        simulate(card, [die(300.0)])
+
+
+@pytest.mark.parametrize("beta, K", [(60.0, 1.0), (45.0, 1.0), (60.0, 0.8)])
+def test_uniaxial_strength_on_the_shear_line_is_the_closed_form(beta, K):
+    """Uniaxial compression: (r/q)^3 = -1, so t = q for every K, and Fs = t - p tan(beta) - d = 0 at
+    (p, t) = (s/3, s): s = d / (1 - tan(beta)/3)."""
+    card = load_material(CARD).with_values(beta=beta, K=K)
+    d = card.parameter("d", 5.0)
+    got = simulate_details(card, [strength("uniaxial", 300.0)])[0]
+    assert got["surface"] == "shear" and not got["yielded_on_cap"]
+    assert got["strength_MPa"] == pytest.approx(d / (1 - math.tan(math.radians(beta)) / 3), rel=1e-6)
+
+
+@pytest.mark.parametrize("beta, K, preload", [(77.1, 1.0, 300.0), (77.1, 1.0, 600.0), (60.0, 1.0, 300.0),
+                                              (77.1, 0.85, 300.0)])
+def test_brazilian_strength_on_the_shear_line_is_the_closed_form(beta, K, preload):
+    """The disc's centre (s, -3 s, 0): p = 2 s/3, q = sqrt(13) s, t = c_K q; on Fs:
+    s = d / (sqrt(13) c_K - 2 tan(beta)/3) (K = 1: d / (sqrt(13) - 2 tan(beta)/3))."""
+    card = load_material(CARD).with_values(beta=beta, K=K)
+    d = card.parameter("d", 5.0)
+    got = simulate_details(card, [strength("brazilian", preload)])[0]
+    assert got["surface"] == "shear"
+    closed = d / (math.sqrt(13) * c_K(K) - 2 * math.tan(math.radians(beta)) / 3)
+    assert got["strength_MPa"] == pytest.approx(closed, rel=1e-6)
+
+
+def test_brazilian_strength_of_a_weak_compact_is_the_cap_corner():
+    """A compact pre-compacted to 30 or 50 MPa (pa below the corner's) yields first on its cap; the cap hardens along the ray until
+    its corner p = pa reaches it (Fc at p = pa: t = c (d + pa tan beta), c = 1 + alpha - alpha/cos beta):
+    pa = c d / (k - c tan beta), k = t/p of the ray, s = pa / p1 -- alpha, d, beta only, not R
+    nor the preload."""
+    card = load_material(CARD)
+    beta = math.radians(card.parameter("beta", 4.0))
+    d, k = card.parameter("d", 4.0), 1.5 * math.sqrt(13)
+    for R, preload in ((0.88, 50.0), (0.88, 30.0), (0.7, 30.0)):
+        got = simulate_details(card.with_values(R=R), [strength("brazilian", preload)])[0]
+        assert got["surface"] == "cap" and got["yielded_on_cap"]
+        c = 1 + card.alpha - card.alpha / math.cos(beta)
+        assert got["strength_MPa"] == pytest.approx(1.5 * c * d / (k - c * math.tan(beta)), rel=1e-6)
+
+
+def test_brazilian_strength_in_the_transition_depends_on_the_cap():
+    card = load_material(CARD)
+    got = simulate_details(card, [strength("brazilian", 200.0)])[0]
+    assert got["surface"] == "transition"
+    line = 26.2 / (math.sqrt(13) - 2 * math.tan(math.radians(77.1)) / 3)
+    assert got["strength_MPa"] < 0.95 * line
+    assert simulate(card.with_values(alpha=0.1), [strength("brazilian", 200.0)])[0] < got["strength_MPa"]
+
+
+def test_a_strength_path_that_cannot_reach_the_shear_line_is_refused(tmp_path):
+    """The ring's tan(beta) = 4.37 >= 3: uniaxial compression (t = 3 p) never meets Fs."""
+    from capfit.labtests import check_lab_tests
+
+    path = tmp_path / "strength.csv"
+    path.write_text(HEADER + "\nbrazilian,300,,,strength_MPa,37,1.5\nuniaxial,300,,,strength_MPa,60,2\n")
+    tests = read_lab_tests(path)
+    card = load_material(CARD)
+    for call in (lambda: simulate(card, tests), lambda: check_lab_tests(tests, card)):
+        with pytest.raises(LabTestError) as exc:
+            call()
+        msg = str(exc.value)
+        assert msg.startswith(f"{path}, line 3, column test:") and "never meets the shear line" in msg, msg
+        assert "tan(beta) = 4.366 >= 3" in msg
+    check_lab_tests(tests, card.with_values(beta=60.0))      # fine where tan(beta) < 3
+    assert simulate(card, tests[:1])[0] == pytest.approx(37.71239, rel=1e-6)
+
+
+def test_strength_simulation_is_deterministic_and_quick():
+    import time
+
+    card = load_material(CARD)
+    plan = [strength("brazilian", 200.0)]
+    simulate(card, plan)
+    t0 = time.perf_counter()
+    a = simulate(card, plan)
+    seconds = time.perf_counter() - t0
+    assert a[0] == simulate(card, plan)[0]
+    print(f"brazilian 200 MPa: {seconds:.2f} s")
+    assert seconds < 5.0          # ~0.3 s on an idle core; generous for a shared CPU
+
+
+def test_synthesise_the_new_kinds_is_seeded_and_exact_at_zero_noise(tmp_path):
+    from capfit.labtests import write_lab_tests
+
+    card = load_material(CARD).with_values(R=0.7, alpha=0.06)
+    plan = read_lab_tests("tests/data/lab_tests/die_and_strength_plan.csv", require_values=False)
+    a, b = synthesise(card, plan, seed=7), synthesise(card, plan, seed=7)
+    assert [t.value for t in a] == [t.value for t in b]
+    assert [t.value for t in a] != [t.value for t in synthesise(card, plan, seed=8)]
+    sim = simulate(card, plan)
+    quiet = [LabTest(t.kind, t.preload, t.pressure, t.strain, t.quantity, t.value, 1e-300, t.line) for t in plan]
+    assert [t.value for t in synthesise(card, quiet, seed=7)] == sim.tolist()
+    # written and read back: the same values bit for bit, the unused columns empty
+    out = tmp_path / "measured.csv"
+    write_lab_tests(a, out)
+    back = read_lab_tests(out)
+    assert [t.value for t in back] == [t.value for t in a] and [t.label for t in back] == [t.label for t in a]
+    assert out.read_text().splitlines()[1].startswith("closed_die,,100.0,,radial_stress_MPa,")
+
+
+def test_cli_simulates_and_synthesises_the_new_kinds(tmp_path):
+    out = tmp_path / "measured.csv"
+    proc = subprocess.run([sys.executable, "-m", "capfit", "labtests", "synth",
+                           "tests/data/lab_tests/uniaxial_beta60_plan.csv", "--material", CARD, "--set", "beta=60",
+                           "--seed", "3", "-o", str(out)], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    proc = subprocess.run([sys.executable, "-m", "capfit", "labtests", "simulate", str(out), "--material", CARD,
+                           "--set", "beta=60"], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0 and "peak on the shear line" in proc.stdout and "residual" in proc.stdout
+    proc = subprocess.run([sys.executable, "-m", "capfit", "labtests", "simulate", str(out), "--material", CARD],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    assert f"{out}, line 2, column test" in proc.stderr and "never meets the shear line" in proc.stderr
+
+
+def test_new_kinds_flow_through_the_estimator_and_separate_R_from_alpha():
+    """A map that sees R + 5 alpha only, plus a die-wall stress (which moves like the map: ratio 5.0)
+    and a Brazilian disc whose peak lies on the transition arc (ratio 7.2): the lab block goes to the
+    estimator as for the shear tests, and only with the disc are R and alpha both determined."""
+    bounds = {"R": (0.5, 1.3), "alpha": (0.04, 0.14)}
+    card = load_material(CARD)
+
+    def map_r(p):
+        return 6.0 + 0.1 * (p["R"] + 5.0 * p["alpha"]) * T + 0.002 * p["alpha"] * T ** 2
+
+    truth = {"R": 0.88, "alpha": 0.09}
+    tests = synthesise(card.with_values(**truth), [die(300.0, sigma=2.0), strength("brazilian", 200.0, sigma=0.5)],
+                       seed=3)
+    rng = np.random.default_rng(4)
+    meas = map_r(truth)[None, :] + rng.normal(0, 0.01, (3, T.size))
+
+    def fit(lab_tests):
+        opt = GaussNewton.create(bounds, {"R": 0.8, "alpha": 0.1}, meas, scale=False,
+                                 lab={"value": [t.value for t in lab_tests], "sigma": [t.sigma for t in lab_tests],
+                                      "label": [t.label for t in lab_tests]})
+        while not opt.done:
+            opt.tell([{"sim": map_r(p).tolist(), "lab": simulate(card.with_values(**p), lab_tests).tolist()}
+                      for p in opt.ask()])
+        summ = opt.summary()
+        return {n: (summ["estimate"][n], *summ["interval"][n]) for n in ("R", "alpha")}
+
+    both, die_only = fit(tests), fit(tests[:1])
+    print("map + die + disc", both, "\nmap + die", die_only)
+    for n in ("R", "alpha"):
+        est, lo, hi = both[n]
+        assert lo <= est <= hi and lo <= truth[n] <= hi, (n, both[n])
+        assert die_only[n][2] - die_only[n][1] > 3 * (hi - lo), (n, die_only[n], both[n])
+    assert both["alpha"][2] - both["alpha"][1] < 0.05
