@@ -86,6 +86,8 @@ STRENGTH_RAMP = 40
 STRENGTH_RTOL = 1.0e-6
 STRENGTH_FIRST = 1.02
 STRENGTH_MAX_RUNS = 12
+#: a strength path that strains the compact by more than this (any normal strain) is refused
+STRENGTH_MAX_STRAIN = 0.05
 #: ratio of the shrinking increments that replay an elastic ray (above 1/2: see _strength)
 STRENGTH_TAPER = 0.55
 #: unit stress of each strength path (tension positive, MPa per MPa of strength)
@@ -321,15 +323,32 @@ def _hold(row) -> dict:
     return {"steps": 1, "strain": {c: float(row[f"e{c}"]) for c in ("xx", "yy", "zz")}}
 
 
-def _peak_surface(card, kind, s, row) -> str:
-    """Where the peak (p, t) = s (p1, t1) lies for the state of ``row``: 'shear' (left of the
-    transition arc's tangent point), 'transition' (between it and pa) or 'cap' (right of pa)."""
+def _cap_state(card, row):
+    """(pa, c, d, tan beta, R) of the state of ``row``: pa = (pb - R d) / (1 + R tan beta) and the
+    cap's corner height factor c = 1 + alpha - alpha / cos(beta) (Fc at p = pa: t = c (d + pa tan beta))."""
     rho = _density(card, row)
     d, R = card.parameter("d", rho), card.parameter("R", rho)
     beta = math.radians(card.parameter("beta", rho))
-    pb = float(row["pb"])
-    pa = (pb - R * d) / (1.0 + R * math.tan(beta))
-    p_tangent = pa - card.alpha * (d + pa * math.tan(beta)) * math.sin(beta)
+    tb = math.tan(beta)
+    pa = (float(row["pb"]) - R * d) / (1.0 + R * tb)
+    return pa, 1.0 + card.alpha - card.alpha / math.cos(beta), d, tb, R
+
+
+def corner_pa(card, kind: str, row) -> float:
+    """The smallest pa for which the strength path leaves the elastic domain on its shear side: the
+    ray t = k p (k = t1/p1) passes p = pa above the cap's corner, k pa > c (d + pa tan beta), i.e.
+    pa > c d / (k - c tan beta) (inf where k <= c tan beta: every compact yields on its cap)."""
+    p1, t1 = _unit_invariants(kind, card.K)
+    _, c, d, tb, _ = _cap_state(card, row)
+    k = t1 / p1
+    return c * d / (k - c * tb) if k > c * tb else math.inf
+
+
+def _peak_surface(card, kind, s, row) -> str:
+    """Where the peak (p, t) = s (p1, t1) lies for the state of ``row``: 'shear' (left of the
+    transition arc's tangent point), 'transition' (between it and pa) or 'cap' (right of pa)."""
+    pa, _, d, tb, _ = _cap_state(card, row)
+    p_tangent = pa - card.alpha * (d + pa * tb) * math.sin(math.atan(tb))
     p = s * _unit_invariants(kind, card.K)[0]
     return "shear" if p <= p_tangent else ("transition" if p < pa else "cap")
 
@@ -363,6 +382,16 @@ def _strength(card, t) -> dict:
     s_line = shear_line_strength(card, t.kind, density)
     if math.isinf(s_line):
         raise LabTestError(_cannot_fail(t, card, density))
+    pa, _, d, tb, R = _cap_state(card, compact)
+    pa_min = corner_pa(card, t.kind, compact)
+    if pa < pa_min:
+        need = pa_min + R * (d + pa_min * tb)     # the isostatic preload = pb that puts pa there
+        raise LabTestError(
+            f"{t.where}, column preload_MPa: a compact pre-compacted to {P:g} MPa is too weak for a {t.kind} test "
+            f"with this card: its stress path reaches the compact's cap (pa = {pa:.4g} MPa) before the shear side, "
+            f"so the test would compact and distort it further (tens of % strain before the cap's corner stops "
+            f"it) instead of breaking it; the path leaves on the shear side only for pa above {pa_min:.4g} MPa, "
+            f"a preload above {need:.4g} MPa")
     pre.append(_hold(compact))   # the ray's first increment starts from a zero guess
     n_pre = sum(s["steps"] for s in pre)
 
@@ -388,6 +417,9 @@ def _strength(card, t) -> dict:
         post = reach + [ray(s) for s in levels[len(reach):]]
         try:
             frame, failure = run_path(card, pre + post), None
+        except ArithmeticError as exc:
+            raise LabTestError(f"{t.where} ({t.label}): the material update failed ({type(exc).__name__}: {exc}) "
+                               "on the strength path") from None
         except MaterialPointError as exc:
             frame, failure = exc.completed, exc
             if len(frame) < n_pre:
@@ -396,6 +428,11 @@ def _strength(card, t) -> dict:
                 raise LabTestError(f"{t.where} ({t.label}): the path densifies to theoretical density on the cap "
                                    f"before it fails: no strength (the path stays below the shear line)") from None
         m = len(frame) - n_pre           # admissible increments after the pre-compaction
+        strain = np.abs(frame[["exx", "eyy", "ezz"]].to_numpy()[n_pre:] -
+                        [float(compact[c]) for c in ("exx", "eyy", "ezz")]).max(initial=0.0)
+        if strain > STRENGTH_MAX_STRAIN:
+            raise LabTestError(f"{t.where} ({t.label}): the compact deforms by {strain:.3g} (strain) before its peak "
+                               f"(the path yields on its cap): not a strength test")
         on_cap = on_cap or bool((frame["surface"].iloc[n_pre:] == "cap").any())
         if m > 0:
             last = frame.iloc[-1]

@@ -262,6 +262,7 @@ def test_elastic_closed_die_gives_the_elastic_stress_ratio():
         assert (run_path(card, [{"steps": 4, "stress": {"zz": -1.0}}]).surface == "elastic").all()
         radial, rho, residual = simulate(card, [die(1.0, q) for q in ("radial_stress_MPa", "density_g_cm3",
                                                                      "residual_radial_stress_MPa")])
+        print(f"elastic die, nu {nu:g}: sigma_r/sigma_z {radial:.15g}, relative error {radial / (nu / (1 - nu)) - 1:.1e}")
         assert radial == pytest.approx(nu / (1 - nu), rel=1e-12)
         assert abs(residual) < 1e-12 and card.fill_density < rho < card.fill_density * 1.001
 
@@ -272,6 +273,7 @@ def test_closed_die_unloading_is_elastic_for_the_ring_card():
     card = load_material(CARD)
     for p in (100.0, 600.0):
         radial, residual = simulate(card, [die(p), die(p, "residual_radial_stress_MPa")])
+        print(f"die {p:g} MPa: residual {residual:.10g}, radial - nu/(1-nu) p {radial - 0.29 / 0.71 * p:.10g}")
         assert residual == pytest.approx(radial - 0.29 / 0.71 * p, rel=1e-8)
         assert 0 < residual < radial < p
 
@@ -300,6 +302,8 @@ def test_closed_die_extrapolation_has_converged(monkeypatch):
     finer = simulate(card, plan)
     plain = [lt._closed_die_run(card, 600.0, 2 * lt.DIE_STEPS[0], 2 * lt.DIE_STEPS[1])[0][q] for q in
              ("radial_stress_MPa", "density_g_cm3")]
+    print(f"die 600 MPa: doubling N moves the values by {np.abs(finer / base - 1)}; the plain 2N run is off by "
+          f"{np.abs(np.array(plain) / finer[:2] - 1)}")
     assert np.all(np.abs(finer / base - 1) < 2e-5)
     assert np.all(np.abs(np.array(plain) / finer[:2] - 1) > 5 * np.abs(finer[:2] / base[:2] - 1))
 
@@ -320,7 +324,10 @@ def test_uniaxial_strength_on_the_shear_line_is_the_closed_form(beta, K):
     d = card.parameter("d", 5.0)
     got = simulate_details(card, [strength("uniaxial", 300.0)])[0]
     assert got["surface"] == "shear" and not got["yielded_on_cap"]
-    assert got["strength_MPa"] == pytest.approx(d / (1 - math.tan(math.radians(beta)) / 3), rel=1e-6)
+    closed = d / (1 - math.tan(math.radians(beta)) / 3)
+    print(f"uniaxial beta {beta:g} K {K:g}: {got['strength_MPa']:.9g} vs {closed:.9g}, "
+          f"relative error {got['strength_MPa'] / closed - 1:.1e}")
+    assert got["strength_MPa"] == pytest.approx(closed, rel=1e-6)
 
 
 @pytest.mark.parametrize("beta, K, preload", [(77.1, 1.0, 300.0), (77.1, 1.0, 600.0), (60.0, 1.0, 300.0),
@@ -333,22 +340,33 @@ def test_brazilian_strength_on_the_shear_line_is_the_closed_form(beta, K, preloa
     got = simulate_details(card, [strength("brazilian", preload)])[0]
     assert got["surface"] == "shear"
     closed = d / (math.sqrt(13) * c_K(K) - 2 * math.tan(math.radians(beta)) / 3)
+    print(f"brazilian beta {beta:g} K {K:g} after {preload:g} MPa: {got['strength_MPa']:.9g} vs {closed:.9g}, "
+          f"relative error {got['strength_MPa'] / closed - 1:.1e}")
     assert got["strength_MPa"] == pytest.approx(closed, rel=1e-6)
 
 
-def test_brazilian_strength_of_a_weak_compact_is_the_cap_corner():
-    """A compact pre-compacted to 30 or 50 MPa (pa below the corner's) yields first on its cap; the cap hardens along the ray until
-    its corner p = pa reaches it (Fc at p = pa: t = c (d + pa tan beta), c = 1 + alpha - alpha/cos beta):
-    pa = c d / (k - c tan beta), k = t/p of the ray, s = pa / p1 -- alpha, d, beta only, not R
-    nor the preload."""
+def test_a_compact_too_weak_for_a_strength_test_is_refused(tmp_path):
+    """The ray t = k p leaves the elastic domain on its shear side only if it passes p = pa above the
+    cap's corner (Fc at p = pa: t = c (d + pa tan beta), c = 1 + alpha - alpha/cos beta), i.e. for
+    pa > pa* = c d / (k - c tan beta); a weaker compact yields on its cap and would be compacted and
+    distorted by tens of % before the corner stops it.  Refused, naming the preload; just above the
+    bound the strength is the corner's, s = pa* / p1 (continuous)."""
     card = load_material(CARD)
-    beta = math.radians(card.parameter("beta", 4.0))
-    d, k = card.parameter("d", 4.0), 1.5 * math.sqrt(13)
-    for R, preload in ((0.88, 50.0), (0.88, 30.0), (0.7, 30.0)):
-        got = simulate_details(card.with_values(R=R), [strength("brazilian", preload)])[0]
-        assert got["surface"] == "cap" and got["yielded_on_cap"]
-        c = 1 + card.alpha - card.alpha / math.cos(beta)
-        assert got["strength_MPa"] == pytest.approx(1.5 * c * d / (k - c * math.tan(beta)), rel=1e-6)
+    beta = math.radians(77.1)
+    c, k = 1 + card.alpha - card.alpha / math.cos(beta), 1.5 * math.sqrt(13)
+    pa_star = c * 26.2 / (k - c * math.tan(beta))
+    need = pa_star + 0.88 * (26.2 + pa_star * math.tan(beta))       # 59.22 MPa
+    path = tmp_path / "weak.csv"
+    path.write_text(HEADER + f"\nbrazilian,{need - 0.5:g},,,strength_MPa,11,1\n")
+    with pytest.raises(LabTestError) as exc:
+        simulate(card, read_lab_tests(path))
+    msg = str(exc.value)
+    assert msg.startswith(f"{path}, line 2, column preload_MPa:") and "too weak" in msg, msg
+    assert f"a preload above {need:.4g} MPa" in msg
+    got = simulate_details(card, [strength("brazilian", need + 0.3)])[0]
+    print(f"brazilian after {need + 0.3:.4g} MPa: {got['strength_MPa']:.6g}, the corner's {1.5 * pa_star:.6g}")
+    assert got["surface"] == "transition"
+    assert got["strength_MPa"] == pytest.approx(1.5 * pa_star, rel=1e-2)
 
 
 def test_brazilian_strength_in_the_transition_depends_on_the_cap():
