@@ -107,11 +107,15 @@ def _method(cal):
             raise ConfigError(f"config calibration.{key} needs method gauss_newton (the rsm method fits the map only)")
 
 
-def _lab_tests(cal):
-    from capfit.labtests import LabTestError, read_lab_tests
+def _lab_tests(cal, case):
+    """The sheet, and its strength tests against the card at the start values (a path that cannot
+    fail on the shear side is refused here, not at the first step)."""
+    from capfit.labtests import LabTestError, check_lab_tests, read_lab_tests
+    from solver.fe.case import with_design_values
 
+    start = {**cal.get("fixed", {}), **{n: q["start"] for n, q in cal["parameters"].items()}}
     try:
-        read_lab_tests(cal["lab_tests"])
+        check_lab_tests(read_lab_tests(cal["lab_tests"]), with_design_values(case, start).material)
     except LabTestError as exc:
         raise ConfigError(f"config calibration.lab_tests: {exc}") from None
 
@@ -230,7 +234,7 @@ def check_config(config: dict) -> None:
         c = cal["mesh_check"]["search_coarsening"]
         _case(cal["fe_case"], f"calibration.mesh_check.search_coarsening = {c:g}", mesh_size=case.mesh.size * c)
     if cal.get("lab_tests"):
-        _lab_tests(cal)
+        _lab_tests(cal, case)
     if cal.get("press_record"):
         _press_record(cal, case)
     fixed = {k: float(v) for k, v in cal.get("fixed", {}).items()}

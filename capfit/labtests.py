@@ -307,13 +307,27 @@ def _cannot_fail(t, card, density) -> str:
 
 
 def check_lab_tests(tests, card) -> None:
-    """Refuse, without simulating, a strength test that cannot fail on the shear surface at any
-    density of the card (its path's t/p at most tan(beta) everywhere)."""
-    lo, hi = card.fill_density, card.theoretical_density
-    densities = np.linspace(lo, hi, 33)
+    """Refuse, without simulating (for a check before any work), a strength test that fails on the
+    card's shear side at no density from fill to theoretical: its path never meets the shear line
+    (t1/p1 <= tan beta), or its compact, pre-compacted to pb = preload_MPa, is too weak (pa below
+    the corner's, :func:`corner_pa`).  The simulation decides the cases between."""
+    densities = np.linspace(card.fill_density, card.theoretical_density, 33)
     for t in tests:
-        if t.kind in STRENGTH_KINDS and all(math.isinf(shear_line_strength(card, t.kind, r)) for r in densities):
-            raise LabTestError(_cannot_fail(t, card, lo))
+        if t.kind not in STRENGTH_KINDS:
+            continue
+        if all(math.isinf(shear_line_strength(card, t.kind, r)) for r in densities):
+            raise LabTestError(_cannot_fail(t, card, card.fill_density))
+        pb = max(t.preload, card.pb(card.ev_pl0))
+        margins = []
+        for r in densities:
+            row = {"exx": -math.log(r / card.fill_density), "eyy": 0.0, "ezz": 0.0, "pb": pb}
+            pa = _cap_state(card, row)[0]
+            margins.append(pa - corner_pa(card, t.kind, row))
+        if max(margins) < 0.0:
+            raise LabTestError(f"{t.where}, column preload_MPa: a compact pre-compacted to {t.preload:g} MPa is too "
+                               f"weak for a {t.kind} test with this card at any density: its stress path reaches the "
+                               f"compact's cap before the shear side (see the simulation's message for the preload "
+                               f"it needs)")
 
 
 def _hold(row) -> dict:

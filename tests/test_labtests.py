@@ -4,6 +4,7 @@ from __future__ import annotations
 import math
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -477,3 +478,31 @@ def test_new_kinds_flow_through_the_estimator_and_separate_R_from_alpha():
         assert lo <= est <= hi and lo <= truth[n] <= hi, (n, both[n])
         assert die_only[n][2] - die_only[n][1] > 3 * (hi - lo), (n, die_only[n], both[n])
     assert both["alpha"][2] - both["alpha"][1] < 0.05
+
+
+def test_workflow_start_refuses_a_strength_test_the_card_cannot_fail(tmp_path, monkeypatch):
+    """capfit.config_check checks the sheet's strength tests against the case's card at the start
+    values, before any FE run: a uniaxial test on the ring (tan beta = 4.37) and a Brazilian disc of a
+    compact too weak for it are refused naming the config key, the file, the line and the column."""
+    import yaml
+    from snakemake.utils import validate
+
+    from capfit.config_check import ConfigError, check_config
+
+    root = Path(__file__).resolve().parents[1]
+    monkeypatch.chdir(root)
+    for row, words in (("uniaxial,300,,,strength_MPa,60,2", ["line 3, column test", "never meets the shear line"]),
+                       ("brazilian,25,,,strength_MPa,10,1", ["line 3, column preload_MPa", "too weak"]),
+                       ("brazilian,300,,,strength_MPa,37,1", None)):
+        sheet = tmp_path / "lab.csv"
+        sheet.write_text(HEADER + "\nclosed_die,,300,,radial_stress_MPa,220,4\n" + row + "\n")
+        cfg = yaml.safe_load((root / "config/tests/coarse.yaml").read_text())
+        cfg["calibration"]["lab_tests"] = str(sheet)
+        validate(cfg, str(root / "config/schema.yaml"))
+        if words is None:
+            check_config(cfg)
+            continue
+        with pytest.raises(ConfigError) as exc:
+            check_config(cfg)
+        msg = str(exc.value)
+        assert msg.startswith(f"config calibration.lab_tests: {sheet}, ") and all(w in msg for w in words), msg
