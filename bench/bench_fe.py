@@ -27,6 +27,7 @@ import scipy.sparse as sp  # noqa: E402
 from scipy.sparse.linalg import splu  # noqa: E402
 
 from solver.fe.case import load_case  # noqa: E402
+from solver.fe.discretisation import Axisymmetric  # noqa: E402
 from solver.fe.mesh import build_mesh  # noqa: E402
 from solver.fe import solve as fe_solve  # noqa: E402
 
@@ -104,14 +105,14 @@ def main():
     # compare each run with its own yardstick (minimum of 5 = least disturbed)
     runs = []
     for _ in range(args.repeat):
-        before = factor_solve_time(K, fe_solve.PERMC_SPEC, repeat=5, stat=min)
+        before = factor_solve_time(K, Axisymmetric.permc_spec, repeat=5, stat=min)
         counter = _CountingSplu()
         fe_solve.splu = counter
         try:
             sol = fe_solve.solve(case, mesh)
         finally:
             fe_solve.splu = counter.orig
-        after = factor_solve_time(K, fe_solve.PERMC_SPEC, repeat=5, stat=min)
+        after = factor_solve_time(K, Axisymmetric.permc_spec, repeat=5, stat=min)
         runs.append((sol, 0.5 * (before + after), counter))
     sol, t_lu, counter = min(runs, key=lambda st: st[0].wall_time_s)
     print(f"case {args.case}: {mesh.n_elements} elements, {2 * mesh.n_nodes} dofs, status {sol.status}"
@@ -132,9 +133,9 @@ def main():
         for spec in specs:
             rounds[spec].append(factor_solve_time(K, spec, repeat=3, stat=min))
     for spec in specs:
-        mark = "  <- used" if spec == fe_solve.PERMC_SPEC else ""
+        mark = "  <- used" if spec == Axisymmetric.permc_spec else ""
         print(f"  {spec:14s} {1000 * min(rounds[spec]):8.2f} / {1000 * statistics.median(rounds[spec]):8.2f} ms{mark}")
-    print(f"yardstick ({fe_solve.PERMC_SPEC}, min of 5 before+after the best run) {1000 * t_lu:8.2f} ms")
+    print(f"yardstick ({Axisymmetric.permc_spec}, min of 5 before+after the best run) {1000 * t_lu:8.2f} ms")
     per_it = sol.wall_time_s / sol.n_newton_iterations
     in_run = counter.seconds / max(counter.calls, 1)
     print(f"factorisations in the run {counter.calls:8d}, mean SuperLU factor+solve there {1000 * in_run:8.2f} ms")

@@ -32,6 +32,7 @@ class Discretisation:
     ``kinematics_pass``, ``assemble``; ``volumes``, ``jacobians``, numba functions of one signature
     per dimension) and its shapes."""
 
+    permc_spec = "MMD_AT_PLUS_A"   # SuperLU column ordering of the tangent (3-D: measured in bench)
     dim = 0                 # dofs per node
     nodes_per_element = 0
     gradient_size = 0       # entries of the midpoint gradient kept for the tangent
@@ -90,6 +91,9 @@ class Discretisation:
 class Axisymmetric(Discretisation):
     """Q4 uniform-strain elements (element.py) on a :class:`solver.fe.mesh.Mesh`."""
 
+    #: SuperLU column ordering: the structured mesh numbers nodes along the short side (banded), so
+    #: the natural order beats the minimum-degree ones (bench/bench_fe.py prints all four)
+    permc_spec = "NATURAL"
     dim = 2
     nodes_per_element = 4
     gradient_size = 5

@@ -94,7 +94,15 @@ def _grid_index(levels, z):
 
 
 def build_mesh(case: Case) -> Mesh:
-    """The structured mesh of ``case`` in its fill configuration (see the module docstring)."""
+    """The structured mesh of ``case`` in its fill configuration (see the module docstring); for a
+    prismatic case (``geometry: prismatic``) the hexahedral mesh of :mod:`solver.fe3d.mesh`."""
+    if getattr(case, "geometry", None) is not None:
+        from ..fe3d.mesh import build_prism_mesh
+        from .case import CaseError
+        try:
+            return build_prism_mesh(case.geometry, case.columns, case.mesh.size, case.mesh.max_elements)
+        except ValueError as exc:
+            raise CaseError(f"{case.source}: {exc}") from None
     spec = case.mesh
     # radial grid: each column's band, the interface node shared
     r_parts, col_i = [], []

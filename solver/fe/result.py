@@ -66,7 +66,11 @@ def _array(solution, name, shape, dtype=float):
 
 
 def to_dataset(case, mesh, solution) -> xr.Dataset:
-    """The run's Dataset (see the module docstring); arrays are copied."""
+    """The run's Dataset (see the module docstring); arrays are copied.  A prismatic part's
+    (3-D mesh) is :func:`solver.fe3d.result.to_prism_dataset`'s."""
+    if np.asarray(mesh.nodes).shape[1] == 3:
+        from ..fe3d.result import to_prism_dataset
+        return to_prism_dataset(case, mesh, solution)
     n_el, n_nodes = mesh.n_elements, mesh.n_nodes
     final = _array(solution, "nodes_final", (n_nodes, 2))
     names = [str(n) for n in solution.punch_names]
@@ -248,6 +252,9 @@ def read_result(path) -> xr.Dataset:
 
 def write_result_vtu(ds: xr.Dataset, path) -> None:
     """The final mesh with every per-element field (stress split per component) for ParaView."""
+    if ds.attrs.get("geometry") == "prismatic":
+        from ..fe3d.result import write_prism_result_vtu
+        return write_prism_result_vtu(ds, path)
     points = np.stack([ds["node_r"].values, ds["node_z"].values], axis=1)
     cells = {k: ds[k].values for k in (*ELEMENT_FIELDS, "surface", "volume", "column")}
     for i, c in enumerate(ds["component"].values):

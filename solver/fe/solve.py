@@ -5,7 +5,7 @@ Per increment (step time t0 -> t1, pressing is 0 -> 1):
 - predictor: the previous increment's displacement, scaled by the step ratio;
 - Newton-Raphson on the full (non-symmetric) consistent tangent of
   assembly.py with the tooling's constraints as row operations (contact.py),
-  solved by SciPy's SuperLU (``splu``, ordering ``PERMC_SPEC``, measured in
+  solved by SciPy's SuperLU (``splu``, the discretisation's ``permc_spec``, measured in
   bench/bench_fe.py) on the transposed CSR (= CSC) pattern, which saves a
   format conversion;
 - backtracking line search: a correction that raises the largest free
@@ -61,9 +61,6 @@ from scipy.sparse.linalg import splu
 from .case import STEP_STATE
 from .contact import constrain
 
-#: SuperLU column ordering: the mesh numbers nodes along the short side (banded), so the natural
-#: order beats the minimum-degree ones (bench/bench_fe.py prints all four)
-PERMC_SPEC = "NATURAL"
 CUTBACK = 0.25
 GROWTH = 1.5
 EASY_ITERATIONS = 4
@@ -394,7 +391,7 @@ class _Run:
             # CSR data of K read as CSC is K^T: solve with trans='T'
             KT = sp.csc_matrix((data, self.indices, self.indptr), shape=(self.n_dof, self.n_dof))
             try:
-                lu = splu(KT, permc_spec=PERMC_SPEC)
+                lu = splu(KT, permc_spec=self.disc.permc_spec)
                 du = lu.solve(-R, trans="T")
             except RuntimeError as exc:
                 raise _IncrementFailed(f"singular tangent ({exc})") from None

@@ -1,0 +1,109 @@
+"""The case of a prismatic part: an outline extruded along z, pressed by punches over its regions.
+
+``geometry: prismatic`` in a case file (``solver.fe.case.load_case`` dispatches
+here).  The keys shared with the axisymmetric case (material, columns without
+``r``, friction, mesh, process, increments, time_limit_s) are read by the same
+validator, so they mean the same and fail the same way; the geometry keys
+(outline, holes, regions, mirror) by :mod:`solver.fe3d.geometry`.  Column k
+presses region k.  Only the pressing step exists for prismatic parts so far.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from ..card import MaterialCard
+from ..fe.case import (STEPS, Column, Friction, Incrementation, MeshSpec, PROCESSES)
+
+#: keys of a prismatic case
+PRISM_KEYS = ("geometry", "material", "outline", "holes", "regions", "mirror", "columns", "friction", "mesh",
+              "process", "steps", "increments", "time_limit_s")
+
+
+@dataclass(frozen=True)
+class PrismCase:
+    """A prismatic part: ``geometry`` (:class:`solver.fe3d.geometry.PrismGeometry`) and one column
+    (punch pair, fill and final z) per region; the rest as :class:`solver.fe.case.Case`."""
+
+    material: MaterialCard
+    geometry: object
+    columns: tuple[Column, ...]
+    friction: Friction
+    mesh: MeshSpec
+    process: str = "double"
+    steps: tuple[str, ...] = ("pressing",)
+    increments: Incrementation = Incrementation()
+    time_limit_s: float | None = None
+    source: str = "<inline>"
+    die_top: float | None = None
+
+    @property
+    def core_rod(self) -> bool:
+        return bool(self.geometry.holes)
+
+    @property
+    def unloading(self) -> bool:
+        return False
+
+    @property
+    def punch_names(self) -> tuple[str, ...]:
+        """``lower_0, upper_0, lower_1, ...``: column k's punches press region k."""
+        return tuple(f"{side}_{k}" for k in range(len(self.columns)) for side in ("lower", "upper"))
+
+    def punch_z(self, name: str, t):
+        """z (mm) of punch ``name`` at step time t."""
+        side, k = name.split("_")
+        col = self.columns[int(k)]
+        return col.lower_z(t) if side == "lower" else col.upper_z(t)
+
+    @property
+    def fill_volume(self) -> float:
+        """Volume of the whole fill (every mirror image included), mm3."""
+        areas = self.geometry.region_areas()
+        return sum(a * (c.fill_hi - c.fill_lo) for a, c in zip(areas, self.columns)) / self.geometry.area_fraction
+
+    @property
+    def final_volume(self) -> float:
+        """Volume of the whole part at the end of pressing, mm3."""
+        areas = self.geometry.region_areas()
+        return sum(a * (c.final_hi - c.final_lo) for a, c in zip(areas, self.columns)) / self.geometry.area_fraction
+
+
+def read_prism_case(v, data: dict) -> PrismCase:
+    """Validate a prismatic case mapping with the axisymmetric case's validator ``v``."""
+    from .geometry import read_geometry
+
+    unknown = sorted(set(data) - set(PRISM_KEYS), key=str)
+    if unknown:
+        v.fail(str(unknown[0]), f"unknown key for a prismatic part; allowed keys are {', '.join(PRISM_KEYS)}")
+    for k in ("material", "outline", "columns", "friction", "mesh"):
+        if k not in data:
+            v.fail(k, "is required")
+    process = data.get("process", "double")
+    if process not in PROCESSES:
+        v.fail("process", f"must be one of {', '.join(PROCESSES)} (got {process!r})")
+    value = data["columns"]
+    if not isinstance(value, (list, tuple)) or not value:
+        v.fail("columns", "must be a non-empty list of columns {fill, final}, one per region")
+    columns = tuple(v.column(k, c, process, radial=False) for k, c in enumerate(value))
+    geometry = read_geometry(data, len(columns), v.fail)
+    friction = v.friction(data["friction"])
+    if not geometry.holes and "core_rod" in data["friction"]:
+        v.fail("friction.core_rod", "given but the outline has no holes (core rods)")
+    steps = data.get("steps", ["pressing"])
+    if list(steps) != ["pressing"]:
+        v.fail("steps", f"prismatic parts have the pressing step only so far (got {steps!r}); unloading and "
+                        f"ejection ({', '.join(STEPS[1:])}) are simulated for axisymmetric parts")
+    spec = v.mapping("mesh", data["mesh"], ("size", "max_elements"))
+    if "size" not in spec:
+        v.fail("mesh.size", "is required (target element size, mm)")
+    from ..fe.case import MAX_ELEMENTS
+    mesh = MeshSpec(v.number("mesh.size", spec["size"], 0.0, math.inf, lo_open=True, unit="mm"),
+                    max_elements=v.integer("mesh.max_elements", spec.get("max_elements", MAX_ELEMENTS), 1, 10**9))
+    v.levels(columns, mesh.size)
+    limit = data.get("time_limit_s")
+    if limit is not None:
+        limit = v.number("time_limit_s", limit, 0.0, math.inf, lo_open=True, unit="s")
+    return PrismCase(material=v.material(data["material"]), geometry=geometry, columns=columns,
+                     friction=friction, mesh=mesh, process=process,
+                     increments=v.increments(data.get("increments", {})), time_limit_s=limit, source=v.src)
