@@ -30,8 +30,9 @@ What the axisymmetric tooling does and this one does not yet: release of a
 wall where the contact force turns tensile (none does during pressing) and the
 steps after pressing (unloading, ejection, the free part).
 
-Forces are reported for the whole part: the modelled portion's reactions
-divided by the mirror planes' area fraction.
+Forces are reported for the whole part, punch by punch (``reactions``): the
+regions the mirror planes map onto each other press alike, so each punch gets
+its share of its orbit's modelled force scaled to the orbit's whole area.
 """
 from __future__ import annotations
 
@@ -91,6 +92,7 @@ class Tooling3D:
         self.case = case
         self.punch_names = list(case.punch_names)
         self.area_fraction = float(mesh.area_fraction)
+        self._orbit_share = self._orbits(case.geometry)
         sets = {k: np.asarray(v, dtype=np.int64) for k, v in mesh.node_sets.items()}
         self._tied = isinstance(case.friction.punch, str)
         self.mu_punch = 0.0 if self._tied else float(case.friction.punch)
@@ -351,15 +353,49 @@ class Tooling3D:
         return bool(go.any() or first.any() or back.any() or turn.any())
 
     def reactions(self, f):
-        """Punch forces (n_punch,) kN of the whole part (mirror images included), compressive positive."""
-        out = np.zeros(len(self.punch_names))
+        """Punch forces (n_punch,) kN, compressive positive, each punch's own in the whole part: the
+        regions a mirror plane maps onto each other press alike, so a punch's force is its orbit's
+        modelled force scaled to the orbit's whole area, shared equally (a punch the mirror planes
+        leave out of the model gets its image's)."""
+        modelled = np.zeros(len(self.punch_names))
         for k, name in enumerate(self.punch_names):
             fz = f[3 * self.punch_nodes[name] + 2].sum()
-            out[k] = (-fz if name.startswith("upper") else fz) / 1000.0 / self.area_fraction
-        return out
+            modelled[k] = (-fz if name.startswith("upper") else fz) / 1000.0
+        return self._orbit_share @ modelled
+
+    def _orbits(self, geometry):
+        """(n_punch, n_punch) matrix: whole-part punch forces from the modelled ones."""
+        n = geometry.n_regions
+        images = [tuple(range(n))] + [tuple(im) for im in geometry.region_images]
+        orbit = [{k} for k in range(n)]
+        for k in range(n):
+            todo = [k]
+            while todo:
+                j = todo.pop()
+                for im in images:
+                    if im[j] not in orbit[k]:
+                        orbit[k].add(im[j])
+                        todo.append(im[j])
+        full = np.array([_full_area(geometry, k) for k in range(n)])
+        kept = geometry.region_areas()
+        names = self.punch_names
+        share = np.zeros((len(names), len(names)))
+        for a, na in enumerate(names):
+            side, k = na.split("_")
+            o = sorted(orbit[int(k)])
+            scale = full[o].sum() / kept[o].sum() / len(o)
+            for j in o:
+                share[a, names.index(f"{side}_{j}")] = scale
+        return share
 
     def snapshot(self):
         return self.stick.copy(), self.s.copy()
 
     def restore(self, snap):
         self.stick[:], self.s[:] = snap
+
+
+def _full_area(geometry, k):
+    """Area (mm2) of region k in the whole part: its loop less the loops cut out of it."""
+    loops = {"hole": geometry.holes, "region": geometry.regions}
+    return geometry.regions[k].area - sum(loops[kind][i].area for kind, i in geometry.region_inner[k])
