@@ -7,10 +7,10 @@ empty)::
     test,preload_MPa,pressure_MPa,strain,quantity,value,sigma
     constant_p_shear,300,40,0.01,q_MPa,179.1,3.0
     triaxial,300,40,0.02,q_MPa,187.9,3.0
-    closed_die,,300,,radial_stress_MPa,207.5,4.0
-    closed_die,,300,,density_g_cm3,6.05,0.02
-    closed_die,,300,,residual_radial_stress_MPa,88.4,4.0
-    brazilian,300,,,strength_MPa,37.7,1.5
+    closed_die,,300,,radial_stress_MPa,219.7,4.0
+    closed_die,,300,,density_g_cm3,5.41,0.02
+    closed_die,,300,,residual_radial_stress_MPa,97.1,4.0
+    brazilian,200,,,strength_MPa,33.1,1.5
     uniaxial,300,,,strength_MPa,62.0,2.0
 
 Kinds (stresses in MPa, compression positive in the sheet):
@@ -30,7 +30,9 @@ Kinds (stresses in MPa, compression positive in the sheet):
   ``preload_MPa`` and unloading to zero, then a proportional stress path increased to its peak:
   uniaxial compression (sigma_z only) or the Brazilian disc's centre (sigma_x = +s, sigma_y = -3 s,
   plane stress).  Quantity ``strength_MPa``: the peak |sigma_z| (uniaxial) or s = sigma_t (Brazilian).
-  A path whose stress ratio never meets the shear line (uniaxial with tan(beta) >= 3) is refused.
+  A path whose stress ratio never meets the shear line (uniaxial with tan(beta) >= 3: the ring
+  card's beta = 77.1 deg refuses the uniaxial row above) and a compact too weak for the test (its
+  path reaches the compact's cap before the shear side) are refused, naming the line and column.
 
 ``sigma`` is the measurement's standard deviation (the quantity's unit), > 0; ``value`` may be
 left empty in a plan given to :func:`synthesise`.  Pressures and preloads are at most
@@ -431,9 +433,6 @@ def _strength(card, t) -> dict:
         post = reach + [ray(s) for s in levels[len(reach):]]
         try:
             frame, failure = run_path(card, pre + post), None
-        except ArithmeticError as exc:
-            raise LabTestError(f"{t.where} ({t.label}): the material update failed ({type(exc).__name__}: {exc}) "
-                               "on the strength path") from None
         except MaterialPointError as exc:
             frame, failure = exc.completed, exc
             if len(frame) < n_pre:
@@ -493,6 +492,9 @@ def simulate_details(card, tests) -> list[dict]:
             except MaterialPointError as exc:
                 raise LabTestError(f"{t.where} ({t.label}): the material point cannot follow the path: "
                                    f"{exc}") from None
+            except ArithmeticError as exc:     # the material update itself failed (a solver defect)
+                raise LabTestError(f"{t.where} ({t.label}): the material update failed on the path "
+                                   f"({type(exc).__name__}: {exc})") from None
         out.append(cache[key])
     return out
 
