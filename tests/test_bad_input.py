@@ -420,7 +420,7 @@ def test_deck_ending_in_a_table_without_a_stated_count_is_read_with_a_note(tmp_p
 LAB_HEADER = "test,preload_MPa,pressure_MPa,strain,quantity,value,sigma"
 SHEETS = {
     "lab: sigma negative": ("labtests", f"{LAB_HEADER}\nconstant_p_shear,300,40,0.01,q_MPa,180,-3", ["line 2", "sigma"]),
-    "lab: unknown test": ("labtests", f"{LAB_HEADER}\nbrazilian,300,40,0.01,q_MPa,180,3", ["line 2", "test"]),
+    "lab: unknown test": ("labtests", f"{LAB_HEADER}\nhardness,300,40,0.01,q_MPa,180,3", ["line 2", "test"]),
     "lab: pressure above preload": ("labtests", f"{LAB_HEADER}\nconstant_p_shear,300,400,0.01,q_MPa,180,3",
                                     ["line 2", "pressure_MPa"]),
     "lab: missing column": ("labtests", "test,preload_MPa,pressure_MPa,strain,quantity,value\n"
