@@ -11,7 +11,7 @@ import sys
 
 from .card import CardError
 
-SUBCOMMANDS = ("solver.driver", "solver.fe.cli")
+SUBCOMMANDS = ("solver.driver", "solver.fe.cli", "solver.fe3d.cli")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -193,6 +193,12 @@ class ResultFileError(ValueError):
 #: what every result has, whatever its status
 RESULT_VARIABLES = tuple(ELEMENT_FIELDS) + ("surface", "stress", "volume", "connectivity", "node_r", "node_z",
                                             "time") + tuple(HISTORY_FIELDS)
+#: a prismatic part's result has x, y, z node coordinates instead of r, z
+PRISM_RESULT_VARIABLES = tuple(v for v in RESULT_VARIABLES if v != "node_r") + ("node_x", "node_y")
+
+
+def _required(attrs) -> tuple[str, ...]:
+    return PRISM_RESULT_VARIABLES if attrs.get("geometry") == "prismatic" else RESULT_VARIABLES
 RESULT_ATTRIBUTES = ("status", "message", "case", "parameters")
 #: how a result is made again (named in the errors)
 RECOMPUTE = "python -m solver run CASE.yaml -o RESULT.nc (in the workflow: rerun snakemake)"
@@ -201,7 +207,7 @@ RECOMPUTE = "python -m solver run CASE.yaml -o RESULT.nc (in the workflow: rerun
 def check_result(ds: xr.Dataset, source) -> None:
     """Refuse a dataset that is not a result of ``python -m solver run`` (e.g. a measured map)."""
     missing_attrs = [a for a in RESULT_ATTRIBUTES if a not in ds.attrs]
-    missing = [v for v in RESULT_VARIABLES if v not in ds.variables]
+    missing = [v for v in _required(ds.attrs) if v not in ds.variables]
     if missing_attrs or missing:
         what = "; ".join(x for x in (f"attributes {', '.join(missing_attrs)}" if missing_attrs else "",
                                      f"variables {', '.join(missing)}" if missing else "") if x)
@@ -230,11 +236,11 @@ def result_damage(path) -> str | None:
 
     try:
         with netCDF4.Dataset(path, "r") as nc:
-            attrs = set(nc.ncattrs())
+            attrs = {a: nc.getncattr(a) if a == "geometry" else None for a in nc.ncattrs()}
             names = set(nc.variables)
     except (OSError, RuntimeError) as exc:
         return _open_failure(path, exc)
-    lacking = [a for a in RESULT_ATTRIBUTES if a not in attrs] + [v for v in RESULT_VARIABLES if v not in names]
+    lacking = [a for a in RESULT_ATTRIBUTES if a not in attrs] + [v for v in _required(attrs) if v not in names]
     return f"not an FE result (it lacks {', '.join(lacking)})" if lacking else None
 
 

@@ -36,6 +36,34 @@ class PrismCase:
     time_limit_s: float | None = None
     source: str = "<inline>"
     die_top: float | None = None
+    geometry_keys: str = "{}"        # the case's outline, holes, regions, mirror as given (JSON)
+
+    def to_dict(self) -> dict:
+        """A plain mapping that ``load_case`` reads back to an equal case (material inlined)."""
+        import json
+        from dataclasses import asdict
+
+        from ..fe.case import MAX_ELEMENTS
+
+        def law(v):
+            return {"relative_density": list(v.relative_density), "mu": list(v.mu)} if hasattr(v, "mu") else v
+
+        cols = []
+        for c in self.columns:
+            d = {"fill": [c.fill_lo, c.fill_hi], "final": [c.final_lo, c.final_hi]}
+            motion = {s: {"time": list(m.time), "z": list(m.z)}
+                      for s, m in (("lower", c.lower_motion), ("upper", c.upper_motion)) if m is not None}
+            if motion:
+                d["motion"] = motion
+            cols.append(d)
+        fr = {k: law(getattr(self.friction, k)) for k in ("die", "core_rod", "punch", "side")}
+        if not self.core_rod:
+            del fr["core_rod"]
+        mesh = {"size": self.mesh.size, **({"max_elements": self.mesh.max_elements}
+                                           if self.mesh.max_elements != MAX_ELEMENTS else {})}
+        return {"geometry": "prismatic", **json.loads(self.geometry_keys), "material": self.material.to_dict(),
+                "columns": cols, "friction": fr, "mesh": mesh, "process": self.process,
+                "steps": list(self.steps), "increments": asdict(self.increments), "time_limit_s": self.time_limit_s}
 
     @property
     def core_rod(self) -> bool:
@@ -104,6 +132,9 @@ def read_prism_case(v, data: dict) -> PrismCase:
     limit = data.get("time_limit_s")
     if limit is not None:
         limit = v.number("time_limit_s", limit, 0.0, math.inf, lo_open=True, unit="s")
+    import json
+    keys = json.dumps({k: data[k] for k in ("outline", "holes", "regions", "mirror") if k in data}, sort_keys=True)
     return PrismCase(material=v.material(data["material"]), geometry=geometry, columns=columns,
                      friction=friction, mesh=mesh, process=process,
-                     increments=v.increments(data.get("increments", {})), time_limit_s=limit, source=v.src)
+                     increments=v.increments(data.get("increments", {})), time_limit_s=limit, source=v.src,
+                     geometry_keys=keys)

@@ -11,6 +11,8 @@ attribute).  Attribute ``geometry`` = 'prismatic'.
 """
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import xarray as xr
 
@@ -63,6 +65,7 @@ def to_prism_dataset(case, mesh, solution) -> xr.Dataset:
                            {"units": "1", "long_name": "stress component"})
     attrs = {"geometry": "prismatic", "status": status, "message": str(solution.message),
              "parameters": case.material.to_json(), "configuration": "pressed",
+             "case": json.dumps(case.to_dict(), sort_keys=True),
              "area_fraction": float(mesh.area_fraction),
              "n_increments": int(solution.n_increments),
              "n_newton_iterations": int(solution.n_newton_iterations),

@@ -1,0 +1,146 @@
+"""The 3-D solver against the axisymmetric one, and the verification part's cost; prints its figures.
+
+    python bench/bench_fe3d.py sector [--size 0.49] [--angle 5]     # ring as a wedge vs axisymmetric
+    python bench/bench_fe3d.py hub [--size 0.7] [--angle 8]         # multi-level hub as a wedge
+    python bench/bench_fe3d.py lug [--size 1.5]                     # the verification part
+
+``sector`` and ``hub``: the axisymmetric case (config/cases/ring.yaml or hub.yaml at the given
+element size) and the same part as a 3-D wedge between two mirror planes through the axis; the
+3-D element densities are compared with the axisymmetric field at the element centres' (r, z)
+(linear interpolation between the axisymmetric centroids), and with a fine axisymmetric
+reference (element size / 4) to show how much of the difference is discretisation.  ``lug``:
+the verification part's run with the time per Newton iteration and its parts.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _interpolate(centres, values, points):
+    from scipy.interpolate import LinearNDInterpolator, NearestNDInterpolator
+
+    out = LinearNDInterpolator(centres, values)(points)
+    miss = np.isnan(out)
+    out[miss] = NearestNDInterpolator(centres, values)(points[miss])
+    return out
+
+
+def _wedge(columns_regions, outline, holes, angle, friction, process, size, material):
+    t = math.radians(angle)
+    return {"geometry": "prismatic", "material": material, "outline": outline, "holes": holes,
+            **({"regions": columns_regions[1]} if columns_regions[1] else {}),
+            "mirror": [{"point": [0, 0], "normal": [0, -1]}, {"point": [0, 0], "normal": [-math.sin(t), math.cos(t)]}],
+            "columns": columns_regions[0], "friction": friction, "process": process, "mesh": {"size": size}}
+
+
+def _circle(r):
+    return {"circle": {"centre": [0.0, 0.0], "radius": r}}
+
+
+def compare(name, size, angle):
+    from solver.fe.case import load_case
+    from solver.fe.mesh import build_mesh, element_centre
+    from solver.fe.solve import solve
+
+    path = ROOT / "config" / "cases" / f"{name}.yaml"
+    data = yaml.safe_load(path.read_text())
+    data["material"] = str(path.parent / data["material"])
+    data["mesh"] = {"size": size}
+    for k in ("unloading", "steps", "die_top"):
+        data.pop(k, None)
+    cols = data["columns"]
+    radii = [c["r"] for c in cols]
+    regions = [_circle(r[1]) for r in radii] if len(cols) > 1 else None
+    holes = [_circle(radii[0][0])] if data.get("core_rod") else []
+    prism = _wedge(([{k: v for k, v in c.items() if k != "r"} for c in cols], regions), _circle(radii[-1][1]),
+                   holes, angle, data["friction"], data.get("process", "double"), size, data["material"])
+    axi_case = load_case(data)
+    axi_mesh = build_mesh(axi_case)
+    t0 = time.perf_counter()
+    axi = solve(axi_case, axi_mesh)
+    t_axi = time.perf_counter() - t0
+    fine_case = load_case({**data, "mesh": {"size": size / 4}})
+    fine_mesh = build_mesh(fine_case)
+    fine = solve(fine_case, fine_mesh)
+    p_case = load_case(prism)
+    p_mesh = build_mesh(p_case)
+    t0 = time.perf_counter()
+    p = solve(p_case, p_mesh)
+    t_p = time.perf_counter() - t0
+    print(f"{name}: element size {size} mm, wedge {angle} deg")
+    print(f"  axisymmetric: {axi_mesh.n_elements} elements, {axi.status}, {axi.n_increments} increments, {t_axi:.1f} s")
+    print(f"  3-D wedge:    {p_mesh.n_elements} hexahedra, {p.status} ({p.message}), {p.n_increments} increments, "
+          f"{p.n_newton_iterations} iterations, {t_p:.1f} s, min scaled jacobian {p_mesh.min_scaled_jacobian:.3f}")
+    if p.status != "converged" or axi.status != "converged":
+        return
+    from solver.fe3d.element import volumes
+    c3 = p.nodes_final[p_mesh.elements].mean(axis=1)
+    rz = np.column_stack([np.hypot(c3[:, 0], c3[:, 1]), c3[:, 2]])
+    ca = element_centre(axi.nodes_final, axi_mesh.elements)
+    cf = element_centre(fine.nodes_final, fine_mesh.elements)
+    d = p.density - _interpolate(ca, axi.density, rz)
+    df = p.density - _interpolate(cf, fine.density, rz)
+    da = axi.density - _interpolate(cf, fine.density, ca)
+    V0 = volumes(np.ascontiguousarray(p_mesh.nodes), np.ascontiguousarray(p_mesh.elements))[0]
+    V1 = volumes(np.ascontiguousarray(p.nodes_final), np.ascontiguousarray(p_mesh.elements))[0]
+    mass = (p.density * V1).sum() / (p_case.material.fill_density * V0.sum()) - 1.0
+    print(f"  density, 3-D - axisymmetric at the 3-D centres: RMS {np.sqrt(np.mean(d ** 2)):.4f}, "
+          f"max {np.abs(d).max():.4f} g/cm3")
+    print(f"  against the fine axisymmetric reference ({fine_mesh.n_elements} elements): 3-D RMS "
+          f"{np.sqrt(np.mean(df ** 2)):.4f}, axisymmetric RMS {np.sqrt(np.mean(da ** 2)):.4f} g/cm3")
+    for k, n in enumerate(axi.punch_names):
+        print(f"  {n}: axisymmetric {axi.punch_force[-1, k]:.3f} kN, 3-D {p.punch_force[-1, k]:.3f} kN "
+              f"({100 * (p.punch_force[-1, k] / axi.punch_force[-1, k] - 1):+.3f} %)")
+    print(f"  mass of the 3-D run, relative change {mass:.2e}")
+
+
+def lug(size):
+    from solver.fe.case import load_case
+    from solver.fe.mesh import build_mesh
+    from solver.fe.solve import solve
+
+    case = load_case(ROOT / "config" / "cases" / "lug.yaml")
+    case = dataclasses.replace(case, mesh=dataclasses.replace(case.mesh, size=size))
+    t0 = time.perf_counter()
+    mesh = build_mesh(case)
+    t_mesh = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    sol = solve(case, mesh)
+    wall = time.perf_counter() - t0
+    n_it = max(sol.n_newton_iterations, 1)
+    print(f"lug: element size {size} mm, {mesh.n_elements} hexahedra, {3 * mesh.n_nodes} dofs, mesh {t_mesh:.1f} s, "
+          f"min scaled jacobian {mesh.min_scaled_jacobian:.3f}")
+    print(f"  {sol.status} ({sol.message}): {sol.n_increments} increments, {sol.n_newton_iterations} iterations, "
+          f"{wall:.1f} s; per iteration {wall / n_it:.2f} s of which linear solve "
+          f"{sol.timings['linear_solve'] / n_it:.2f} s, assembly {sol.timings['assembly'] / n_it:.2f} s, "
+          f"material {sol.timings['return_mapping'] / n_it:.2f} s, contact {sol.timings['contact'] / n_it:.2f} s")
+    if sol.status == "converged":
+        print("  punch forces, kN: " + ", ".join(f"{n} {f:.1f}" for n, f in zip(sol.punch_names, sol.punch_force[-1])))
+        print(f"  density {sol.density.min():.3f} .. {sol.density.max():.3f} g/cm3")
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("what", choices=("sector", "hub", "lug"))
+    ap.add_argument("--size", type=float)
+    ap.add_argument("--angle", type=float)
+    a = ap.parse_args(argv)
+    if a.what == "sector":
+        compare("ring", a.size or 0.49, a.angle or 5.0)
+    elif a.what == "hub":
+        compare("hub", a.size or 0.7, a.angle or 8.0)
+    else:
+        lug(a.size or 1.5)
+
+
+if __name__ == "__main__":
+    main()
