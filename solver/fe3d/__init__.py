@@ -1,0 +1,1 @@
+"""Three-dimensional discretisation of prismatic die-compacted parts."""
