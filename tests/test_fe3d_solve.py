@@ -88,3 +88,91 @@ def test_turning_the_part_by_30_degrees_turns_the_result():
     assert np.abs(a.punch_force - b.punch_force).max() < 1e-8 * np.abs(a.punch_force).max()
     # friction acted: the density is not uniform
     assert a.density.max() - a.density.min() > 0.05
+
+
+def _wedge_and_axisymmetric(size, angle=5.0, mu=0.17):
+    """The ring of config/cases/ring.yaml as a 3-D wedge between two mirror planes, and axisymmetric."""
+    t = math.radians(angle)
+    circle = lambda r: {"circle": {"centre": [0.0, 0.0], "radius": r}}      # noqa: E731
+    common = {"material": MATERIAL, "friction": {"die": mu, "core_rod": mu, "punch": "tied"},
+              "process": "double", "mesh": {"size": size}}
+    wedge = load_case({"geometry": "prismatic", "outline": circle(11.2), "holes": [circle(7.35)],
+                       "mirror": [{"point": [0, 0], "normal": [0, -1]},
+                                  {"point": [0, 0], "normal": [-math.sin(t), math.cos(t)]}],
+                       "columns": [{"fill": [0.0, 31.0], "final": [7.75, 23.25]}], **common})
+    axi = lambda s: load_case({"columns": [{"r": [7.35, 11.2], "fill": [0.0, 31.0], "final": [7.75, 23.25]}],  # noqa: E731
+                               "core_rod": True, **{**common, "mesh": {"size": s}}})
+    return wedge, axi
+
+
+def _at(mesh, sol, points):
+    from scipy.interpolate import LinearNDInterpolator, NearestNDInterpolator
+
+    from solver.fe.mesh import element_centre
+    c = element_centre(sol.nodes_final, mesh.elements)
+    out = LinearNDInterpolator(c, sol.density)(points)
+    miss = np.isnan(out)
+    out[miss] = NearestNDInterpolator(c, sol.density)(points[miss])
+    return out
+
+
+def test_ring_wedge_matches_the_axisymmetric_solver():
+    """Punch force within 1 %, mass exact, and the 3-D density as close to a fine axisymmetric
+    reference as the axisymmetric run at the same element size (their difference from each
+    other is the two meshes' discretisation: see bench/bench_fe3d.py sector)."""
+    from solver.fe3d.element import volumes
+
+    wedge_case, axi = _wedge_and_axisymmetric(0.7)
+    wedge_mesh = build_mesh(wedge_case)
+    wedge = solve(wedge_case, wedge_mesh)
+    axi_case, fine_case = axi(0.7), axi(0.175)
+    axi_mesh, fine_mesh = build_mesh(axi_case), build_mesh(fine_case)
+    ring, fine = solve(axi_case, axi_mesh), solve(fine_case, fine_mesh)
+    assert wedge.status == ring.status == fine.status == "converged"
+    assert np.abs(wedge.punch_force[-1] / ring.punch_force[-1] - 1).max() < 0.01
+    V0 = volumes(np.ascontiguousarray(wedge_mesh.nodes), np.ascontiguousarray(wedge_mesh.elements))[0]
+    V1 = volumes(np.ascontiguousarray(wedge.nodes_final), np.ascontiguousarray(wedge_mesh.elements))[0]
+    assert abs((wedge.density * V1).sum() / (wedge_case.material.fill_density * V0.sum()) - 1) < 1e-9
+    c3 = wedge.nodes_final[wedge_mesh.elements].mean(axis=1)
+    rz = np.column_stack([np.hypot(c3[:, 0], c3[:, 1]), c3[:, 2]])
+    from solver.fe.mesh import element_centre
+    err_3d = np.sqrt(np.mean((wedge.density - _at(fine_mesh, fine, rz)) ** 2))
+    ca = element_centre(ring.nodes_final, axi_mesh.elements)
+    err_axi = np.sqrt(np.mean((ring.density - _at(fine_mesh, fine, ca)) ** 2))
+    assert err_3d <= 1.15 * err_axi, (err_3d, err_axi)
+    # the wedge's two elements through the angle see the same state (axisymmetry)
+    assert np.sqrt(np.mean((wedge.density - _at(axi_mesh, ring, rz)) ** 2)) < 0.05
+
+
+def test_section_of_a_prismatic_result_reads_as_a_map(tmp_path):
+    from capfit.compare import area_average
+    from solver.fe.result import read_result, write_result
+    from solver.fe3d.section import section
+
+    case = prism_case(mu=0.2)
+    mesh = build_mesh(case)
+    sol = solve(case, mesh)
+    path = tmp_path / "result.nc"
+    write_result(to_dataset(case, mesh, sol), path)
+    ds = read_result(path)
+    sec = section(ds, (0.0, 1.5), (1.0, 0.0))
+    assert float(sec["node_r"].min()) == pytest.approx(0.0, abs=1e-12)
+    assert float(sec["node_r"].max()) == pytest.approx(4.0, abs=1e-9)
+    assert float(sec["node_z"].max()) == pytest.approx(H1, abs=1e-9)
+    # every cell's value is that of the hexahedron containing its centre
+    src = np.asarray(sec["source_element"])
+    assert np.array_equal(np.asarray(sec["density"]), sol.density[src])
+    # a photo's average over the section is the mean, over its sample points, of the hexahedron
+    # each lies in (up to the section's cell size: the samples take their cell's element)
+    from capfit.compare import sample_points
+    from solver.fe3d.section import locate
+    r, z, w, h = np.array([1.0, 3.0]), np.array([2.0, 2.0]), np.array([0.5, 0.5]), np.array([0.65, 0.65])
+    v = area_average(sec, r, z, w, h)
+    pts = sample_points(r, z, w, h, 10)
+    for k in range(2):
+        p3 = np.column_stack([pts[k, :, 0], np.full(len(pts[k]), 1.5), pts[k, :, 1]])
+        owner = locate(sol.nodes_final, mesh.elements, p3)
+        assert np.all(owner >= 0)
+        assert v[k] == pytest.approx(sol.density[owner].mean(), abs=0.05 * np.ptp(sol.density))
+    with pytest.raises(ValueError, match="misses the part"):
+        section(ds, (0.0, 10.0), (1.0, 0.0))
