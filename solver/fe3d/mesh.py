@@ -271,9 +271,11 @@ class _Curve:
 def _gmsh():
     try:
         import gmsh
-    except ImportError as exc:                      # pragma: no cover - a dependency of the package
-        raise ImportError("the prismatic mesh needs the gmsh package (pip install gmsh); "
-                          f"importing it failed: {exc}") from exc
+    except (ImportError, OSError) as exc:           # pragma: no cover - a dependency of the package
+        raise ImportError("the prismatic mesh needs the gmsh package (a dependency in pyproject.toml), whose "
+                          "library loads the X11/OpenGL client libraries (Debian: libglu1-mesa libgl1 libxrender1 "
+                          "libxcursor1 libxfixes3 libxext6 libxft2 libfontconfig1 libxinerama1 libx11-6 libgomp1, "
+                          f"as .ci/run installs them); importing it failed: {exc}") from exc
     return gmsh
 
 
