@@ -172,13 +172,32 @@ def at_step(result: xr.Dataset, at: str = "final") -> xr.Dataset:
     return out.drop_vars([v for v in ("density_pl",) if v in out])
 
 
+def on_section(result: xr.Dataset, section: dict | None) -> xr.Dataset:
+    """The result as an (r, z) section: itself for an axisymmetric part; for a prismatic part its
+    density on the vertical plane ``section`` ({point: [x, y], direction: [dx, dy]}, the
+    measurement's ``section``), r being the distance along the direction."""
+    if result.attrs.get("geometry") != "prismatic":
+        if section is not None:
+            raise ValueError("measurement.section is for prismatic parts; this FE result is axisymmetric "
+                             "(its section is the (r, z) plane)")
+        return result
+    if section is None:
+        raise ValueError("the FE result is a prismatic (3-D) part's: give measurement.section {point: [x, y], "
+                         "direction: [dx, dy]}, the plane the micrographs were taken on")
+    from solver.fe3d.section import section as cut
+
+    return cut(result, section["point"], section["direction"])
+
+
 def compare(result: xr.Dataset, map_ds: xr.Dataset, variable: str = "density", n_sub: int = 10,
-            method: str | None = None, measured: str = "density", at: str = "final") -> dict:
+            method: str | None = None, measured: str = "density", at: str = "final",
+            section: dict | None = None) -> dict:
     """All measures of one FE result against a measured map (JSON-ready dict).
 
     ``variable``: the FE element field; ``measured``: the map variable compared
     with ('density', the specimen mean, or 'density_fit', its polynomial fit); ``at``: the
-    configuration (:data:`CONFIGURATIONS`, see :func:`at_step`).
+    configuration (:data:`CONFIGURATIONS`, see :func:`at_step`); ``section``: the measured plane of
+    a prismatic part (:func:`on_section`).
 
     Keys: status; n, r, ssr, rmse, bias (against the specimen mean); by_specimen
     {r, ssr, rmse, bias, n: lists over specimens}; sim (simulated map at the
@@ -190,7 +209,7 @@ def compare(result: xr.Dataset, map_ds: xr.Dataset, variable: str = "density", n
     if status != "converged":
         why = result.attrs.get("message") or result.attrs.get("reason") or ""
         return {"status": "failed", "reason": f"FE status {status!r}" + (f": {why}" if why else "")}
-    result = at_step(result, at)
+    result = on_section(at_step(result, at), section)
     if variable not in result:
         raise ValueError(f"the {at} configuration holds no {variable!r} (compare density there)")
     fp = photo_footprints(map_ds)

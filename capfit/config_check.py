@@ -149,25 +149,72 @@ def _press_record(cal, case):
 
 
 def _section(case):
-    """(r_min, r_max, z_min, z_max) of the part at the end of pressing, mm."""
+    """(r_min, r_max, z_min, z_max) of an axisymmetric part's section at the end of pressing, mm."""
     cols = case.columns
     return (min(c.r0 for c in cols), max(c.r1 for c in cols),
             min(c.lower_z(1.0) for c in cols), max(c.upper_z(1.0) for c in cols))
 
 
-def _inside(region, case, key):
+def _prism_section(case, plane, key):
+    """A prismatic part's section on the measured plane at the end of pressing, as a shapely
+    polygon in (s, z): per column, the stretches of the plane's line inside its region (holes and
+    inner regions cut out) times its final punch-face heights."""
+    import numpy as np
+    import shapely
+
+    g = case.geometry
+    p0, d = np.asarray(plane["point"], float), np.asarray(plane["direction"], float)
+    if not np.linalg.norm(d) > 0:
+        raise ConfigError(f"config {key}.direction = {plane['direction']}: must not be zero")
+    d = d / np.linalg.norm(d)
+    line = shapely.LineString([p0 - 4 * g.scale * d, p0 + 4 * g.scale * d])
+    loops = {"hole": g.holes, "region": g.regions}
+    parts = []
+    for k, c in enumerate(case.columns):
+        area = g.regions[k].polygon()
+        for kind, i in g.region_inner[k]:
+            area = area.difference(loops[kind][i].polygon())
+        for h in g.holes:
+            area = area.difference(h.polygon())
+        cut = area.intersection(line)
+        for seg in getattr(cut, "geoms", [cut]):
+            if seg.is_empty or seg.length == 0:
+                continue
+            s = (np.asarray(shapely.get_coordinates(seg)) - p0) @ d
+            parts.append(shapely.box(s.min(), c.lower_z(1.0), s.max(), c.upper_z(1.0)))
+    if not parts:
+        raise ConfigError(f"config {key}: the plane through {list(p0)} along {list(d)} misses the part "
+                          f"({case.source})")
+    return shapely.unary_union(parts)
+
+
+def _inside(region, case, key, plane=None):
     """Refuse a measured region (axis -> (lo, hi) mm) that leaves the part's final section."""
-    r0, r1, z0, z1 = _section(case)
-    for axis, lo, hi in (("r", r0, r1), ("z", z0, z1)):
+    for axis in ("r", "z"):
         a, b = region[axis]
         if not a < b:
             raise ConfigError(f"config {key}.{axis} = [{a:g}, {b:g}]: the first value must be the smaller")
+    if plane is not None:
+        import shapely
+
+        section = _prism_section(case, plane, key.rsplit(".", 2)[0] + ".section")
+        box = shapely.box(region["r"][0], region["z"][0], region["r"][1], region["z"][1])
+        if not section.buffer(1e-9).covers(box):
+            lo_s, lo_z, hi_s, hi_z = section.bounds
+            raise ConfigError(f"config {key} = r {list(region['r'])}, z {list(region['z'])} mm leaves the part's "
+                              f"section on the measured plane (r is the distance along it; the section spans "
+                              f"r {lo_s:.4g}..{hi_s:.4g}, z {lo_z:.4g}..{hi_z:.4g} mm, with steps and holes) "
+                              f"({case.source})")
+        return
+    r0, r1, z0, z1 = _section(case)
+    for axis, lo, hi in (("r", r0, r1), ("z", z0, z1)):
+        a, b = region[axis]
         if a < lo - 1e-9 or b > hi + 1e-9:
             raise ConfigError(f"config {key}.{axis} = [{a:g}, {b:g}] mm leaves the part's section, "
                               f"{axis} in [{lo:g}, {hi:g}] mm at the end of pressing ({case.source})")
 
 
-def _plan_inside(path, key, case):
+def _plan_inside(path, key, case, plane=None):
     """The plan's measured region (its edges) inside the part's section."""
     from capfit.manifest import ManifestError, read_plan
 
@@ -176,11 +223,19 @@ def _plan_inside(path, key, case):
     except ManifestError as exc:
         raise ConfigError(f"config {key}: {exc}") from None
     if plan.edges is not None:
-        _inside(plan.edges, case, f"{key} ({path}) measurement.edges")
+        _inside(plan.edges, case, f"{key} ({path}) measurement.edges", plane)
 
 
 def _measurement(role, m, case, names, fixed):
     key = f"{role}.measurement"
+    prismatic = getattr(case, "geometry", None) is not None
+    if prismatic and "section" not in m:
+        raise ConfigError(f"config {key}.section is required: {case.source} is a prismatic (3-D) part, so give "
+                          "the measured plane {point: [x, y], direction: [dx, dy]} (mm)")
+    if not prismatic and "section" in m:
+        raise ConfigError(f"config {key}.section is for prismatic parts; {case.source} is axisymmetric "
+                          "(its section is the (r, z) plane): remove it")
+    plane = m.get("section")
     if ("manifest" in m) != ("plan" in m):
         given, lacking = ("manifest", "plan") if "manifest" in m else ("plan", "manifest")
         raise ConfigError(f"config {key}.{given} needs {key}.{lacking} (real micrographs: the manifest CSV "
@@ -188,12 +243,12 @@ def _measurement(role, m, case, names, fixed):
     if "manifest" in m:
         for k in ("manifest", "plan"):
             _exists(m[k], f"{key}.{k}")
-        _plan_inside(m["plan"], f"{key}.plan", case)
+        _plan_inside(m["plan"], f"{key}.plan", case, plane)
         return
     demo = m.get("demo")
     if demo is None:
         raise ConfigError(f"config {key}: give manifest + plan (real micrographs) or demo (a virtual experiment)")
-    _inside(demo["region"], case, f"{key}.demo.region")
+    _inside(demo["region"], case, f"{key}.demo.region", plane)
     if ("truth" in demo) == ("truth_parameters" in demo):
         raise ConfigError(f"config {key}.demo: give exactly one of truth (a file) and "
                           "truth_parameters (values the workflow runs the FE case at)")

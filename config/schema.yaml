@@ -54,6 +54,17 @@ definitions:
                              description: relative specimen-to-specimen density offset (standard deviation)}
         required: [region]
         additionalProperties: false
+      section:
+        type: object
+        description: >
+          For a prismatic (3-D) part: the measured section, the vertical plane through `point` (x, y mm)
+          along `direction`; the map's r is the distance s along the direction from the point, z the
+          height (python -m solver section).  Required for prismatic parts, refused for axisymmetric ones.
+        properties:
+          point: {type: array, items: {type: number}, minItems: 2, maxItems: 2}
+          direction: {type: array, items: {type: number}, minItems: 2, maxItems: 2}
+        required: [point, direction]
+        additionalProperties: false
       exclude:
         type: object
         description: Edge photos dropped next to physical edges of the section (never at symmetry lines).

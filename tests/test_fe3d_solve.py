@@ -176,3 +176,24 @@ def test_section_of_a_prismatic_result_reads_as_a_map(tmp_path):
         assert v[k] == pytest.approx(sol.density[owner].mean(), abs=0.05 * np.ptp(sol.density))
     with pytest.raises(ValueError, match="misses the part"):
         section(ds, (0.0, 10.0), (1.0, 0.0))
+
+
+def test_compare_takes_a_prismatic_result_on_its_measured_section():
+    import xarray as xr
+
+    from capfit.compare import compare
+
+    case = prism_case(mu=0.2)
+    mesh = build_mesh(case)
+    ds = to_dataset(case, mesh, solve(case, mesh))
+    plane = {"point": [0.0, 1.5], "direction": [1.0, 0.0]}
+    r, z = np.meshgrid(np.linspace(0.5, 3.5, 4), np.linspace(0.6, 3.9, 4))
+    n = r.size
+    empty = xr.Dataset({"r": ("photo", r.ravel()), "z": ("photo", z.ravel()), "width": ("photo", np.full(n, 0.5)),
+                        "height": ("photo", np.full(n, 0.65)), "density": ("photo", np.zeros(n))})
+    sim = compare(ds, empty, section=plane)["sim"]
+    measured = empty.assign(density=("photo", np.asarray(sim)))
+    out = compare(ds, measured, section=plane)
+    assert out["status"] == "ok" and out["rmse"] == pytest.approx(0.0, abs=1e-12) and out["r"] == pytest.approx(1.0)
+    with pytest.raises(ValueError, match="measurement.section"):
+        compare(ds, measured)

@@ -63,6 +63,7 @@ rule compare:
         n_sub=CAL["compare"]["n_sub"],
         at=CAL["compare"]["at"],
         order=lambda wc: measurement(wc.role)["order"],
+        section=lambda wc: measurement(wc.role).get("section"),
     log:
         f"{OUT}/logs/{{role}}/compare/{{fekey}}/{{point}}.log",
     benchmark:

@@ -13,6 +13,7 @@ rule virtual_experiment:
     params:
         demo=lambda wc: measurement(wc.role)["demo"],
         exclude=lambda wc: measurement(wc.role)["exclude"],
+        section=lambda wc: measurement(wc.role).get("section"),
     log:
         f"{OUT}/logs/{{role}}/virtual_experiment.log",
     benchmark:

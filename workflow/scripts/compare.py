@@ -18,7 +18,7 @@ except ResultFileError as exc:
     moved = quarantine(sm.input.result)
     raise SystemExit(f"{exc}\nmoved to {moved}; run snakemake again and the FE run is recomputed") from None
 mp = read_map(sm.input.map)
-out = compare(res, mp, variable=p.variable, n_sub=p.n_sub, at=p.at)
+out = compare(res, mp, variable=p.variable, n_sub=p.n_sub, at=p.at, section=p.section)
 fe = {"status": res.attrs["status"], "message": res.attrs["message"],
       "wall_time_s": float(res.attrs.get("wall_time_s", np.nan)),
       "n_increments": int(res.attrs.get("n_increments", 0))}

@@ -31,7 +31,16 @@ if status is not None and status != "converged":
     raise SystemExit(f"the truth run {sm.input.truth} did not converge ({status}: {message}); "
                      f"change measurement.demo.truth_parameters or truth_mesh")
 rho_th = load_case(sm.input.case).material.theoretical_density
-argv = ["synth", str(out), "--field-nc", sm.input.truth, "--theoretical-density", repr(rho_th),
+field = sm.input.truth
+if sm.params.section is not None:
+    # a prismatic part is photographed on its measured section: the truth's density on that plane
+    from capfit.compare import on_section
+    from solver.fe.result import read_result, write_result
+
+    out.mkdir(parents=True, exist_ok=True)
+    field = str(out / "truth_section.nc")
+    write_result(on_section(read_result(sm.input.truth), sm.params.section), field)
+argv = ["synth", str(out), "--field-nc", field, "--theoretical-density", repr(rho_th),
         "--r", *map(repr, demo["region"]["r"]), "--z", *map(repr, demo["region"]["z"]),
         "--photo", *map(repr, demo["photo"]), "--pixels", *map(str, demo["pixels"]),
         "--specimens", *demo["specimens"], "--seed", str(demo["seed"]),
