@@ -130,7 +130,10 @@ def _mesh(args) -> int:
     _check_output(args.output, (".vtu", ".xdmf"), "-o")
     mesh = build_mesh(load_case(args.case))
     try:
-        write_mesh(mesh, args.output)
+        if mesh.nodes.shape[1] == 3:            # a prismatic part's hexahedra
+            mesh.write(args.output)
+        else:
+            write_mesh(mesh, args.output)
     except ValueError as exc:       # e.g. XDMF without h5py
         raise CardError(str(exc)) from None
     print(f"{mesh.n_elements} elements, {mesh.n_nodes} nodes, node sets {', '.join(sorted(mesh.node_sets))}"
