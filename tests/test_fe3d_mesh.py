@@ -484,3 +484,13 @@ def test_max_elements_refused_before_meshing():
         build_prism_mesh(g, [col(0.0, 5.0)], 0.5, 1000)
     with pytest.raises(ValueError, match=r"^regions: "):
         build_prism_mesh(g, [col(0.0, 5.0), col(0.0, 5.0)], 0.5, 1000)
+
+
+def test_grading_z():
+    g = read_geometry(RECTANGLE, 1, fail)
+    m = build_prism_mesh(g, [col(0.0, 5.0)], 1.0, 10_000, grading_z=3.0)
+    z = m.z_levels
+    assert z[0] == 0.0 and z[-1] == 5.0 and (np.diff(z) > 0).all()
+    dz = np.diff(z)
+    assert dz[0] < dz[len(dz) // 2] and dz[-1] < dz[len(dz) // 2]     # finer at the punch faces
+    assert (scaled_jacobians(m.nodes, m.elements) > 0).all()

@@ -22,7 +22,13 @@
 4. nodes numbered level by level, plane node by plane node (both in the 2-D
    reverse Cuthill-McKee order) or by 3-D reverse Cuthill-McKee, whichever has
    the smallest envelope (tall parts: levels; flat parts: plane nodes; measured
-   in ``docs/prismatic-parts.md``), elements by their lowest node.
+   in ``docs/prismatic-parts.md``), elements by their lowest node;
+5. walls (:class:`WallNodes`): a die, core-rod or mirror curve bounding region k
+   lists its nodes at the levels of column k (both ends included); the
+   interface of regions a and b lists, as in the axisymmetric mesh, the powder
+   of the column reaching below (above) the other's lower (upper) punch face
+   against the side of that punch, from its own face level to the punch's,
+   with the interface's normal out of that powder.
 
 A mesh with more elements than ``max_elements`` is refused (ValueError naming
 ``mesh.size``) before the 3-D arrays are built, and so is one with a
@@ -54,7 +60,7 @@ _GMSH_LOCK = threading.Lock()
 # ---------------------------------------------------------------------------
 # the interface
 # ---------------------------------------------------------------------------
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class WallNodes:
     """The nodes lying against a wall, one entry per (node, wall) pair.
 
@@ -89,7 +95,7 @@ class WallNodes:
         return np.flatnonzero(mask)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class PrismMesh:
     """A hexahedral mesh of a prismatic part in the fill configuration.
 
