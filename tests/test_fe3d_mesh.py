@@ -119,6 +119,19 @@ def test_areas_are_exact():
     np.testing.assert_allclose(two.region_areas(), [60 - 8, 8], rtol=1e-12)
 
 
+def test_mirror_convention():
+    # the model keeps the side each normal points away from: here x <= 5 and y <= 3
+    g = read_geometry(dict(RECTANGLE, mirror=[{"point": [5, 0], "normal": [1, 0]},
+                                              {"point": [1, 3], "normal": [0, 1]}]), 1, fail)
+    assert g.area_fraction == pytest.approx(0.25, rel=1e-12)
+    assert g.mirrors[1].side([[0.0, 0.0]])[0] < 0 < g.mirrors[1].side([[0.0, 6.0]])[0]
+    # x <= 0, y <= 0 and x + y >= 0 leave only the centre of a square
+    square = {"outline": {"polygon": [[-1, -1], [1, -1], [1, 1], [-1, 1]]}}
+    planes = [{"point": [0, 0], "normal": n} for n in ([1, 0], [0, 1], [-1, -1])]
+    with pytest.raises(ValueError, match="^mirror: the planes leave nothing"):
+        read_geometry(dict(square, mirror=planes), 1, fail)
+
+
 def test_path_arcs_and_orientation():
     # a D shape given clockwise, two vertices joined by an arc (the shorter one: no ccw needed)
     d = {"outline": {"path": [[0, 1], {"arc": {"centre": [0, 0]}}, [1, 0]]}}
@@ -193,17 +206,11 @@ BAD = [
       "mirror": [{"point": [0, 0], "normal": [1, 0]}]}, 1, "mirror[0]", "holes[0] is no hole"),
     (dict(TWO_REGIONS, regions=[TWO_REGIONS["regions"][0], {"polygon": [[2, 2], [7, 2], [7, 4], [2, 4]]}],
           mirror=[{"point": [5, 0], "normal": [1, 0]}]), 2, "mirror[0]", "regions[1] is no region"),
-    (dict(RECTANGLE, mirror=[{"point": [5, 0], "normal": [1, 0]}, {"point": [1, 3], "normal": [0, 1]}]), 1,
-     None, None),
 ]
 
 
 @pytest.mark.parametrize("data, n_columns, key, words", BAD)
 def test_bad_geometry_names_the_key(data, n_columns, key, words):
-    if key is None:                        # the last entry: two valid planes (a quarter of the rectangle)
-        g = read_geometry(data, n_columns, fail)
-        assert g.area_fraction == pytest.approx(0.25)
-        return
     with pytest.raises(ValueError) as err:
         read_geometry(data, n_columns, fail)
     msg = str(err.value)

@@ -570,20 +570,20 @@ class _Reader:
         mirrors = []
         for i, m in enumerate(self.listing("mirror", data.get("mirror") or [],
                                            "planes {point: [x, y], normal: [nx, ny]}")):
-            mirrors.append(self.mirror(f"mirror[{i}]", m, mirrors))
+            mirrors.append(self.mirror(f"mirror[{i}]", m, mirrors, SYMMETRY_TOL * scale))
         images = tuple(self.symmetry(m, outline, holes, regions, scale) for m in mirrors)
 
         full = outline.area - sum(h.area for h in holes)
         modelled = clipped_area(outline, mirrors) - sum(clipped_area(h, mirrors) for h in holes)
         if modelled <= AREA_TOL * full:
-            self.fail("mirror", "the planes leave nothing of the part to model (each normal points away from "
-                                "the modelled side)")
+            self.fail("mirror", "the planes leave nothing of the part to model (the model keeps the side each "
+                                "normal points away from)")
         region_area = []
         for k, r in enumerate(regions):
             a = clipped_area(r, mirrors)
             for kind, j in inner[k]:
                 a -= clipped_area(holes[j] if kind == "hole" else regions[j], mirrors)
-            region_area.append(max(a, 0.0) if a <= atol else a)
+            region_area.append(a if a > atol else 0.0)        # a region mirrored onto another: 0
         return PrismGeometry(outline, tuple(holes), tuple(regions), inner, tuple(mirrors), images,
                              full, modelled, tuple(region_area), scale, given)
 
@@ -665,7 +665,7 @@ class _Reader:
             self.fail("regions", f"leave a gap of {rest.area:.6g} mm2 near ({p.x:.6g}, {p.y:.6g}): the regions "
                                  "must cover the outline minus the holes")
 
-    def mirror(self, key, value, before) -> Mirror:
+    def mirror(self, key, value, before, tol) -> Mirror:
         value = self.mapping(key, value, ("point", "normal"), "a symmetry plane")
         for k in ("point", "normal"):
             if k not in value:
@@ -678,8 +678,7 @@ class _Reader:
         n = (n[0] / length, n[1] / length)
         m = Mirror(key, q, n)
         for other in before:
-            same_line = abs(_cross(n, other.normal)) <= NORMAL_TOL and abs(other.side([q])[0]) <= 1e-12 * (
-                1.0 + abs(q[0]) + abs(q[1]))
+            same_line = abs(_cross(n, other.normal)) <= NORMAL_TOL and abs(other.side([q])[0]) <= tol
             if same_line:
                 self.fail(key, f"lies on the plane of {other.key} (give each symmetry plane once)")
         return m
