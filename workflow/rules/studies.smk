@@ -47,6 +47,7 @@ rule design:
     output:
         summary=f"{OUT}/design.yaml",
         table=report(f"{OUT}/design.csv", caption="../report/design.rst", category="Calibration"),
+        figure=report(f"{OUT}/design.png", caption="../report/design.rst", category="Calibration"),
     params:
         fixed=FIXED,
         precision=CAL["precision"],

@@ -1,10 +1,7 @@
-"""Snakemake script: the measurement-design table (capfit.estimate.design) at the calibration's estimate."""
-import csv
-import io
-
+"""Snakemake script: the measurement-design table and figure (capfit.estimate.design) at the calibration's estimate."""
 import yaml
 
-from capfit.estimate.design import design_table
+from capfit.estimate.design import design_csv, design_figure, design_table
 from capfit.estimate.loading import load_optimiser
 from capfit.workflow_io import write_atomic
 from solver.fe.case import load_case, with_design_values
@@ -19,11 +16,11 @@ case = load_case(sm.input.case)
 out = design_table(opt, lambda v: with_design_values(case, {**p.fixed, **v}).material,
                    precision=dict(p.precision), allowance=allowance)
 write_atomic(sm.output.summary, yaml.safe_dump(out, sort_keys=False))
-buf = io.StringIO()
-w = csv.writer(buf, lineterminator="\n")
-w.writerow(["data", *[f"half_width_{n}" for n in out["names"]], "meets_precision"])
-for r in out["rows"]:
-    w.writerow([r["data"], *[f"{r['half_width'][n]:.6g}" for n in out["names"]], r["meets"]])
-write_atomic(sm.output.table, buf.getvalue())
+write_atomic(sm.output.table, design_csv(out))
+if "figure" in sm.output.keys():
+    design_figure(out, sm.output.figure)
 with open(sm.log[0], "w") as log:
     log.write(f"{len(out['rows'])} candidate data sets; smallest meeting the precision: {out['smallest']}\n")
+    log.write(f"sigma of the candidate lab tests: {out['sigma']}\n")
+    for r in out["not_possible"]:
+        log.write(f"{r['data']}: {r['reason']}\n")
