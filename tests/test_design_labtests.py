@@ -17,8 +17,8 @@ import numpy as np
 import pytest
 
 from capfit.estimate import GaussNewton
-from capfit.estimate.design import (REL_SIGMA, Candidate, builtin_candidates, design_table,
-                                    transition_preloads)
+from capfit.estimate.design import (REL_SIGMA, TRANSITION_FRACTIONS, Candidate, builtin_candidates,
+                                    design_table, transition_preloads)
 from capfit.labtests import LabTest, corner_pa, simulate
 from solver.card import load_material
 
@@ -168,7 +168,8 @@ def test_refused_candidate_is_reported_with_its_reason(design):
     assert "tan(beta) = 4.366 >= 3" in not_possible[0]["reason"]
     lo, hi = transition["brazilian"]["range"]
     braz = [c.tests[0].preload for c in cands if c.group == "brazilian"]
-    assert len(braz) == 4 and all(lo < P < hi for P in braz[:3]) and braz[3] > hi
+    n = len(TRANSITION_FRACTIONS)
+    assert len(braz) == n + 1 and all(lo < P < hi for P in braz[:n]) and braz[n] > hi
     assert {c.group for c in cands} == {"constant_p_shear", "triaxial", "closed_die", "brazilian"}
     die = [c for c in cands if c.group == "closed_die"]
     assert all(len(c.tests) == 3 for c in die)

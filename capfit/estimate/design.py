@@ -23,6 +23,14 @@ added to the configured data's (the same code for every kind).  The built-in can
   (:func:`transition_preloads`): inside the range whose peak lies on the transition arc
   (:data:`TRANSITION_FRACTIONS` of it, on a log scale) and one above it, on the shear line.
 
+The rows: the configured data; each block dropped, the map's specimens doubled, each block's sigma
+halved; each candidate added; the best pair of candidates (exhaustive); when no pair meets
+``precision``, the greedy forward selection of candidates until it is met (a row only if it is);
+all candidates; and, when a lab block is configured, the best candidate of each kind in place of
+the configured lab tests (what each kind determines with the other blocks alone).  Each row gives
+the half-widths, the predicted correlations of the estimates and whether it meets ``precision``;
+``smallest`` is the meeting row with the fewest added tests.
+
 Sigma of the closed-die and strength candidates (:func:`candidate_sigma`): the configured
 lab-test rows' median sigma / value for the same kind and quantity when the configured data have
 such rows, else :data:`REL_SIGMA` (2 %) of the value simulated at the estimate -- an assumed
@@ -49,7 +57,7 @@ CANDIDATE_DIE_PRESSURES = (100.0, 300.0, 600.0)
 #: strength candidates: the kinds, and the positions of their preloads in the card's transition
 #: range [lo, hi] (lo (hi / lo)^f); one more candidate at SHEAR_LINE_FACTOR x hi, on the shear line
 CANDIDATE_STRENGTH_KINDS = ("brazilian", "uniaxial")
-TRANSITION_FRACTIONS = (0.25, 0.5, 0.75)
+TRANSITION_FRACTIONS = (0.25, 0.5, 0.75, 0.9)
 SHEAR_LINE_FACTOR = 1.5
 #: the assumed sigma of a closed-die or strength candidate: this fraction of its value at the
 #: estimate (a typical lab scatter), unless the configured data have rows of its kind and quantity
@@ -338,8 +346,14 @@ def design_table(opt, card_at, precision=None, allowance=None, lab_sigma: float 
         return sum(weights.get(n, 1.0) * B.T @ B for n, B in blocks.items())
 
     def score(I):
+        """the largest half-width / precision over the parameters with a precision (inf without any)"""
         h = _half_widths(I, tq, allow)
         return max(h[m] / precision[n] for m, n in enumerate(names) if n in precision) if precision else math.inf
+
+    def merit(I):
+        """for ranking: half-width / precision, a parameter without a precision counting 1"""
+        h = _half_widths(I, tq, allow)
+        return max(h[m] / precision.get(n, h[m] if h[m] > 0 else 1.0) for m, n in enumerate(names))
 
     rows_in = [("configured data", info(), 0, "blocks")]
     for name in blocks:
@@ -376,8 +390,7 @@ def design_table(opt, card_at, precision=None, allowance=None, lab_sigma: float 
     best = None
     for i in range(len(used)):
         for j in range(i + 1, len(used)):
-            h = _half_widths(base + G[i] + G[j], tq, allow)
-            sc = max(h[m] / precision.get(n, h[m] if h[m] > 0 else 1.0) for m, n in enumerate(names))
+            sc = merit(base + G[i] + G[j])
             if best is None or sc < best[0]:
                 best = (sc, i, j)
     if best is not None:
@@ -396,6 +409,14 @@ def design_table(opt, card_at, precision=None, allowance=None, lab_sigma: float 
                             I, len(chosen), "sets"))
     if used:
         rows_in.append((f"+ all {len(used)} candidate tests", base + sum(G), len(used), "sets"))
+    # instead of the configured lab tests: the best candidate of each kind on the other blocks alone
+    # (what each kind determines by itself, e.g. with the map only)
+    if "lab" in blocks and len(blocks) > 1:
+        rest = info(lab=0.0)
+        for group in dict.fromkeys(c.group for _, c in used):
+            members = [m for m, (_, c) in enumerate(used) if c.group == group]
+            m = min(members, key=lambda m: merit(rest + G[m]))
+            rows_in.append((f"without the lab block, + {used[m][0][2:]}", rest + G[m], 1, group))
     rows = []
     for label, I, added, group in rows_in:
         half = _half_widths(I, tq, allow)
@@ -460,7 +481,7 @@ def design_figure(out, path) -> None:
     n_note = sum(t.count("\n") + 1 for t in notes)
     n = len(rows)
     height = 1.3 + 0.17 * n + 0.13 * n_note
-    fig, axes = plt.subplots(1, len(names), figsize=(7.5 + 3.2 * len(names), height), sharey=True, squeeze=False)
+    fig, axes = plt.subplots(1, len(names), figsize=(8.5 + 3.2 * len(names), height), sharey=True, squeeze=False)
     y = np.arange(n)[::-1]
     conf = rows[0]["half_width"]
     for ax, name in zip(axes[0], names):
