@@ -72,7 +72,7 @@ class Candidate:
     """A candidate addition: one lab test (one path), measured by one or more rows."""
     label: str
     tests: list          # LabTest rows; sigma filled in by candidate_sigma when NaN
-    group: str           # the kind (constant_p_shear, triaxial, closed_die, brazilian, uniaxial): colours, best of each kind
+    group: str           # its kind (constant_p_shear, ..., uniaxial): the figure's colour, best of each kind
     note: str = ""
 
 
