@@ -5,7 +5,8 @@
     python bench/bench_fe3d.py lug [--size 1.5]                     # the verification part
 
 ``sector`` and ``hub``: the axisymmetric case (config/cases/ring.yaml or hub.yaml at the given
-element size) and the same part as a 3-D wedge between two mirror planes through the axis; the
+element size) and the same part as a 3-D wedge between two mirror planes through the axis, meshed
+structured (``mesh.structured``: the wedge's nodes at the axisymmetric mesh's radii); the
 3-D element densities are compared with the axisymmetric field at the element centres' (r, z)
 (linear interpolation between the axisymmetric centroids), and with a fine axisymmetric
 reference (element size / 4) to show how much of the difference is discretisation.  ``lug``:
@@ -39,7 +40,8 @@ def _wedge(columns_regions, outline, holes, angle, friction, process, size, mate
     return {"geometry": "prismatic", "material": material, "outline": outline, "holes": holes,
             **({"regions": columns_regions[1]} if columns_regions[1] else {}),
             "mirror": [{"point": [0, 0], "normal": [0, -1]}, {"point": [0, 0], "normal": [-math.sin(t), math.cos(t)]}],
-            "columns": columns_regions[0], "friction": friction, "process": process, "mesh": {"size": size}}
+            "columns": columns_regions[0], "friction": friction, "process": process,
+            "mesh": {"size": size, "structured": True}}
 
 
 def _circle(r):

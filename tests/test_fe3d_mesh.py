@@ -501,3 +501,30 @@ def test_grading_z():
     dz = np.diff(z)
     assert dz[0] < dz[len(dz) // 2] and dz[-1] < dz[len(dz) // 2]     # finer at the punch faces
     assert (scaled_jacobians(m.nodes, m.elements) > 0).all()
+
+
+def test_structured_wedge_has_the_axisymmetric_radii():
+    """mesh.structured: a ring wedge's quads are a transfinite grid with divisions(width, size)
+    radial elements, so its nodes on the mirror planes sit at the axisymmetric mesh's radii."""
+    import math
+
+    from solver.fe.case import load_case
+    from solver.fe.mesh import build_mesh
+
+    t = math.radians(5.0)
+    common = {"material": "config/ring-material.yaml", "friction": {"die": 0.1, "punch": "tied"}}
+    wedge = load_case({"geometry": "prismatic", "outline": {"circle": {"centre": [0, 0], "radius": 11.2}},
+                       "holes": [{"circle": {"centre": [0, 0], "radius": 7.35}}],
+                       "mirror": [{"point": [0, 0], "normal": [0, -1]},
+                                  {"point": [0, 0], "normal": [-math.sin(t), math.cos(t)]}],
+                       "columns": [{"fill": [0.0, 31.0], "final": [7.75, 23.25]}],
+                       "mesh": {"size": 0.49, "structured": True}, **common})
+    axi = load_case({"columns": [{"r": [7.35, 11.2], "fill": [0.0, 31.0], "final": [7.75, 23.25]}],
+                     "core_rod": True, "mesh": {"size": 0.49}, **common})
+    m3, m2 = build_mesh(wedge), build_mesh(axi)
+    on_plane = np.abs(m3.nodes[:, 1]) < 1e-12
+    r3 = np.unique(np.round(m3.nodes[on_plane, 0], 9))
+    r2 = np.unique(np.round(m2.nodes[:, 0], 9))
+    assert np.allclose(r3, r2, atol=1e-9)
+    assert m3.n_elements == 2 * m2.n_elements             # two elements through the 5 degrees
+    assert load_case(wedge.to_dict()).structured

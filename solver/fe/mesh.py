@@ -100,7 +100,8 @@ def build_mesh(case: Case) -> Mesh:
         from ..fe3d.mesh import build_prism_mesh
         from .case import CaseError
         try:
-            return build_prism_mesh(case.geometry, case.columns, case.mesh.size, case.mesh.max_elements)
+            return build_prism_mesh(case.geometry, case.columns, case.mesh.size, case.mesh.max_elements,
+                                    structured=case.structured)
         except ValueError as exc:
             raise CaseError(f"{case.source}: {exc}") from None
     spec = case.mesh

@@ -37,6 +37,7 @@ class PrismCase:
     source: str = "<inline>"
     die_top: float | None = None
     geometry_keys: str = "{}"        # the case's outline, holes, regions, mirror as given (JSON)
+    structured: bool = False         # mesh.structured: transfinite quads on four-sided faces
 
     def to_dict(self) -> dict:
         """A plain mapping that ``load_case`` reads back to an equal case (material inlined)."""
@@ -60,7 +61,8 @@ class PrismCase:
         if not self.core_rod:
             del fr["core_rod"]
         mesh = {"size": self.mesh.size, **({"max_elements": self.mesh.max_elements}
-                                           if self.mesh.max_elements != MAX_ELEMENTS else {})}
+                                           if self.mesh.max_elements != MAX_ELEMENTS else {}),
+                **({"structured": True} if self.structured else {})}
         return {"geometry": "prismatic", **json.loads(self.geometry_keys), "material": self.material.to_dict(),
                 "columns": cols, "friction": fr, "mesh": mesh, "process": self.process,
                 "steps": list(self.steps), "increments": asdict(self.increments), "time_limit_s": self.time_limit_s}
@@ -122,7 +124,7 @@ def read_prism_case(v, data: dict) -> PrismCase:
     if list(steps) != ["pressing"]:
         v.fail("steps", f"prismatic parts have the pressing step only so far (got {steps!r}); unloading and "
                         f"ejection ({', '.join(STEPS[1:])}) are simulated for axisymmetric parts")
-    spec = v.mapping("mesh", data["mesh"], ("size", "max_elements"))
+    spec = v.mapping("mesh", data["mesh"], ("size", "max_elements", "structured"))
     if "size" not in spec:
         v.fail("mesh.size", "is required (target element size, mm)")
     from ..fe.case import MAX_ELEMENTS
@@ -137,4 +139,4 @@ def read_prism_case(v, data: dict) -> PrismCase:
     return PrismCase(material=v.material(data["material"]), geometry=geometry, columns=columns,
                      friction=friction, mesh=mesh, process=process,
                      increments=v.increments(data.get("increments", {})), time_limit_s=limit, source=v.src,
-                     geometry_keys=keys)
+                     geometry_keys=keys, structured=v.boolean("mesh.structured", spec.get("structured", False)))

@@ -314,7 +314,7 @@ def _add_outside(occ, geometry: PrismGeometry, m) -> int:
     return occ.addPlaneSurface([occ.addCurveLoop(lines)])
 
 
-def _plane_mesh(geometry: PrismGeometry, size: float) -> _PlaneMesh:
+def _plane_mesh(geometry: PrismGeometry, size: float, structured: bool = False) -> _PlaneMesh:
     gmsh = _gmsh()
     with _GMSH_LOCK:
         if gmsh.isInitialized():
@@ -322,9 +322,38 @@ def _plane_mesh(geometry: PrismGeometry, size: float) -> _PlaneMesh:
                                "initialises and finalises it itself")
         gmsh.initialize(readConfigFiles=False, interruptible=False)
         try:
-            return _plane_mesh_in_session(gmsh, geometry, size)
+            return _plane_mesh_in_session(gmsh, geometry, size, structured)
         finally:
             gmsh.finalize()
+
+
+def _set_transfinite(gmsh, size: float):
+    """Structured (transfinite) quads on every four-sided face: each curve gets
+    ``divisions(length, size)`` elements, as an axisymmetric band does, opposite curves of a face
+    the larger of their counts (repeated until every face agrees)."""
+    curves = [t for _, t in gmsh.model.getEntities(1)]
+    count = {c: divisions(gmsh.model.occ.getMass(1, c), size) for c in curves}
+    faces = []
+    for _, f in gmsh.model.getEntities(2):
+        bound = [abs(t) for _, t in gmsh.model.getBoundary([(2, f)], oriented=True, recursive=False)]
+        if len(bound) != 4:
+            raise ValueError(f"mesh.structured: a face of the modelled domain has {len(bound)} sides; "
+                             "structured meshes need four-sided faces (e.g. a wedge of a ring)")
+        faces.append((f, bound))
+    changed = True
+    while changed:
+        changed = False
+        for _, (a, b, c, d) in faces:
+            for u, v in ((a, c), (b, d)):
+                n = max(count[u], count[v])
+                if count[u] != n or count[v] != n:
+                    count[u] = count[v] = n
+                    changed = True
+    for c in curves:
+        gmsh.model.mesh.setTransfiniteCurve(c, count[c] + 1)
+    for f, _ in faces:
+        gmsh.model.mesh.setTransfiniteSurface(f)
+        gmsh.model.mesh.setRecombine(2, f)
 
 
 def _set_options(gmsh, size: float, subdivide: bool):
@@ -343,7 +372,7 @@ def _set_options(gmsh, size: float, subdivide: bool):
         opt(name, value)
 
 
-def _plane_mesh_in_session(gmsh, geometry: PrismGeometry, size: float) -> _PlaneMesh:
+def _plane_mesh_in_session(gmsh, geometry: PrismGeometry, size: float, structured: bool = False) -> _PlaneMesh:
     gmsh.option.setNumber("General.Terminal", 0)
     gmsh.model.add("prism")
     occ = gmsh.model.occ
@@ -379,6 +408,8 @@ def _plane_mesh_in_session(gmsh, geometry: PrismGeometry, size: float) -> _Plane
     for subdivide in (False, True):
         _set_options(gmsh, size, subdivide)
         gmsh.model.mesh.clear()
+        if structured:
+            _set_transfinite(gmsh, size)
         gmsh.model.mesh.generate(2)
         if not any(t == 2 for s in surface_region for t in gmsh.model.mesh.getElements(2, s)[0]):
             break
@@ -585,7 +616,7 @@ def _wall_signs(plane: _PlaneMesh):
 
 
 def build_prism_mesh(geometry: PrismGeometry, columns, size: float, max_elements: int = MAX_ELEMENTS,
-                     *, grading_z: float = 1.0) -> PrismMesh:
+                     *, grading_z: float = 1.0, structured: bool = False) -> PrismMesh:
     """The hexahedral mesh of a prismatic part at fill (see the module docstring).
 
     ``columns``: one object per region with ``fill_lo``, ``fill_hi`` (z of the lower / upper
@@ -617,7 +648,7 @@ def build_prism_mesh(geometry: PrismGeometry, columns, size: float, max_elements
         raise ValueError(f"mesh.size = {size:g} mm gives about {estimate:.3g} elements, more than "
                          f"mesh.max_elements = {max_elements} (is the size in mm? raise max_elements if meant)")
 
-    plane = _plane_mesh(geometry, size)
+    plane = _plane_mesh(geometry, size, structured)
     nq_region = np.bincount(plane.quad_region, minlength=n_reg)
     n_el = int(np.sum(nq_region * layers))
     if n_el > max_elements:
