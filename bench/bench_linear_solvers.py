@@ -1,17 +1,21 @@
 """Linear solvers for the 3-D tangents, chosen by measurement (issue 13 item 5).
 
     python bench/bench_linear_solvers.py [--sizes 1.5 0.9 0.62 0.5] [--stages early late]
-        [--solvers superlu pardiso mumps amg precond] [--repeat 3] [--threads 2]
-        [--cache DIR] [--late 0.9] [--mumps-python PY ...] [--timeout 300]
+        [--solvers superlu pardiso mumps amg precond | SPEC ...] [--repeat 3] [--threads 2]
+        [--max-tangents N] [--cache DIR] [--late 0.9] [--capture-deadline S] [--capture-only]
+        [--mumps-python PY ...] [--timeout 300] [--json FILE]
 
 Real tangents of the verification part (config/cases/lug.yaml): a run of the shared Newton driver
 (solver.fe.solve) at each mesh size, with the driver's ``splu`` replaced by a spy that stores every
 tangent it is given (the CSR data of K, read by the driver as CSC = K^T) and the right-hand side of
 its solve (b = -R), for the whole of two increments: the first ("early": elastic-ish, the powder at
 fill density) and the first one starting at pressing fraction ``--late`` ("late": plastic, Coulomb
-friction slipping on the die and core rods).  The run stops after the late increment.  Cached
-under ``--cache`` (one folder per size and stage; ``--recapture`` redoes them); the run's own linear
-solves use PARDISO with the analysis reused when pypardiso is installed, else SuperLU.
+friction slipping on the die and core rods) -- or the first to converge after
+``--capture-deadline`` seconds, or the last converged one if the run fails before.  The run stops
+after the late increment.  Cached under ``--cache`` (one folder per size and stage; ``--recapture``
+redoes them); the run's own linear solves: PARDISO (analysis reused) for an increment's first
+tangent, GMRES preconditioned by that factorisation for its later ones (refactorised if GMRES
+misses 1e-10 in 100 iterations) when pypardiso is installed, else SuperLU.
 
 Each solver then runs in a fresh subprocess per (size, stage) -- so that its peak memory is its
 own: VmHWM of /proc/self/status at the end, less VmHWM right after the matrices were loaded -- with
@@ -34,7 +38,8 @@ Solvers (``--solvers``, families; a missing package skips its rows, saying why):
               permc_spec; '+sym' = options SymmetricMode (diag_pivot_thresh 0.001)
     pardiso   MKL PARDISO through pypardiso's library handle (mtype 11, defaults):
               'call' = analysis + factorisation + solve at every iteration (phase 13, what
-              pypardiso.spsolve does); 'reuse' = analysis once (phase 11) then phase 22 + 33
+              pypardiso.spsolve does); 'reuse' = analysis once (phase 11) then phase 22 + 33;
+              '+cnr' = conditional numerical reproducibility (MKL_CBWR=AUTO, iparm(34))
     mumps     python-mumps (``import mumps``), 'call' = analyse + factor per iteration, 'reuse' =
               factor(reuse_analysis=True); with ``--mumps-python`` in other interpreters too (e.g.
               a venv with numpy < 2 for the PyPI wheel, or one with python-mumps built on Debian's
@@ -43,7 +48,8 @@ Solvers (``--solvers``, families; a missing package skips its rows, saying why):
               rigid-body modes in the constraints' local axes; AIR on the CSR) as preconditioner of
               scipy's gmres(restart 50) / bicgstab, to 1e-10 relative residual, at most
               ``--max-krylov`` iterations: 'reuse' = the hierarchy of the increment's first tangent
-              for all its iterations, 'rebuild' = a hierarchy per iteration
+              for all its iterations, 'rebuild' = a hierarchy per iteration ('/reuse' after the
+              spec: that mode only; AIR's set-up takes minutes, so it runs only up to 5k dofs)
     precond   the first tangent's factorisation (PARDISO, else SuperLU) as the preconditioner of
               GMRES for the increment's later tangents (first iteration: a direct solve)
 """
@@ -305,19 +311,25 @@ def _krylov(name, K, b, M, maxit):
 
 
 def _hierarchy(kind, K, B):
+    """The hierarchy, with one V-cycle applied so that pyamg's lazy parts (the smoothers' block
+    inverses, the coarse solver's factorisation) are set up here, not in the first Krylov solve."""
+    import numpy as np
     import pyamg
+    co = {"coarse_solver": "splu", "max_coarse": 300}
     if kind == "air":
-        return pyamg.air_solver(K.tocsr())
-    A = K.tobsr(blocksize=(3, 3))
-    if kind == "rootnode":
-        return pyamg.rootnode_solver(A, B=B, symmetry="nonsymmetric", max_coarse=300)
-    if kind == "sa-evol":
-        return pyamg.smoothed_aggregation_solver(
-            A, B=B, symmetry="nonsymmetric", strength=("evolution", {"k": 2, "epsilon": 4.0}),
-            smooth=("energy", {"krylov": "gmres", "degree": 2}), max_coarse=300,
+        ml = pyamg.air_solver(K.tocsr(), coarse_solver="splu")
+    elif kind == "rootnode":
+        ml = pyamg.rootnode_solver(K.tobsr(blocksize=(3, 3)), B=B, symmetry="nonsymmetric", **co)
+    elif kind == "sa-evol":
+        ml = pyamg.smoothed_aggregation_solver(
+            K.tobsr(blocksize=(3, 3)), B=B, symmetry="nonsymmetric",
+            strength=("evolution", {"k": 2, "epsilon": 4.0}), smooth=("energy", {"krylov": "gmres", "degree": 2}),
             presmoother=("gauss_seidel_nr", {"sweep": "symmetric"}),
-            postsmoother=("gauss_seidel_nr", {"sweep": "symmetric"}))
-    return pyamg.smoothed_aggregation_solver(A, B=B, symmetry="nonsymmetric", max_coarse=300)
+            postsmoother=("gauss_seidel_nr", {"sweep": "symmetric"}), **co)
+    else:
+        ml = pyamg.smoothed_aggregation_solver(K.tobsr(blocksize=(3, 3)), B=B, symmetry="nonsymmetric", **co)
+    ml.aspreconditioner(cycle="V") @ np.ones(K.shape[0])
+    return ml
 
 
 def run_amg(variant, mats, bs, B, repeat, budget, maxit=1000):
@@ -723,7 +735,7 @@ def main(argv=None):
     # captures
     for s in a.sizes:
         d = Path(a.cache) / f"lug_{s:g}"
-        if a.recapture or not all((d / st / "meta.json").exists() for st in ("early", "late")):
+        if a.recapture or not all((d / st / "meta.json").exists() for st in a.stages):
             print(f"# capturing the lug's tangents at {s:g} mm into {d}", flush=True)
             r = subprocess.run(me + ["--capture", f"{s:g}", "--late", str(a.late), "--cache", a.cache]
                                + (["--capture-deadline", str(a.capture_deadline)] if a.capture_deadline else []),
