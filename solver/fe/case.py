@@ -179,8 +179,50 @@ class Incrementation:
     tolerances: Tolerances = Tolerances()
 
 
+class Punches:
+    """The punches of a case's ``columns``: column k is pressed by ``lower_k`` and ``upper_k``."""
+
+    @property
+    def punch_names(self) -> tuple[str, ...]:
+        """Punches in canonical order: ``lower_0, upper_0, lower_1, upper_1, ...`` (mesh node
+        sets are these names prefixed with ``punch_``)."""
+        return tuple(f"{side}_{k}" for k in range(len(self.columns)) for side in ("lower", "upper"))
+
+    def punch_z(self, name: str, t):
+        """z (mm) of punch ``name`` (e.g. 'upper_0') at step time t."""
+        side, k = name.split("_")
+        col = self.columns[int(k)]
+        return col.lower_z(t) if side == "lower" else col.upper_z(t)
+
+
+def columns_dict(columns) -> list[dict]:
+    """The z part of each column as a case file gives it (fill, final, motion tables)."""
+    out = []
+    for c in columns:
+        d = {"fill": [c.fill_lo, c.fill_hi], "final": [c.final_lo, c.final_hi]}
+        motion = {s: {"time": list(m.time), "z": list(m.z)}
+                  for s, m in (("lower", c.lower_motion), ("upper", c.upper_motion)) if m is not None}
+        if motion:
+            d["motion"] = motion
+        out.append(d)
+    return out
+
+
+def friction_dict(friction, core_rod: bool) -> dict:
+    """``friction`` as a case file gives it (a solid part takes no core-rod friction)."""
+    def law(v):
+        if isinstance(v, FrictionTable):
+            return {"relative_density": list(v.relative_density), "mu": list(v.mu)}
+        return v
+
+    out = {k: law(getattr(friction, k)) for k in ("die", "core_rod", "punch", "side")}
+    if not core_rod:
+        del out["core_rod"]
+    return out
+
+
 @dataclass(frozen=True)
-class Case:
+class Case(Punches):
     material: MaterialCard
     columns: tuple[Column, ...]
     core_rod: bool
@@ -207,18 +249,6 @@ class Case:
         return self.die_top - bottom + EJECT_CLEARANCE * height
 
     @property
-    def punch_names(self) -> tuple[str, ...]:
-        """Punches in canonical order: ``lower_0, upper_0, lower_1, upper_1, ...`` (mesh node
-        sets are these names prefixed with ``punch_``)."""
-        return tuple(f"{side}_{k}" for k in range(len(self.columns)) for side in ("lower", "upper"))
-
-    def punch_z(self, name: str, t):
-        """z (mm) of punch ``name`` (e.g. 'upper_0') at step time t."""
-        side, k = name.split("_")
-        col = self.columns[int(k)]
-        return col.lower_z(t) if side == "lower" else col.upper_z(t)
-
-    @property
     def fill_volume(self) -> float:
         """Volume of the whole (360 degree) fill, mm3."""
         return sum(math.pi * (c.r1 ** 2 - c.r0 ** 2) * (c.fill_hi - c.fill_lo) for c in self.columns)
@@ -230,25 +260,10 @@ class Case:
 
     def to_dict(self) -> dict:
         """A plain mapping that ``load_case`` reads back to an equal Case (material inlined)."""
-        cols = []
-        for c in self.columns:
-            d = {"r": [c.r0, c.r1], "fill": [c.fill_lo, c.fill_hi], "final": [c.final_lo, c.final_hi]}
-            motion = {s: {"time": list(m.time), "z": list(m.z)}
-                      for s, m in (("lower", c.lower_motion), ("upper", c.upper_motion)) if m is not None}
-            if motion:
-                d["motion"] = motion
-            cols.append(d)
-        def law(v):
-            if isinstance(v, FrictionTable):
-                return {"relative_density": list(v.relative_density), "mu": list(v.mu)}
-            return v
-
-        fr = {k: law(getattr(self.friction, k)) for k in ("die", "core_rod", "punch", "side")}
-        if not self.core_rod:
-            del fr["core_rod"]          # a solid part takes no core-rod friction
+        cols = [{"r": [c.r0, c.r1], **d} for c, d in zip(self.columns, columns_dict(self.columns))]
         inc = asdict(self.increments)
         return {"material": self.material.to_dict(), "columns": cols, "core_rod": self.core_rod,
-                "friction": fr, "mesh": {"size": self.mesh.size, "grading": {"r": self.mesh.grading_r,
+                "friction": friction_dict(self.friction, self.core_rod), "mesh": {"size": self.mesh.size, "grading": {"r": self.mesh.grading_r,
                                                                               "z": self.mesh.grading_z},
                                           **({"max_elements": self.mesh.max_elements}
                                              if self.mesh.max_elements != MAX_ELEMENTS else {})},

@@ -83,6 +83,16 @@ def constrain(indptr, data, diag, R, f, t_rows, n_rows, coef, fixed, fixed_du):
         R[i] = -d * fixed_du[j]
 
 
+def node_average(elements, n_nodes):
+    """Sparse (n_nodes, n_el) operator: a node's value is the mean of its elements' values."""
+    import scipy.sparse as sp
+
+    el = np.asarray(elements, dtype=np.int64)
+    inc = sp.csr_matrix((np.ones(el.size), (el.ravel(), np.repeat(np.arange(el.shape[0]), el.shape[1]))),
+                        shape=(n_nodes, el.shape[0]))
+    return sp.diags(1.0 / np.maximum(inc.sum(axis=1).A1, 1)) @ inc
+
+
 @dataclass
 class Frictional:
     """Nodes in frictional contact: arrays (m,) of node, normal and tangential dof, side (+1/-1),
@@ -170,11 +180,7 @@ class Tooling:
         self.case = case
         self.node_punch = owner
         # node -> adjacent elements, for the density a tabulated mu is read at
-        import scipy.sparse as sp
-        el = np.asarray(mesh.elements, dtype=np.int64)
-        inc = sp.csr_matrix((np.ones(el.size), (el.ravel(), np.repeat(np.arange(el.shape[0]), 4))),
-                            shape=(self.n_nodes, el.shape[0]))
-        self._avg = sp.diags(1.0 / np.maximum(inc.sum(axis=1).A1, 1)) @ inc
+        self._avg = node_average(mesh.elements, self.n_nodes)
 
     # ------------------------------------------------------------------
     def punch_z(self, name, t):

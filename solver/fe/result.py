@@ -65,6 +65,29 @@ def _array(solution, name, shape, dtype=float):
     return value
 
 
+def element_data(solution, n_el: int, n_stress: int) -> dict:
+    """The material-point fields of ``solution`` as Dataset variables on dimension ``element``:
+    ELEMENT_FIELDS, surface (with its flag meanings) and stress (n_el, n_stress)."""
+    data = {k: ("element", _array(solution, k, (n_el,)), {"units": u, "long_name": ln})
+            for k, (u, ln) in ELEMENT_FIELDS.items()}
+    codes = sorted(SURFACE_NAMES)
+    data["surface"] = ("element", _array(solution, "surface", (n_el,), np.int8),
+                       {"units": "1", "long_name": "yield surface of the stress state",
+                        "flag_values": np.array(codes, dtype=np.int8),
+                        "flag_meanings": " ".join(SURFACE_NAMES[c] for c in codes)})
+    data["stress"] = (("element", "component"), _array(solution, "stress", (n_el, n_stress)),
+                      {"units": "MPa", "long_name": "Cauchy stress, tension positive"})
+    return data
+
+
+def element_cells(ds: xr.Dataset) -> dict:
+    """VTU cell data of a result: every per-element field, the stress per component."""
+    cells = {k: ds[k].values for k in (*ELEMENT_FIELDS, "surface", "volume", "column")}
+    for i, c in enumerate(ds["component"].values):
+        cells[f"stress_{c}"] = ds["stress"].values[:, i]
+    return cells
+
+
 def to_dataset(case, mesh, solution) -> xr.Dataset:
     """The run's Dataset (see the module docstring); arrays are copied.  A prismatic part's
     (3-D mesh) is :func:`solver.fe3d.result.to_prism_dataset`'s."""
@@ -80,15 +103,7 @@ def to_dataset(case, mesh, solution) -> xr.Dataset:
         raise ValueError(f"solution.status: must be one of {STATUSES} (got {status!r})")
 
     centre = element_centre(final, mesh.elements)
-    data = {k: ("element", _array(solution, k, (n_el,)), {"units": u, "long_name": ln})
-            for k, (u, ln) in ELEMENT_FIELDS.items()}
-    codes = sorted(SURFACE_NAMES)
-    data["surface"] = ("element", _array(solution, "surface", (n_el,), np.int8),
-                       {"units": "1", "long_name": "yield surface of the stress state",
-                        "flag_values": np.array(codes, dtype=np.int8),
-                        "flag_meanings": " ".join(SURFACE_NAMES[c] for c in codes)})
-    data["stress"] = (("element", "component"), _array(solution, "stress", (n_el, 4)),
-                      {"units": "MPa", "long_name": "Cauchy stress, tension positive"})
+    data = element_data(solution, n_el, 4)
     data["volume"] = ("element", element_volume(final, mesh.elements),
                       {"units": "mm3", "long_name": "element volume, whole 360 degree ring"})
     data["column"] = ("element", np.asarray(mesh.element_column, dtype=np.int64),
@@ -262,8 +277,6 @@ def write_result_vtu(ds: xr.Dataset, path) -> None:
         from ..fe3d.result import write_prism_result_vtu
         return write_prism_result_vtu(ds, path)
     points = np.stack([ds["node_r"].values, ds["node_z"].values], axis=1)
-    cells = {k: ds[k].values for k in (*ELEMENT_FIELDS, "surface", "volume", "column")}
-    for i, c in enumerate(ds["component"].values):
-        cells[f"stress_{c}"] = ds["stress"].values[:, i]
+    cells = element_cells(ds)
     displacement = points - np.stack([ds["node_r0"].values, ds["node_z0"].values], axis=1)
     write_cells(points, ds["connectivity"].values, path, {"displacement": displacement}, cells)

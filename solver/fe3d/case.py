@@ -13,7 +13,8 @@ import math
 from dataclasses import dataclass
 
 from ..card import MaterialCard
-from ..fe.case import (STEPS, Column, Friction, Incrementation, MeshSpec, PROCESSES)
+from ..fe.case import (PROCESSES, STEPS, Column, Friction, Incrementation, MeshSpec, Punches, columns_dict,
+                       friction_dict)
 
 #: keys of a prismatic case
 PRISM_KEYS = ("geometry", "material", "outline", "holes", "regions", "mirror", "columns", "friction", "mesh",
@@ -21,7 +22,7 @@ PRISM_KEYS = ("geometry", "material", "outline", "holes", "regions", "mirror", "
 
 
 @dataclass(frozen=True)
-class PrismCase:
+class PrismCase(Punches):
     """A prismatic part: ``geometry`` (:class:`solver.fe3d.geometry.PrismGeometry`) and one column
     (punch pair, fill and final z) per region; the rest as :class:`solver.fe.case.Case`."""
 
@@ -46,26 +47,13 @@ class PrismCase:
 
         from ..fe.case import MAX_ELEMENTS
 
-        def law(v):
-            return {"relative_density": list(v.relative_density), "mu": list(v.mu)} if hasattr(v, "mu") else v
-
-        cols = []
-        for c in self.columns:
-            d = {"fill": [c.fill_lo, c.fill_hi], "final": [c.final_lo, c.final_hi]}
-            motion = {s: {"time": list(m.time), "z": list(m.z)}
-                      for s, m in (("lower", c.lower_motion), ("upper", c.upper_motion)) if m is not None}
-            if motion:
-                d["motion"] = motion
-            cols.append(d)
-        fr = {k: law(getattr(self.friction, k)) for k in ("die", "core_rod", "punch", "side")}
-        if not self.core_rod:
-            del fr["core_rod"]
         mesh = {"size": self.mesh.size, **({"max_elements": self.mesh.max_elements}
                                            if self.mesh.max_elements != MAX_ELEMENTS else {}),
                 **({"structured": True} if self.structured else {})}
         return {"geometry": "prismatic", **json.loads(self.geometry_keys), "material": self.material.to_dict(),
-                "columns": cols, "friction": fr, "mesh": mesh, "process": self.process,
-                "steps": list(self.steps), "increments": asdict(self.increments), "time_limit_s": self.time_limit_s}
+                "columns": columns_dict(self.columns), "friction": friction_dict(self.friction, self.core_rod),
+                "mesh": mesh, "process": self.process, "steps": list(self.steps),
+                "increments": asdict(self.increments), "time_limit_s": self.time_limit_s}
 
     @property
     def core_rod(self) -> bool:
@@ -75,28 +63,19 @@ class PrismCase:
     def unloading(self) -> bool:
         return False
 
-    @property
-    def punch_names(self) -> tuple[str, ...]:
-        """``lower_0, upper_0, lower_1, ...``: column k's punches press region k."""
-        return tuple(f"{side}_{k}" for k in range(len(self.columns)) for side in ("lower", "upper"))
-
-    def punch_z(self, name: str, t):
-        """z (mm) of punch ``name`` at step time t."""
-        side, k = name.split("_")
-        col = self.columns[int(k)]
-        return col.lower_z(t) if side == "lower" else col.upper_z(t)
+    def _volume(self, heights) -> float:
+        areas = self.geometry.region_areas()
+        return sum(a * h for a, h in zip(areas, heights)) / self.geometry.area_fraction
 
     @property
     def fill_volume(self) -> float:
         """Volume of the whole fill (every mirror image included), mm3."""
-        areas = self.geometry.region_areas()
-        return sum(a * (c.fill_hi - c.fill_lo) for a, c in zip(areas, self.columns)) / self.geometry.area_fraction
+        return self._volume(c.fill_hi - c.fill_lo for c in self.columns)
 
     @property
     def final_volume(self) -> float:
         """Volume of the whole part at the end of pressing, mm3."""
-        areas = self.geometry.region_areas()
-        return sum(a * (c.final_hi - c.final_lo) for a, c in zip(areas, self.columns)) / self.geometry.area_fraction
+        return self._volume(c.final_hi - c.final_lo for c in self.columns)
 
 
 def read_prism_case(v, data: dict) -> PrismCase:

@@ -40,6 +40,7 @@ import math
 
 import numpy as np
 
+from ..fe.contact import node_average
 from .assembly import rotate_blocks
 
 #: a stuck node slips when its tangential reaction exceeds mu N by this relative amount
@@ -141,11 +142,7 @@ class Tooling3D:
         self._nt = np.zeros((self._one.size, 2, 2))           # rows: n, t of each one-wall node
         self._one_offset = np.zeros(self._one.size)
         self._held_xy = np.zeros((self._held.size, 2))
-        import scipy.sparse as sp
-        el = np.asarray(mesh.elements, dtype=np.int64)
-        inc = sp.csr_matrix((np.ones(el.size), (el.ravel(), np.repeat(np.arange(el.shape[0]), el.shape[1]))),
-                            shape=(n, el.shape[0]))
-        self._avg = sp.diags(1.0 / np.maximum(inc.sum(axis=1).A1, 1)) @ inc
+        self._avg = node_average(mesh.elements, n)
         # what the driver reads for the axisymmetric steps after pressing
         self.retract, self.eject, self.free = {}, 0.0, False
 

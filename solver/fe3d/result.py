@@ -16,8 +16,7 @@ import json
 import numpy as np
 import xarray as xr
 
-from ..fe.result import ELEMENT_FIELDS, HISTORY_FIELDS, STATUSES, _array
-from ..material.codes import SURFACE_NAMES
+from ..fe.result import HISTORY_FIELDS, STATUSES, _array, element_cells, element_data
 
 COMPONENTS = ("xx", "yy", "zz", "xy", "yz", "xz")
 
@@ -35,15 +34,7 @@ def to_prism_dataset(case, mesh, solution) -> xr.Dataset:
         raise ValueError(f"solution.status: must be one of {STATUSES} (got {status!r})")
     elements = np.asarray(mesh.elements, dtype=np.int64)
     centre = final[elements].mean(axis=1)
-    data = {k: ("element", _array(solution, k, (n_el,)), {"units": u, "long_name": ln})
-            for k, (u, ln) in ELEMENT_FIELDS.items()}
-    codes = sorted(SURFACE_NAMES)
-    data["surface"] = ("element", _array(solution, "surface", (n_el,), np.int8),
-                       {"units": "1", "long_name": "yield surface of the stress state",
-                        "flag_values": np.array(codes, dtype=np.int8),
-                        "flag_meanings": " ".join(SURFACE_NAMES[c] for c in codes)})
-    data["stress"] = (("element", "component"), _array(solution, "stress", (n_el, 6)),
-                      {"units": "MPa", "long_name": "Cauchy stress, tension positive"})
+    data = element_data(solution, n_el, 6)
     V, _ = volumes(np.ascontiguousarray(final), elements)
     data["volume"] = ("element", V, {"units": "mm3", "long_name": "element volume (modelled portion)"})
     data["column"] = ("element", np.asarray(mesh.element_column, dtype=np.int64),
@@ -81,12 +72,9 @@ def write_prism_result_vtu(ds: xr.Dataset, path) -> None:
     import meshio
 
     from ..fe.mesh import atomic_output
-    from ..fe.result import ELEMENT_FIELDS
 
     points = np.stack([ds[f"node_{a}"].values for a in "xyz"], axis=1)
-    cells = {k: ds[k].values for k in (*ELEMENT_FIELDS, "surface", "volume", "column")}
-    for i, c in enumerate(ds["component"].values):
-        cells[f"stress_{c}"] = ds["stress"].values[:, i]
+    cells = element_cells(ds)
     displacement = points - np.stack([ds[f"node_{a}0"].values for a in "xyz"], axis=1)
     out = meshio.Mesh(points, [("hexahedron", np.asarray(ds["connectivity"].values, dtype=np.int64))],
                       point_data={"displacement": displacement},
