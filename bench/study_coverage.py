@@ -1,6 +1,6 @@
 """Coverage of the Gauss-Newton 95 % intervals over seeded virtual-lab replicates.
 
-    python bench/study_coverage.py [--replicates 40] [--joint] [--lab] [--no-mesh-check]
+    python bench/study_coverage.py [--replicates 40] [--joint] [--lab] [--no-mesh-check] [--workers 2]
 
 Truth run on a finer mesh (--truth-mesh, 0.175 mm) than the calibration (the coarse ring,
 0.7 mm, with the mesh check at 0.35 mm unless --no-mesh-check);
@@ -37,45 +37,61 @@ def main() -> None:
     ap.add_argument("--no-mesh-check", action="store_true", help="leave out the mesh check at the estimate")
     ap.add_argument("--lab", action="store_true",
                     help="add the lab tests of data/ring/lab_tests_plan.csv, measured on each truth (seeded)")
+    ap.add_argument("--workers", type=int, default=1, help="replicates run in parallel processes")
     args = ap.parse_args()
     rng = np.random.default_rng(2026)
     names = ["R", "alpha"] if args.joint else ["R"]
-    hits = {n: [] for n in names}
-    ident_hits = {n: [] for n in names}
-    evals, evals_fine = [], []
+    # the truths are drawn in order before any replicate runs: the same for any --workers
+    truths = [{"R": round(float(rng.uniform(0.4, 1.0)), 3), "alpha": round(float(rng.uniform(0.03, 0.13)), 3)}
+              for _ in range(args.replicates)]
     t0 = time.perf_counter()
-    for i in range(args.replicates):
-        truth = {"R": round(float(rng.uniform(0.4, 1.0)), 3), "alpha": round(float(rng.uniform(0.03, 0.13)), 3)}
-        sim = FEMap(CASE, PLAN, mesh_size=args.truth_mesh)(truth)
-        meas = noisy_map(sim, 3, 0.015, 0.005, 0.02, seed=1000 + i, porosity_error=0.03)
-        fixed = {} if args.joint else {"alpha": truth["alpha"]}
-        model = FEMap(CASE, PLAN, fixed=fixed)
-        tests = synthesise(model.card(truth), read_lab_tests(LAB_PLAN, require_values=False),
-                           seed=2000 + i) if args.lab else None
-        out = calibrate(model, meas, {n: BOUNDS[n] for n in names}, {n: START[n] for n in names},
-                        fine_model=None if args.no_mesh_check else model.refined(2.0), lab_tests=tests)
-        evals.append(out["evaluations"])
-        row = []
-        for n in names:
-            lo, hi = out["interval"][n]
-            assert lo <= out["estimate"][n] <= hi
-            hit = lo <= truth[n] <= hi
-            hits[n].append(hit)
-            if out["identifiable"][n]:
-                ident_hits[n].append(hit)
-            row.append(f"{n} {truth[n]:.3f} -> {out['estimate'][n]:.4f} [{lo:.4f}, {hi:.4f}] "
-                       f"{'covered' if hit else 'MISSED'}{'' if out['identifiable'][n] else ' (not identifiable)'}")
-        print(f"{i:3d}  " + "; ".join(row) + f"; {out['evaluations']} FE runs + {out['refined_evaluations']} refined", flush=True)
-        evals_fine.append(out["refined_evaluations"])
+    jobs = [(i, truths[i], names, args) for i in range(args.replicates)]
+    if args.workers > 1:
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(args.workers) as pool:
+            results = list(pool.map(replicate, jobs))
+    else:
+        results = [replicate(j) for j in jobs]
+    hits = {n: [r["hit"][n] for r in results] for n in names}
+    ident_hits = {n: [r["hit"][n] for r in results if r["identifiable"][n]] for n in names}
+    evals = [r["evaluations"] for r in results]
+    evals_fine = [r["refined_evaluations"] for r in results]
     n = args.replicates
     lo_b, hi_b = stats.binom.ppf([0.025, 0.975], n, 0.95) / n
     print(f"\n{n} replicates, {time.perf_counter() - t0:.0f} s; FE runs per calibration: median "
           f"{int(np.median(evals))}, max {max(evals)} on the search mesh; median {int(np.median(evals_fine))}, "
-          f"max {max(evals_fine)} on the refined mesh")
+          f"max {max(evals_fine)} on the refined mesh; total median {int(np.median(np.add(evals, evals_fine)))}")
     for nm in names:
         print(f"coverage of {nm}: {np.mean(hits[nm]):.3f} (all intervals), "
               f"{np.mean(ident_hits[nm]) if ident_hits[nm] else float('nan'):.3f} over the "
               f"{len(ident_hits[nm])} called identifiable; binomial 95 % range at 0.95: [{lo_b:.3f}, {hi_b:.3f}]")
+
+
+def replicate(job) -> dict:
+    """One seeded virtual lab and its calibration; prints its line when done."""
+    i, truth, names, args = job
+    sim = FEMap(CASE, PLAN, mesh_size=args.truth_mesh)(truth)
+    meas = noisy_map(sim, 3, 0.015, 0.005, 0.02, seed=1000 + i, porosity_error=0.03)
+    fixed = {} if args.joint else {"alpha": truth["alpha"]}
+    model = FEMap(CASE, PLAN, fixed=fixed)
+    tests = synthesise(model.card(truth), read_lab_tests(LAB_PLAN, require_values=False),
+                       seed=2000 + i) if args.lab else None
+    out = calibrate(model, meas, {n: BOUNDS[n] for n in names}, {n: START[n] for n in names},
+                    fine_model=None if args.no_mesh_check else model.refined(2.0), lab_tests=tests)
+    res = {"hit": {}, "identifiable": {}, "evaluations": out["evaluations"],
+           "refined_evaluations": out["refined_evaluations"]}
+    row = []
+    for n in names:
+        lo, hi = out["interval"][n]
+        assert lo <= out["estimate"][n] <= hi
+        hit = lo <= truth[n] <= hi
+        res["hit"][n], res["identifiable"][n] = hit, bool(out["identifiable"][n])
+        row.append(f"{n} {truth[n]:.3f} -> {out['estimate'][n]:.4f} [{lo:.4f}, {hi:.4f}] "
+                   f"{'covered' if hit else 'MISSED'}{'' if out['identifiable'][n] else ' (not identifiable)'}")
+    print(f"{i:3d}  " + "; ".join(row) + f"; {out['evaluations']} FE runs + {out['refined_evaluations']} refined",
+          flush=True)
+    return res
 
 
 if __name__ == "__main__":

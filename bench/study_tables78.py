@@ -1,7 +1,7 @@
 """The dissertation's Tables 7 and 8 on the ring: ev_pl max/min and max plastic strain vs R and alpha.
 
 Sweeps R at alpha = 0.01 (Table 7) and alpha at R = 0.7 (Table 8) on the ring
-case, one FE run per row of the seed's tables (/work/shared/reference/ or
+case, one FE run per row of the seed's tables (data/seed/ or
 --reference), and prints our ev_pl (= -PEQC4) max/min and max
 eq_plastic_strain (PEMAG) beside the seed's, with run status.  Rows with
 alpha >= cos(beta)/sin^2(beta) (0.235 at beta = 77.1 deg) lie outside the
@@ -37,7 +37,7 @@ from solver.fe.result import to_dataset, write_result
 from solver.fe.solve import solve
 
 ROOT = Path(__file__).resolve().parents[1]
-REFERENCE = Path("/work/shared/reference")
+REFERENCE = ROOT / "data" / "seed"      # the dissertation's Tables 7 and 8, transcribed
 
 
 def run_point(case_path: str, size: float | None, R: float, alpha: float, out: str) -> dict:
@@ -161,8 +161,8 @@ def main(argv=None) -> int:
     ap.add_argument("--jobs", type=int, default=1)
     args = ap.parse_args(argv)
     (args.out / "runs").mkdir(parents=True, exist_ok=True)
-    seed7 = pd.read_csv(args.reference / "seed-table7-R-sweep.csv", comment="#")
-    seed8 = pd.read_csv(args.reference / "seed-table8-alpha-sweep.csv", comment="#")
+    seed7 = pd.read_csv(args.reference / "table7-R-sweep.csv", comment="#")
+    seed8 = pd.read_csv(args.reference / "table8-alpha-sweep.csv", comment="#")
     t_start = time.perf_counter()
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
         t7 = study(seed7, {"alpha": 0.01}, "R", args, pool)

@@ -1,6 +1,6 @@
-# The embedded default: calibrate R and alpha of the dissertation's ring against a
+# The embedded default: calibrate R, alpha and the wall friction mu of the dissertation's ring against a
 # virtual experiment (three specimens of synthetic micrographs of a known truth,
-# R = 0.88, alpha = 0.09, computed on a finer mesh), then verify on a three-level hub.
+# R = 0.88, alpha = 0.09, mu = 0.17, computed on a finer mesh), then verify on a three-level hub.
 # Every key is described in config/schema.yaml (types, bounds, defaults).
 case: ring
 
@@ -19,6 +19,7 @@ calibration:
   parameters:
     R: {lower: 0.01, upper: 1.5, start: 0.3}
     alpha: {lower: 0.01, upper: 0.22, start: 0.05}
+    mu: {lower: 0.05, upper: 0.35, start: 0.12}   # die and core-rod wall friction (the truth's is 0.17)
   # The map alone hardly separates R from alpha (it determines about R + 5 alpha): four
   # constant-p shear tests of compacts pre-compacted at 300 MPa (a virtual lab's, made by
   # python -m capfit labtests synth data/ring/lab_tests_plan.csv --material config/ring-material.yaml
@@ -32,7 +33,7 @@ calibration:
   # is reported identifiable when its 95 % interval, discretisation allowance included, lies
   # inside its bounds and is no wider than +- precision; otherwise the report says which
   # combination the data determine.
-  precision: {R: 0.03, alpha: 0.01}
+  precision: {R: 0.03, alpha: 0.01, mu: 0.02}
 
 verification:
   fe_case: config/cases/hub.yaml

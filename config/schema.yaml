@@ -25,7 +25,7 @@ definitions:
               Instead of a truth file: material values of the truth, e.g. {R: 0.62, alpha: 0.05}; the
               workflow runs the part's FE case at them on the mesh truth_mesh and photographs that.
               Every calibrated parameter must be given; a fixed one defaults to its fixed value.
-            propertyNames: {enum: [d, beta, R, alpha, K, ev_pl0, mu]}
+            propertyNames: {enum: [d, beta, R, alpha, K, ev_pl0, mu, mu_scale, hardening_scale]}
             additionalProperties: {type: number}
           truth_mesh: {type: number, exclusiveMinimum: 0,
                        description: "element size (mm) of the truth run; default: half the case's"}
@@ -109,16 +109,19 @@ properties:
       parameters:
         type: object
         description: >
-          Calibrated material parameters (1 to 4 of d, beta, R, alpha, K, ev_pl0) with bounds
-          and start; the seed's search space is R in (0.01, 1.5), alpha in (0.01, 0.22).
-        propertyNames: {enum: [d, beta, R, alpha, K, ev_pl0, mu]}
+          Calibrated parameters (1 to 4) with bounds and start: card values d, beta, R, alpha, K,
+          ev_pl0; mu (every wall's Coulomb friction, one constant) or mu_scale (a factor on the case's
+          friction laws, a table mu(rho) keeping its shape); hardening_scale (a factor on the
+          hardening law's cap pressure pb).  The seed's search space is R in (0.01, 1.5), alpha in
+          (0.01, 0.22).
+        propertyNames: {enum: [d, beta, R, alpha, K, ev_pl0, mu, mu_scale, hardening_scale]}
         additionalProperties: {$ref: "#/definitions/parameter"}
         minProperties: 1
         maxProperties: 4
       fixed:
         type: object
         description: "Material values held fixed over the card's, e.g. {alpha: 0.09} to calibrate R alone."
-        propertyNames: {enum: [d, beta, R, alpha, K, ev_pl0, mu]}
+        propertyNames: {enum: [d, beta, R, alpha, K, ev_pl0, mu, mu_scale, hardening_scale]}
         additionalProperties: {type: number}
         default: {}
       method:
@@ -140,7 +143,7 @@ properties:
         description: >
           Largest acceptable 95 % half-width per calibrated parameter, e.g. {R: 0.03, alpha: 0.01}; a
           parameter whose interval is wider (or leaves its bounds) is reported not identifiable.
-        propertyNames: {enum: [d, beta, R, alpha, K, ev_pl0, mu]}
+        propertyNames: {enum: [d, beta, R, alpha, K, ev_pl0, mu, mu_scale, hardening_scale]}
         additionalProperties: {type: number, exclusiveMinimum: 0}
         default: {}
       offset:

@@ -1,6 +1,6 @@
 """A throw-away one-node SLURM cluster for testing the workflow's cluster path.
 
-Follows ``/work/shared/design/slurm-local.md``.  Everything lives in a
+Everything lives in a
 scratch folder: the cluster's own munge socket, ``slurm.conf``, free TCP ports,
 state, spool, pid and log files.  The one file outside it is
 ``/etc/slurm/slurm.conf``, a symlink to the scratch config, needed because the

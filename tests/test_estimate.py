@@ -73,6 +73,33 @@ def test_search_reaches_the_least_squares_optimum():
     assert opt.n_evaluations <= 15
 
 
+def test_a_central_difference_start_near_the_optimum_ends_in_one_step():
+    """The mesh check's second search (start_central): from a start about one standard error off, the
+    start with its central differences (2k + 1 runs) and one confirmed step (1 run) give the optimum to
+    a small fraction of a standard error, with the intervals of a full search."""
+    truth = {"a": 1.7, "b": -0.4}
+    meas = measured(truth, seed=3)
+    full = run(meas).summary()
+    se = np.array([full["se"]["a"], full["se"]["b"]])
+    est = np.array([full["estimate"]["a"], full["estimate"]["b"]])
+    near = dict(zip("ab", (est + 1.0 * se).tolist()))
+    opt = run(meas, start=near, start_central=True)
+    assert opt.stopping_reason.startswith("CONVERGED: one Gauss-Newton step"), opt.state["log"]
+    assert opt.n_evaluations == 2 * 2 + 2
+    summ = opt.summary()
+    one = np.array([summ["estimate"]["a"], summ["estimate"]["b"]])
+    assert np.all(np.abs(one - est) < 0.1 * se), (one, est, se)
+    for n in "ab":
+        assert summ["se"][n] == pytest.approx(full["se"][n], rel=0.05)
+    # a start far off (the one-step promise above ONE_STEP_MAX) goes on searching
+    far = dict(zip("ab", (est + 6.0 * se).tolist()))
+    opt = run(meas, start=far, start_central=True)
+    assert not opt.stopping_reason.startswith("CONVERGED: one Gauss-Newton step"), opt.state["log"]
+    assert opt.stopping_reason.startswith("CONVERGED")
+    far_est = np.array([opt.summary()["estimate"][n] for n in "ab"])
+    assert np.all(np.abs(far_est - est) < 0.1 * se)
+
+
 def test_interval_coverage_at_nominal_rate():
     """200 seeded replicates: the 95 % intervals of both parameters cover the truth at 95 %
     within the binomial spread (99 % two-sided range of 200 trials)."""

@@ -229,3 +229,46 @@ def test_case_errors_are_card_errors(tmp_path):
     case.write_text(RING.read_text().replace("../ring-material.yaml", "card.yaml"))
     with pytest.raises(CardError, match=r"card\.yaml: key 'R'"):
         load_case(case)
+
+
+# ---- design values that scale a law of the case -------------------------------------------------
+def test_hardening_scale_multiplies_the_cap_pressure_of_either_law():
+    from solver.fe.case import with_design_values
+
+    ring = load_case(RING)                            # exponential law ev = W (1 - exp(-D pb))
+    table = copy.deepcopy(ring.to_dict())
+    table["material"]["hardening"] = {"ev_pl": [0.0, 0.3, 0.6, 0.9], "pb": [1.0, 80.0, 250.0, 900.0]}
+    for case in (ring, load_case(table)):
+        scaled = with_design_values(case, {"hardening_scale": 1.37})
+        for ev in (0.05, 0.2, 0.45, 0.7):
+            assert scaled.material.pb(ev) == pytest.approx(1.37 * case.material.pb(ev), rel=1e-12)
+        assert scaled.friction == case.friction and scaled.material.R == case.material.R
+
+
+def test_mu_scale_keeps_the_shape_of_a_friction_table():
+    from solver.fe.case import with_design_values
+
+    data = copy.deepcopy(load_case(RING).to_dict())
+    data["friction"]["die"] = {"relative_density": [0.4, 0.95], "mu": [0.14, 0.07]}
+    case = load_case(data)
+    out = with_design_values(case, {"mu_scale": 0.8})
+    assert isinstance(out.friction.die, FrictionTable)
+    assert out.friction.die.relative_density == case.friction.die.relative_density
+    assert np.allclose(out.friction.die.mu, [0.112, 0.056], rtol=0, atol=1e-15)
+    assert out.friction.core_rod == pytest.approx(0.8 * case.friction.core_rod, rel=1e-15)
+    assert out.friction.punch == case.friction.punch       # punch faces are not walls
+
+
+@pytest.mark.parametrize("values, words", [
+    ({"hardening_scale": 0.0}, ["hardening_scale", "outside [0.1, 10]"]),
+    ({"hardening_scale": float("nan")}, ["hardening_scale"]),
+    ({"mu_scale": 6.0}, ["mu_scale", "above 1"]),
+    ({"mu_scale": 0.5, "mu": 0.1}, ["mu and mu_scale exclude each other"]),
+])
+def test_bad_scale_values_are_named(values, words):
+    from solver.fe.case import with_design_values
+
+    with pytest.raises(CaseError) as err:
+        with_design_values(load_case(RING), values)
+    for w in words:
+        assert w in str(err.value)

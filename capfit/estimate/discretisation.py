@@ -5,7 +5,9 @@ differs by a discretisation error, which a least-squares fit reads partly as a p
 shift and which no residual reveals where it looks like one.  The check runs the search
 twice: on a coarse mesh (the workflow: the case's mesh coarsened by ``search_coarsening``,
 settings COARSE_SEARCH), then on the mesh ``refinement`` times finer (the case's own),
-started at the coarse estimate and its sensitivities, and reports the refined estimate.  Its own
+started at the coarse estimate (settings REFINED_SEARCH: the start and its central differences
+in one batch of 2k + 1 runs, then one Gauss-Newton step, more only when the FE does not confirm
+it), and reports the refined estimate.  Its own
 discretisation error is bounded as in Roache's grid convergence index (GCI):
 
     allowance_95 = safety |x_f - x_h| / (refinement^p - 1),
@@ -28,8 +30,12 @@ from __future__ import annotations
 import numpy as np
 
 #: settings of the first, coarse search: it only has to bring the second one close (within about
-#: half a standard error), and the second starts from its sensitivities
+#: half a standard error); it confirms its convergence with forward differences (a stop on secant
+#: sensitivities alone left R 0.5 from the truth with alpha on its bound, coarse ring, R 0.9 / alpha 0.06)
 COARSE_SEARCH = {"chi2_tol": 0.25, "central_at_estimate": False}
+#: settings of the second search, on the refined mesh: central differences at its start (the coarse
+#: estimate; the coarse mesh's sensitivities differ from the refined one's too much to step with)
+REFINED_SEARCH = {"start_central": True}
 #: observed order of the density map's mesh convergence (ring, 0.7 -> 0.0875 mm)
 ORDER = 1.0
 #: Roache's GCI safety factor for an order established on three or more grids

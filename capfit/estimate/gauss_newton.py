@@ -50,11 +50,14 @@ __all__ = ["GaussNewton", "DEFAULTS", "FORMAT", "default_max_evaluations"]
 FORMAT = "capfit.gauss_newton.state/1"
 DEFAULTS = {"fd_step": 0.01, "trust_radius": 0.25, "chi2_tol": 0.01, "max_evaluations": None,
             "round_rel": 1e-6, "offset": True, "scale": True, "central_at_estimate": True,
-            "confirm_convergence": True}
+            "confirm_convergence": True, "start_central": False}
 
 
 #: measured blocks with a stated noise beside the map: material tests, press records
 KNOWN = ("lab", "press")
+#: largest predicted chi2 decrease (residual variances; about 2 standard errors from the optimum) of
+#: the step from a central-difference start that ends the search when the FE confirms it
+ONE_STEP_MAX = 4.0
 #: secant updates after which the sensitivities are measured again by forward differences
 MAX_SECANT_STEPS = 3
 
@@ -361,7 +364,12 @@ class GaussNewton(StateOptimiser):
 
     def _start(self, x) -> None:
         fd = None if "inherited" in self.state else self._offsets(x)
-        self._submit({"kind": "start", "point": x.tolist(), "fd_points": fd}, [x.tolist()] + (fd or []))
+        back = None
+        if fd is not None and self.state["settings"]["start_central"]:
+            back = [b if b is not None and f is not None and b != f else None
+                    for f, b in zip(fd, self._offsets(x, -1.0))]
+        self._submit({"kind": "start", "point": x.tolist(), "fd_points": fd, "back_points": back},
+                     [x.tolist()] + (fd or []) + (back or []))
 
     def _jacobian(self, why: str, central: bool, then_stop: str | None = None) -> None:
         """Measure the sensitivities at the centre: forward, or central differences (a refine batch,
@@ -427,13 +435,16 @@ class GaussNewton(StateOptimiser):
             if b["fd_points"] is None:
                 sens, kind = s["inherited"], "inherited"
             else:
-                sens, kind = self._difference_sens(x, b["fd_points"], None), "forward"
+                back = b.get("back_points")
+                sens = self._difference_sens(x, b["fd_points"], back)
+                kind = "central" if back is not None else "forward"
                 if isinstance(sens, int):
                     if self._retry(b, sens):
                         return None
                     return self._stop(f"no sensitivity of {names[sens]} at the start: difference runs failed")
             s["centre"] = {"point": b["point"], "sens": sens, "kind": kind}
-            self._log(f"start {dict(zip(names, b['point']))}: wls {e0['values']['wls']:.6g}")
+            self._log(f"start {dict(zip(names, b['point']))}: wls {e0['values']['wls']:.6g}"
+                      + (" (central differences)" if kind == "central" else ""))
         elif b["kind"] in ("jacobian", "refine"):
             sens = self._difference_sens(x, b["fd_points"], b["back_points"])
             if isinstance(sens, int):
@@ -465,8 +476,17 @@ class GaussNewton(StateOptimiser):
                           "trust": s["trust"], "sensitivities": s["centre"]["kind"]})
         if b["kind"] == "refine" and b.get("then_stop"):
             return self._polish(b["then_stop"])
+        if b["kind"] == "start" and s["centre"]["kind"] == "central":
+            return self._propose(one_step=True)
         if b["kind"] == "candidate" and b.get("final"):
             return self._stop(b["final"])
+        if b["kind"] == "candidate" and b.get("one_step") and (
+                b["predicted"] < 1.0 or (b["predicted"] <= ONE_STEP_MAX and 0.5 <= rho <= 2.0)):
+            # a start close to the optimum (a coarse mesh's estimate): one step on central
+            # differences that the FE confirmed is the one-step estimator; its sensitivities are the
+            # start's, carried along the step by the secant update
+            return self._stop(f"CONVERGED: one Gauss-Newton step on central differences from the start "
+                              f"(promised {b['predicted']:.3g}, gained {m_c - m:.3g} residual variances)")
         c = s["centre"]
         if b["kind"] == "candidate" and c["kind"] == "secant" and c["age"] >= MAX_SECANT_STEPS:
             # Broyden's update leaves a parameter's column as it was while the steps do not move it
@@ -544,7 +564,7 @@ class GaussNewton(StateOptimiser):
                                 "(the estimate is the last accepted point)")
         self._propose()
 
-    def _propose(self) -> None:
+    def _propose(self, one_step: bool = False) -> None:
         s = self.state
         c = s["centre"]
         lo, hi = self._bounds
@@ -569,4 +589,7 @@ class GaussNewton(StateOptimiser):
             return self._stop(why)
         da = (cand - x) / span
         predicted = chi2 - float(np.sum((r + Jc @ da) ** 2))
-        self._submit({"kind": "candidate", "point": cand.tolist(), "predicted": predicted}, [cand.tolist()])
+        batch = {"kind": "candidate", "point": cand.tolist(), "predicted": predicted}
+        if one_step:
+            batch["one_step"] = True
+        self._submit(batch, [cand.tolist()])

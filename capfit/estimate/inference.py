@@ -97,9 +97,10 @@ def summarise(x, residual, jacobian, names, bounds, precision=None, level=0.95,
     corr = out["correlation"]
     for i, n in enumerate(names):
         for j in on_bound:
-            if j != i and ident[n] and corr is not None and abs(corr[i][j]) > CORRELATION_AT_BOUND:
-                ident[n], reasons[n] = False, (f"its interval is conditional on {names[j]} at its bound "
-                                               f"({x[j]:g}), with which it is correlated ({corr[i][j]:+.2f})")
+            if j != i and corr is not None and abs(corr[i][j]) > CORRELATION_AT_BOUND:
+                why = (f"its interval is conditional on {names[j]} at its bound ({x[j]:g}), with which it is "
+                       f"correlated ({corr[i][j]:+.2f}): it may lie outside it")
+                ident[n], reasons[n] = False, why if ident[n] else f"{reasons[n]}; {why}"
     out["identifiable"], out["reason"] = ident, reasons
     # combinations: eigen-directions of the information, scaled to the bound ranges for choosing
     # the leading parameter, best determined first

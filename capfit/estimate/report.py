@@ -16,6 +16,21 @@ def _known_entries(opt, summ, name):
     return {"chi2": summ[name]["chi2"], "n": summ[name]["n"], "rows": rows}
 
 
+#: the data that determine a parameter the map does not (docs/identifiability.md, docs/estimation.md)
+WHAT_DETERMINES = {
+    "R": "a Brazilian disc or constant-p shear test of a compact whose peak lies on the transition arc "
+         "(calibration.lab_tests) separates R from alpha",
+    "alpha": "a Brazilian disc or constant-p shear test of a compact whose peak lies on the transition arc "
+             "(calibration.lab_tests) separates alpha from R",
+    "mu": "the press record of the punch forces (calibration.press_record) determines the wall friction",
+    "mu_scale": "the press record of the punch forces (calibration.press_record) determines the wall friction",
+    "hardening_scale": "the press record (calibration.press_record) or a closed-die test (calibration.lab_tests) "
+                       "determines the hardening",
+    "d": "strength tests on the shear line (Brazilian discs above the transition range) determine d and beta",
+    "beta": "strength tests on the shear line (Brazilian discs above the transition range) determine d and beta",
+}
+
+
 def _advice(name, summ) -> str:
     """What would narrow the interval: the larger of its two shares decides."""
     stat = (summ.get("statistical_half_width") or {}).get(name)
@@ -23,9 +38,10 @@ def _advice(name, summ) -> str:
     if disc is not None and stat is not None and disc > stat:
         return (f"the FE discretisation dominates (allowance ±{disc:.3g} against ±{stat:.3g} from the data): "
                 "a finer mesh in the FE case (mesh.size) shrinks it")
-    return (f"fix {name} (calibration.fixed: {{{name}: VALUE}}) or add data that determine it: lab tests "
-            "whose path ends in the transition zone (calibration.lab_tests) separate R from alpha; more "
-            "photos or specimens narrow the map's share (docs/estimation.md)")
+    what = WHAT_DETERMINES.get(name, "more or other data")
+    return (f"fix {name} (calibration.fixed: {{{name}: VALUE}}) or add data that determine it: {what}; "
+            "more photos or specimens narrow the map's share; `snakemake --cores 2 design` predicts the "
+            "interval each candidate measurement would give (docs/identifiability.md)")
 
 
 def calibration_entries(opt: GaussNewton, precision=None, fine: GaussNewton | None = None,

@@ -108,7 +108,7 @@ def calibrate(model, measurement, parameters: dict, start: dict, precision=None,
     ``press_record``: measured press readings (capfit.press), from each run's force history."""
     from ..labtests import LabTestError, lab_measurement, simulate
     from ..press import press_measurement, simulate_press
-    from .discretisation import COARSE_SEARCH, mesh_check_summary
+    from .discretisation import COARSE_SEARCH, REFINED_SEARCH, mesh_check_summary
     from .gauss_newton import GaussNewton
 
     lab = lab_measurement(lab_tests) if lab_tests else None
@@ -135,10 +135,24 @@ def calibrate(model, measurement, parameters: dict, start: dict, precision=None,
             opt.tell([evaluate(m, p) for p in opt.ask()])
         return opt
 
+    if lab_tests:
+        from solver.fe.case import FRICTION_PARAMETERS
+
+        from .prefit import lab_start
+
+        def lab_values(p):
+            try:
+                return simulate(model.card(p), lab_tests)
+            except LabTestError:
+                return None
+
+        start = lab_start(list(parameters), parameters, start, [t.value for t in lab_tests],
+                          [t.sigma for t in lab_tests], lab_values,
+                          seen=set(parameters) - set(FRICTION_PARAMETERS))[0]
     opt = search(model, start, **(COARSE_SEARCH if fine_model is not None else {}))
     out, fine = None, None
     if fine_model is not None and opt.best() is not None:
-        fine = search(fine_model, opt.best()["point"], opt.sensitivities())
+        fine = search(fine_model, opt.best()["point"], **REFINED_SEARCH)
         out = mesh_check_summary(opt, fine, precision, refinement)
     if out is None:
         out = opt.summary(precision=precision) or {}

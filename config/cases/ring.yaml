@@ -1,4 +1,4 @@
-# The dissertation's calibration ring (seed chapters 3-4; /work/shared/reference/seed-ring-case.md):
+# The dissertation's calibration ring (its chapters 3-4):
 # FLC2-4808 iron powder, OD 22.4 mm, ID 14.7 mm, fill height 31.0 mm pressed to 15.5 mm
 # (compression ratio 2) on a double-action press; rigid die, core rod and punches; punches
 # tied to the powder; Coulomb friction 0.17 on die wall and core rod (Kwon et al. 1997).

@@ -276,8 +276,14 @@ class Case(Punches):
 # loading and validation
 # ---------------------------------------------------------------------------
 #: design parameters that are not material-card values: ``mu``, the Coulomb friction of every wall
-#: (die, core rod and the side faces of neighbouring punches) as one constant
-FRICTION_PARAMETERS = ("mu",)
+#: (die, core rod and the side faces of neighbouring punches) as one constant; ``mu_scale``, a factor
+#: on every wall's friction law as the case gives it (a constant or a table mu(rho) keeps its shape);
+#: ``hardening_scale``, a factor on the hardening law's cap pressure pb(ev_pl) (a table's pb, or
+#: 1/D of the exponential law ev_pl = W (1 - exp(-D pb)))
+FRICTION_PARAMETERS = ("mu", "mu_scale")
+DESIGN_PARAMETERS = FRICTION_PARAMETERS + ("hardening_scale",)
+#: allowed range of the scale factors
+SCALE_RANGE = (0.1, 10.0)
 
 
 def divisions(length: float, size: float) -> int:
@@ -306,18 +312,61 @@ def element_count(columns, size: float) -> int:
     return n
 
 
-def with_design_values(case: Case, values) -> Case:
-    """The case at design values: card values (R, alpha, ...) replaced in its material, ``mu`` in
-    its wall friction; each re-validated (a CardError names the value)."""
+def _scale(source, name: str, value) -> float:
+    f = float(value)
+    if not (math.isfinite(f) and SCALE_RANGE[0] <= f <= SCALE_RANGE[1]):
+        raise CaseError(f"{source}: design value {name} = {value!r} outside [{SCALE_RANGE[0]:g}, "
+                        f"{SCALE_RANGE[1]:g}] (a factor on the case's law)")
+    return f
+
+
+def scaled_friction(law, factor: float):
+    """A wall's friction law times ``factor`` (a constant, or a table whose mu values are scaled)."""
+    if isinstance(law, FrictionTable):
+        return FrictionTable(law.relative_density, tuple(factor * m for m in law.mu))
+    return factor * float(law)
+
+
+def scaled_hardening(law, factor: float):
+    """The hardening law with its cap pressure pb(ev_pl) multiplied by ``factor``."""
+    from ..card import HardeningExponential, HardeningTable
+
+    if isinstance(law, HardeningExponential):
+        return {"W": law.W, "D": law.D / factor}
+    if isinstance(law, HardeningTable):
+        return {"ev_pl": list(law.ev_pl), "pb": [factor * p for p in law.pb]}
+    raise TypeError(f"unknown hardening law {type(law).__name__}")
+
+
+def with_design_values(case, values):
+    """The case at design values: card values (R, alpha, ...) replaced in its material, ``mu`` or
+    ``mu_scale`` in its wall friction, ``hardening_scale`` in its hardening law; each re-validated
+    (a CaseError or CardError names the value)."""
     import dataclasses
 
-    mat = {k: float(v) for k, v in values.items() if k not in FRICTION_PARAMETERS}
+    values = dict(values)
+    if "mu" in values and "mu_scale" in values:
+        raise CaseError(f"{case.source}: design values mu and mu_scale exclude each other (mu sets every "
+                        "wall to one constant, mu_scale multiplies the case's laws)")
+    mat = {k: float(v) for k, v in values.items() if k not in DESIGN_PARAMETERS}
+    if "hardening_scale" in values:
+        mat["hardening"] = scaled_hardening(case.material.hardening,
+                                            _scale(case.source, "hardening_scale", values["hardening_scale"]))
     out = dataclasses.replace(case, material=case.material.with_values(**mat)) if mat else case
+    walls = ("die", "core_rod", "side")
     if "mu" in values:
         mu = float(values["mu"])
         if not (math.isfinite(mu) and 0.0 <= mu <= 1.0):
             raise CaseError(f"{case.source}: design value mu = {values['mu']!r} outside [0, 1] (Coulomb wall friction)")
-        out = dataclasses.replace(out, friction=dataclasses.replace(out.friction, die=mu, core_rod=mu, side=mu))
+        out = dataclasses.replace(out, friction=dataclasses.replace(out.friction, **{w: mu for w in walls}))
+    if "mu_scale" in values:
+        f = _scale(case.source, "mu_scale", values["mu_scale"])
+        laws = {w: scaled_friction(getattr(out.friction, w), f) for w in walls}
+        top = max(max(v.mu) if isinstance(v, FrictionTable) else v for v in laws.values())
+        if top > 1.0:
+            raise CaseError(f"{case.source}: design value mu_scale = {f:g} takes the wall friction to {top:g} "
+                            "(above 1)")
+        out = dataclasses.replace(out, friction=dataclasses.replace(out.friction, **laws))
     return out
 
 

@@ -70,7 +70,7 @@ def load(args):
     import dataclasses
 
     from ..card import load_material
-    from .case import FRICTION_PARAMETERS, load_case, with_design_values
+    from .case import DESIGN_PARAMETERS, load_case, with_design_values
 
     case = load_case(args.case)
     material = case.material
@@ -79,10 +79,11 @@ def load(args):
     values = _overrides(getattr(args, "set", []))
     case = dataclasses.replace(case, material=material)
     if values:
-        allowed = list(material.to_dict()) + list(FRICTION_PARAMETERS)
+        allowed = list(material.to_dict()) + list(DESIGN_PARAMETERS)
         unknown = sorted(set(values) - set(allowed))
         if unknown:
-            raise CardError(f"--set {unknown[0]}: not a material parameter or mu (wall friction); allowed: "
+            raise CardError(f"--set {unknown[0]}: not a material parameter, mu or mu_scale (wall friction) or "
+                            f"hardening_scale; allowed: "
                             f"{', '.join(allowed)}")
         case = with_design_values(case, values)
     limit = getattr(args, "time_limit", None)

@@ -145,11 +145,10 @@ def frozen_case(role, refinement=1.0, mesh_size=None, material=None):
     card = built_material()
     if card is not None:
         case["material"] = card
-    for name, value in (material or {}).items():
-        if name == "mu":        # a design value of the walls, not of the card
-            case["friction"].update(die=float(value), core_rod=float(value), side=float(value))
-        else:
-            case["material"][name] = float(value)
+    if material:            # card values, and the walls' and hardening's design values (solver.fe.case)
+        from solver.fe.case import with_design_values
+
+        case = with_design_values(load_case(case), material).to_dict()
     case.pop("time_limit_s", None)
     keyed = json.loads(json.dumps(case))
     for name in OVERRIDDEN:
@@ -248,13 +247,13 @@ def optimiser_settings(stage="search"):
     """The optimiser's settings from the config; with the mesh check the first (coarse) search only
     brings the second close (capfit.estimate.discretisation.COARSE_SEARCH)."""
     if METHOD == "gauss_newton":
-        from capfit.estimate.discretisation import COARSE_SEARCH
+        from capfit.estimate.discretisation import COARSE_SEARCH, REFINED_SEARCH
 
         s = {k: CAL[k] for k in ("fd_step", "trust_radius", "chi2_tol", "offset", "scale") if k in CAL}
         if "max_evaluations" in CAL:
             s["max_evaluations"] = CAL["max_evaluations"]
-        if MESH_CHECK and stage == "search":
-            s.update(COARSE_SEARCH)
+        if MESH_CHECK:
+            s.update(COARSE_SEARCH if stage == "search" else REFINED_SEARCH)
         return s
     s = {k: CAL[k] for k in ("absobj", "dvconv", "region_half") if k in CAL}
     if "maxdes" in CAL:

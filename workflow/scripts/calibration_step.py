@@ -29,6 +29,14 @@ tests = read_lab_tests(sm.input.lab_tests) if "lab_tests" in sm.input.keys() els
 case = load_case(sm.input.case) if tests else None
 
 
+def lab_values(point):
+    """The lab tests simulated at a point (None when the material point cannot follow one)."""
+    try:
+        return simulate(with_design_values(case, {**p.fixed, **point}).material, tests)
+    except LabTestError:
+        return None
+
+
 def with_lab(point, result):
     """A comparison's result plus the lab tests simulated at its point (a failed test fails the point)."""
     if tests is None or result.get("status") == "failed":
@@ -50,13 +58,25 @@ if k == 0:
         extra["press"] = press_measurement(read_press_record(sm.input.press_record))
     coarse = None
     if "coarse" in sm.input.keys():
-        # the mesh check: the search again on the case's mesh, from the coarse estimate and its sensitivities
-        first = load_optimiser(sm.input.coarse)
-        coarse = first.best()
-        if coarse is not None:
-            extra["sensitivities"] = first.sensitivities()
-    opt = cls.create(p.bounds, coarse["point"] if coarse else p.start, measurement=measurement,
-                     **extra, **dict(p.settings))
+        # the mesh check: the search again on the case's mesh, from the coarse estimate (which measures
+        # its own sensitivities there: settings REFINED_SEARCH)
+        coarse = load_optimiser(sm.input.coarse).best()
+    start = coarse["point"] if coarse else dict(p.start)
+    prefit_log = None
+    if tests and cls is GaussNewton and "coarse" not in sm.input.keys():
+        # the start moved onto the material tests (capfit.estimate.prefit): no FE run
+        from capfit.estimate.prefit import lab_start
+        from solver.fe.case import FRICTION_PARAMETERS
+
+        moved, chi0, chi1, n_sim = lab_start(list(p.bounds), p.bounds, start, [t.value for t in tests],
+                                             [t.sigma for t in tests], lab_values,
+                                             seen=set(p.bounds) - set(FRICTION_PARAMETERS))
+        prefit_log = (f"start {start} -> {moved} on the lab tests (chi2 {chi0:.4g} -> {chi1:.4g}, "
+                      f"{n_sim} material-point simulations)")
+        start = moved
+    opt = cls.create(p.bounds, start, measurement=measurement, **extra, **dict(p.settings))
+    if prefit_log:
+        opt.state["log"].insert(0, f"[0] {prefit_log}")
     if "coarse" in sm.input.keys() and coarse is None:
         opt.abandon("mesh check not run: the search has no estimate")
 else:
