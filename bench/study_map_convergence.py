@@ -13,7 +13,6 @@ import argparse
 import math
 import time
 
-import numpy as np
 
 from capfit.estimate.virtual_lab import FEMap, PhotoPlan
 

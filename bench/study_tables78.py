@@ -31,7 +31,7 @@ import numpy as np
 import pandas as pd
 
 from solver.card import alpha_limit
-from solver.fe.case import MeshSpec, load_case
+from solver.fe.case import load_case
 from solver.fe.mesh import build_mesh
 from solver.fe.result import to_dataset, write_result
 from solver.fe.solve import solve

@@ -2,7 +2,7 @@
 
 Each subcommand lives in its own module, which provides ``add_parser(subparsers)``
 registering a parser whose ``func`` default takes the parsed args and returns an
-exit code.  A module listed in ``SUBCOMMANDS`` that is not present yet is skipped.
+exit code.
 """
 from __future__ import annotations
 
@@ -24,13 +24,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m capfit", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
     for name in SUBCOMMANDS:
-        try:
-            module = importlib.import_module(name)
-        except ModuleNotFoundError as exc:
-            if exc.name and (name == exc.name or name.startswith(exc.name + ".")):
-                continue
-            raise
-        module.add_parser(sub)
+        importlib.import_module(name).add_parser(sub)
     return parser
 
 

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import csv
 import os
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
@@ -240,8 +240,3 @@ def _write_csv(path: Path, rows: list[dict], columns: list[str]) -> None:
         writer.writeheader()
         writer.writerows(rows)
     os.replace(tmp, path)
-
-
-def settings_summary(exp: VirtualExperiment) -> dict:
-    """The generator settings as plain data (kept in the CLI's log and the tests' messages)."""
-    return {"seed": exp.seed, "pores": asdict(exp.pores), "optics": asdict(exp.optics), "grid": asdict(exp.grid)}

@@ -19,7 +19,7 @@ from solver.fe.result import to_dataset
 from solver.fe.solve import solve
 
 HERE = Path(__file__).resolve().parent
-TRUTH = {"R": 0.88, "alpha": 0.09}
+from make_truth import TRUTH  # noqa: E402  (the demo's truth values, in one place)
 SEED = 2013
 
 

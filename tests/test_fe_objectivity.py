@@ -97,7 +97,7 @@ def test_element_rigid_rotation_through_kinematics_pass():
     s0 = np.array([[-120.0, -40.0, -70.0, 25.0, 0.0, 0.0]])
     out = [np.empty((1, 6)) for _ in range(3)] + [np.empty((1, 3, 4)), np.empty((1, 3, 4)), np.empty(1),
                                                   np.empty((1, 5))]
-    de, sr, er = out[0], out[1], out[2]
+    de, sr = out[0], out[1]
     kinematics_pass(x0, x1, el, s0, np.zeros((1, 6)), *out)
     assert np.abs(de[0, [0, 1, 3]]).max() < 1e-14
     assert de[0, 2] != 0.0

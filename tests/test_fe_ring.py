@@ -120,7 +120,7 @@ def test_punch_forces_balance_and_history():
 
 def test_convergence_with_increment_size():
     """Halving the (fixed) increment: density change falls about as dt^p; p printed."""
-    diffs, dens = [], []
+    dens = []
     for n in (10, 20, 40):
         case = ring_case(1.0, initial=1.0 / n, maximum=1.0 / n)
         case = dataclasses.replace(case, increments=dataclasses.replace(case.increments, minimum=1e-6))

@@ -5,7 +5,6 @@ keeps it there, with a fixed substep count, the remainder
 |sigma(de + h delta) - sigma(de) - h C delta| must fall as O(h^2) (at
 round-off in the elastic and apex regimes, where the update is linear).
 """
-import math
 
 import numpy as np
 import pytest

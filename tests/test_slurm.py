@@ -16,7 +16,6 @@ from __future__ import annotations
 import contextlib
 import csv
 import filecmp
-import json
 import re
 import shutil
 import signal

@@ -36,7 +36,6 @@ its share of its orbit's modelled force scaled to the orbit's whole area.
 """
 from __future__ import annotations
 
-import math
 
 import numpy as np
 

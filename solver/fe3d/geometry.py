@@ -336,7 +336,6 @@ class PrismGeometry:
 
     def domain_polygon(self):
         """The modelled domain as a shapely polygon (arcs discretised; for plots and checks)."""
-        import shapely
 
         dom = self.outline.polygon()
         for h in self.holes:

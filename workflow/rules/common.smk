@@ -1,4 +1,5 @@
 # Helpers shared by the rules: configuration, run keys, frozen cases, checksums, input functions.
+import functools
 import hashlib
 import json
 import os
@@ -135,6 +136,13 @@ def frozen_case(role, refinement=1.0, mesh_size=None, material=None):
     ``refinement``: the mesh's element size divided by it (the mesh check's case); ``mesh_size``:
     the element size itself; ``material``: card values replaced (a virtual experiment's truth).
     """
+    return _frozen_case(role, float(refinement), mesh_size, tuple(sorted((material or {}).items())))
+
+
+@functools.lru_cache(maxsize=None)
+def _frozen_case(role, refinement, mesh_size, material):
+    """frozen_case, read and validated once per (role, refinement, mesh_size, material items)."""
+    material = dict(material)
     from solver.fe.case import load_case
 
     case = load_case(config[role]["fe_case"]).to_dict()
@@ -357,11 +365,24 @@ def input_checksums(wc):
 
 
 # ---- side studies -------------------------------------------------------------------------------
-# the sensitivity study's centre: the demo's truth (data/make_truth.py: R 0.88, alpha 0.09) or the
-# virtual experiment's truth_parameters
-TRUTH = {"R": 0.88, "alpha": 0.09,
-         **{n: float(v) for n, v in measurement("calibration").get("demo", {}).get("truth_parameters", {}).items()
-            if n in ("R", "alpha")}}
+def demo_truth():
+    """The sensitivity study's centre: the virtual experiment's truth_parameters, or the R and alpha a
+    committed truth field was computed at (its attributes, data/make_truth.py), or the case card's."""
+    from solver.fe.case import load_case
+
+    demo = measurement("calibration").get("demo", {})
+    card = load_case(config["calibration"]["fe_case"]).material
+    out = {"R": float(card.R(1.0)), "alpha": float(card.alpha)}
+    if "truth" in demo and Path(demo["truth"]).is_file():
+        import xarray as xr
+
+        with xr.open_dataset(demo["truth"]) as ds:
+            out.update({n: float(ds.attrs[n]) for n in ("R", "alpha") if n in ds.attrs})
+    out.update({n: float(v) for n, v in demo.get("truth_parameters", {}).items() if n in ("R", "alpha")})
+    return out
+
+
+TRUTH = demo_truth()
 STEPS = {"R": 0.04, "alpha": 0.02}   # central-difference steps of the sensitivity study
 GRID = {"R": [0.5, 0.6, 0.7, 0.8, 0.88, 0.96, 1.05, 1.2], "alpha": [0.01, 0.05, 0.09, 0.13, 0.17, 0.21]}
 
