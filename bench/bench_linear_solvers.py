@@ -96,82 +96,33 @@ def _digest(arrays):
 # --------------------------------------------------------------------------------- the solvers
 
 
-class PardisoLU:
-    """MKL PARDISO (real non-symmetric, mtype 11) on a fixed CSR pattern, through pypardiso's
-    library handle: ``analyse(K)`` (phase 11: reordering, symbolic factorisation) once per
-    pattern, ``factor(K)`` (phase 22) per tangent, ``solve(b)`` (phase 33) -> x with K x = b.
-    ``factor`` analyses first when the pattern is new (or not analysed yet)."""
+def PardisoLU(iparm=None):  # noqa: N802  (a class, built when first needed)
+    """The solver's MKL PARDISO (real non-symmetric, mtype 11; solver/fe/linear.py) on scipy CSR
+    matrices: ``analyse(K)`` (phase 11) once per pattern, ``factor(K)`` (phase 22) per tangent,
+    ``solve(b)`` (phase 33) -> x with K x = b.  ``iparm`` None: MKL's defaults (the bench's
+    variants add CNR).  Imported here, not at the top: a worker sets its thread and MKL_CBWR
+    environment before numpy and MKL load."""
+    import numpy as np
 
-    def __init__(self, iparm=None):
-        import ctypes
+    from solver.fe.linear import Pardiso
 
-        import numpy as np
-        import pypardiso
+    class _PardisoLU(Pardiso):
+        def _pattern(self, K):
+            return self.set_pattern(K.indptr, K.indices, K.shape[0])
 
-        self._np, self._ct = np, ctypes
-        ps = pypardiso.PyPardisoSolver(mtype=11)
-        self._ps = ps                       # keeps the library loaded
-        self._call = ps._mkl_pardiso
-        self.pt = np.zeros(64, dtype=np.int64)
-        self.iparm = np.zeros(64, dtype=np.int32)
-        for k, v in (iparm or {}).items():      # 1-based, as in MKL's documentation
-            self.iparm[k - 1] = v
-        self.ia = self.ja = self.a = None
-        self.n = 0
-        self.analysed = False
+        def analyse(self, K):
+            self._pattern(K)
+            self.a = np.ascontiguousarray(K.data, dtype=np.float64)
+            self._run(11)
+            self.analysed = True
 
-    def _run(self, phase, b=None):
-        np, ct = self._np, self._ct
-        i32 = ct.POINTER(ct.c_int32)
-        f64 = ct.POINTER(ct.c_double)
-        if b is None:
-            b = np.zeros(self.n)
-        b = np.ascontiguousarray(b, dtype=np.float64)
-        x = np.zeros_like(b)
-        err = ct.c_int32(0)
-        perm = np.zeros(0, dtype=np.int32)
-        a = self.a if self.a is not None else np.zeros(1)
-        self._call(self.pt.ctypes.data_as(ct.POINTER(ct.c_int64)), ct.byref(ct.c_int32(1)),
-                   ct.byref(ct.c_int32(1)), ct.byref(ct.c_int32(11)), ct.byref(ct.c_int32(phase)),
-                   ct.byref(ct.c_int32(self.n)), a.ctypes.data_as(f64),
-                   self.ia.ctypes.data_as(i32), self.ja.ctypes.data_as(i32), perm.ctypes.data_as(i32),
-                   ct.byref(ct.c_int32(1)), self.iparm.ctypes.data_as(i32), ct.byref(ct.c_int32(0)),
-                   b.ctypes.data_as(f64), x.ctypes.data_as(f64), ct.byref(err))
-        if err.value != 0:
-            raise RuntimeError(f"PARDISO phase {phase} error {err.value}")
-        return x
+        def factor(self, K, reuse=True):
+            if not (reuse and self._pattern(K) and self.analysed):
+                self.analyse(K)
+            self.a = np.ascontiguousarray(K.data, dtype=np.float64)
+            self._run(22)
 
-    def _pattern(self, K):
-        np = self._np
-        if (self.ia is None or K.shape[0] != self.n or K.indices.size != self.ja.size
-                or not np.array_equal(self.ia, K.indptr + 1) or not np.array_equal(self.ja, K.indices + 1)):
-            self.release()
-            self.n = K.shape[0]
-            self.ia = (K.indptr + 1).astype(np.int32)       # one-based, cached with the pattern
-            self.ja = (K.indices + 1).astype(np.int32)
-            return False
-        return True
-
-    def analyse(self, K):
-        self._pattern(K)
-        self.a = self._np.ascontiguousarray(K.data, dtype=self._np.float64)
-        self._run(11)
-        self.analysed = True
-
-    def factor(self, K, reuse=True):
-        if not (reuse and self._pattern(K) and self.analysed):
-            self.analyse(K)
-        self.a = self._np.ascontiguousarray(K.data, dtype=self._np.float64)
-        self._run(22)
-
-    def solve(self, b):
-        return self._run(33, b)
-
-    def release(self):
-        if self.ia is not None and self.analysed:
-            self.a = self._np.zeros(1)
-            self._run(-1)
-        self.analysed = False
+    return _PardisoLU(iparm=iparm or {})
 
 
 def _time(fn, *a, **k):

@@ -5,9 +5,9 @@ Per increment (step time t0 -> t1, pressing is 0 -> 1):
 - predictor: the previous increment's displacement, scaled by the step ratio;
 - Newton-Raphson on the full (non-symmetric) consistent tangent of
   assembly.py with the tooling's constraints as row operations (contact.py),
-  solved by SciPy's SuperLU (``splu``, the discretisation's ``permc_spec``, measured in
-  bench/bench_fe.py) on the transposed CSR (= CSC) pattern, which saves a
-  format conversion;
+  solved by the discretisation's linear solver (linear.py: SciPy's SuperLU with
+  its ``permc_spec`` for the axisymmetric one, PARDISO or SuperLU in SymmetricMode
+  for the 3-D one; docs/linear-solver.md);
 - backtracking line search: a correction that raises the largest free
   residual is halved (at most ``LINE_SEARCH_MAX`` times);
 - convergence (ABAQUS/Standard's criteria): largest free residual <=
@@ -55,11 +55,10 @@ import time as _time
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.sparse as sp
-from scipy.sparse.linalg import splu
 
 from .case import STEP_STATE
 from .contact import constrain
+from .linear import LinearSolverError, linear_solver
 
 CUTBACK = 0.25
 GROWTH = 1.5
@@ -191,6 +190,7 @@ class _Run:
         self.timings = {"assembly": 0.0, "return_mapping": 0.0, "contact": 0.0, "linear_solve": 0.0}
         self.disc, self.tooling = discretise(case, mesh, self.timings)
         disc = self.disc
+        self.linear = linear_solver(disc)
         self.elements = disc.elements
         self.x_fill = disc.x_fill
         n_el = self.elements.shape[0]
@@ -388,12 +388,10 @@ class _Run:
                 raise _IncrementFailed(f"Newton did not converge in {max_newton} iterations "
                                        f"(residual {rnorm:.2e} of the force scale)")
             tl = _time.perf_counter()
-            # CSR data of K read as CSC is K^T: solve with trans='T'
-            KT = sp.csc_matrix((data, self.indices, self.indptr), shape=(self.n_dof, self.n_dof))
             try:
-                lu = splu(KT, permc_spec=self.disc.permc_spec)
-                du = lu.solve(-R, trans="T")
-            except RuntimeError as exc:
+                self.linear.factor(self.indptr, self.indices, data, self.n_dof)
+                du = self.linear.solve(-R)
+            except LinearSolverError as exc:
                 raise _IncrementFailed(f"singular tangent ({exc})") from None
             self.timings["linear_solve"] += _time.perf_counter() - tl
             if not np.all(np.isfinite(du)):

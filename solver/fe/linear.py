@@ -1,0 +1,153 @@
+"""The linear solver of the Newton iterations: ``factor(K)`` then ``solve(b) -> x`` with K x = b.
+
+K is the tangent in CSR form on a pattern that never changes during a run (docs/linear-solver.md):
+
+- :class:`SuperLU` -- SciPy's ``splu`` on the CSR arrays read as CSC (that is K^T, solved with
+  ``trans='T'``), with the discretisation's column ordering; ``symmetric_mode`` (SuperLU's
+  SymmetricMode: diagonal pivots preferred, the ordering of K + K^T kept) is 15-40 % faster on the
+  3-D tangents, which are structurally symmetric and only 1-2 % non-symmetric in value.
+- :class:`Pardiso` -- MKL PARDISO (real non-symmetric, mtype 11) through the ``pypardiso`` package's
+  library: the symbolic analysis once per pattern (phase 11), a numerical factorisation per tangent
+  (phase 22), the solve (phase 33); conditional numerical reproducibility on (``MKL_CBWR`` set
+  before MKL loads, iparm(34) the thread count), so a run repeats bit for bit on one machine.
+
+:func:`linear_solver` picks one: the axisymmetric discretisation keeps SuperLU (its results are
+the regression reference, bit-identical); the 3-D one takes PARDISO when ``pypardiso`` is installed
+(``pip install -e ".[fast]"``) and SuperLU with SymmetricMode otherwise.  The environment variable
+``DPC_LINEAR_SOLVER`` (``superlu`` or ``pardiso``) overrides the choice.
+"""
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.linalg import splu
+
+#: PARDISO's iparm (1-based as in MKL's documentation): user values, nested-dissection ordering,
+#: 13 pivot perturbation, scaling and weighted matching on, report perturbed pivots
+PARDISO_IPARM = {1: 1, 2: 2, 10: 13, 11: 1, 13: 1, 18: -1}
+ENV = "DPC_LINEAR_SOLVER"
+
+
+class LinearSolverError(RuntimeError):
+    """A singular or failed factorisation (the increment is cut back)."""
+
+
+class SuperLU:
+    name = "superlu"
+
+    def __init__(self, permc_spec: str, symmetric_mode: bool = False):
+        self.permc_spec, self.symmetric_mode = permc_spec, symmetric_mode
+        self._lu = None
+
+    def factor(self, indptr, indices, data, n: int) -> None:
+        # CSR data of K read as CSC is K^T: solve with trans='T'
+        KT = sp.csc_matrix((data, indices, indptr), shape=(n, n))
+        opts = {"SymmetricMode": True} if self.symmetric_mode else None
+        try:
+            self._lu = splu(KT, permc_spec=self.permc_spec, options=opts) if opts else splu(
+                KT, permc_spec=self.permc_spec)
+        except RuntimeError as exc:
+            raise LinearSolverError(str(exc)) from None
+
+    def solve(self, b):
+        return self._lu.solve(b, trans="T")
+
+
+class Pardiso:
+    name = "pardiso"
+
+    def __init__(self, threads: int | None = None, iparm: dict | None = None):
+        """``iparm``: PARDISO's iparm (1-based keys) instead of PARDISO_IPARM with CNR; {} = MKL's defaults."""
+        import ctypes
+
+        os.environ.setdefault("MKL_CBWR", "AUTO")          # before MKL loads: reproducible results
+        import pypardiso
+
+        self._ct = ctypes
+        self._ps = pypardiso.PyPardisoSolver(mtype=11)      # keeps the library loaded
+        self._call = self._ps._mkl_pardiso
+        self.pt = np.zeros(64, dtype=np.int64)
+        self.iparm = np.zeros(64, dtype=np.int32)
+        threads = threads or int(os.environ.get("MKL_NUM_THREADS", os.cpu_count() or 1))
+        for k, v in ({**PARDISO_IPARM, 34: threads} if iparm is None else iparm).items():
+            self.iparm[k - 1] = v
+        self.ia = self.ja = None
+        self.a = np.zeros(1)
+        self.n = 0
+        self.analysed = False
+
+    def _run(self, phase: int, b=None):
+        ct = self._ct
+        i32, f64 = ct.POINTER(ct.c_int32), ct.POINTER(ct.c_double)
+        b = np.zeros(self.n) if b is None else np.ascontiguousarray(b, dtype=np.float64)
+        x = np.zeros_like(b)
+        err = ct.c_int32(0)
+        perm = np.zeros(0, dtype=np.int32)
+        self._call(self.pt.ctypes.data_as(ct.POINTER(ct.c_int64)), ct.byref(ct.c_int32(1)),
+                   ct.byref(ct.c_int32(1)), ct.byref(ct.c_int32(11)), ct.byref(ct.c_int32(phase)),
+                   ct.byref(ct.c_int32(self.n)), self.a.ctypes.data_as(f64),
+                   self.ia.ctypes.data_as(i32), self.ja.ctypes.data_as(i32), perm.ctypes.data_as(i32),
+                   ct.byref(ct.c_int32(1)), self.iparm.ctypes.data_as(i32), ct.byref(ct.c_int32(0)),
+                   b.ctypes.data_as(f64), x.ctypes.data_as(f64), ct.byref(err))
+        if err.value != 0:
+            raise LinearSolverError(f"PARDISO phase {phase}: error {err.value}")
+        return x
+
+    def set_pattern(self, indptr, indices, n: int) -> bool:
+        """Keep the CSR pattern (one-based copies); False (and the analysis released) when it is new."""
+        same = (self.ia is not None and n == self.n and indices.size == self.ja.size
+                and np.array_equal(self.ia, indptr + 1) and np.array_equal(self.ja, indices + 1))
+        if not same:
+            self.release()
+            self.n = n
+            self.ia = (indptr + 1).astype(np.int32)
+            self.ja = (indices + 1).astype(np.int32)
+        return same
+
+    def factor(self, indptr, indices, data, n: int) -> None:
+        self.set_pattern(indptr, indices, n)
+        self.a = np.ascontiguousarray(data, dtype=np.float64)
+        if not self.analysed:
+            self._run(11)
+            self.analysed = True
+        self._run(22)
+
+    def solve(self, b):
+        return self._run(33, b)
+
+    def release(self) -> None:
+        if self.analysed:
+            self.a = np.zeros(1)
+            self._run(-1)
+        self.analysed = False
+
+    def __del__(self):
+        try:
+            self.release()
+        except Exception:
+            pass
+
+
+def pardiso_available() -> bool:
+    try:
+        import pypardiso  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def linear_solver(disc):
+    """The linear solver for a discretisation (module docstring)."""
+    choice = os.environ.get(ENV, "").strip().lower()
+    if choice not in ("", "superlu", "pardiso"):
+        raise ValueError(f"environment variable {ENV}={choice!r}: must be superlu or pardiso")
+    if disc.dim == 2 and choice != "pardiso":
+        return SuperLU(disc.permc_spec)
+    if choice == "pardiso" or (choice == "" and pardiso_available()):
+        if not pardiso_available():
+            raise ValueError(f"{ENV}=pardiso but the pypardiso package is not installed "
+                             "(pip install -e '.[fast]')")
+        return Pardiso()
+    return SuperLU(disc.permc_spec, symmetric_mode=True)
