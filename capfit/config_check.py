@@ -226,7 +226,7 @@ def _plan_inside(path, key, case, plane=None):
         _inside(plan.edges, case, f"{key} ({path}) measurement.edges", plane)
 
 
-def _measurement(role, m, case, names, fixed):
+def _measurement(role, m, case, names, fixed, case_path):
     key = f"{role}.measurement"
     prismatic = getattr(case, "geometry", None) is not None
     if prismatic and "section" not in m:
@@ -264,7 +264,7 @@ def _measurement(role, m, case, names, fixed):
                           f"(every calibrated parameter needs a true value)")
     _design_value(case, {**fixed, **truth}, f"{key}.demo.truth_parameters")
     size = demo.get("truth_mesh", 0.5 * case.mesh.size)
-    _case(case.source, f"{key}.demo.truth_mesh = {size:g} mm", mesh_size=size)
+    _case(case_path, f"{key}.demo.truth_mesh = {size:g} mm", mesh_size=size)
 
 
 def _compare_at(cal, case, key):
@@ -282,7 +282,7 @@ def check_config(config: dict) -> None:
     """Refuse, before any work, a configuration the schema accepts but the workflow cannot run."""
     cal = config["calibration"]
     _method(cal)
-    case = _case(cal["fe_case"], "calibration.fe_case")
+    case = _case(cal["fe_case"], "calibration.fe_case", mesh_size=cal.get("mesh_size"))
     _compare_at(cal, case, "calibration.fe_case")
     _parameters(cal, case)
     if cal["method"] == "gauss_newton" and cal["mesh_check"]["enabled"]:
@@ -294,12 +294,12 @@ def check_config(config: dict) -> None:
         _press_record(cal, case)
     fixed = {k: float(v) for k, v in cal.get("fixed", {}).items()}
     names = list(cal["parameters"])
-    _measurement("calibration", cal["measurement"], case, names, fixed)
+    _measurement("calibration", cal["measurement"], case, names, fixed, cal["fe_case"])
     if "verification" in config:
         v = config["verification"]
-        vcase = _case(v["fe_case"], "verification.fe_case")
+        vcase = _case(v["fe_case"], "verification.fe_case", mesh_size=v.get("mesh_size"))
         _compare_at(cal, vcase, "verification.fe_case")
-        _measurement("verification", v["measurement"], vcase, names, fixed)
+        _measurement("verification", v["measurement"], vcase, names, fixed, v["fe_case"])
     for k, path in (config.get("material_tests") or {}).items():
         if k in ("bars", "strength", "isostatic", "closed_die"):
             _exists(path, f"material_tests.{k}")

@@ -105,6 +105,8 @@ properties:
       fe_case:
         type: string
         description: Case file of the calibration geometry (docs/cases.md).
+      mesh_size: {type: number, exclusiveMinimum: 0,
+                  description: "element size (mm) of the calibration's case mesh instead of the case file's mesh.size"}
       measurement: {$ref: "#/definitions/measurement"}
       parameters:
         type: object
@@ -242,6 +244,8 @@ properties:
     description: The calibrated parameters run on a second geometry and compared with its measured map.
     properties:
       fe_case: {type: string, description: case file of the verification part}
+      mesh_size: {type: number, exclusiveMinimum: 0,
+                  description: "element size (mm) of the verification runs instead of the case file's mesh.size"}
       measurement: {$ref: "#/definitions/measurement"}
     required: [fe_case, measurement]
     additionalProperties: false

@@ -146,6 +146,8 @@ def _frozen_case(role, refinement, mesh_size, material):
     from solver.fe.case import load_case
 
     case = load_case(config[role]["fe_case"]).to_dict()
+    if mesh_size is None:
+        mesh_size = config[role].get("mesh_size")      # the config's element size over the case file's
     if mesh_size is not None:
         case["mesh"]["size"] = float(mesh_size)
     if refinement != 1.0:
@@ -204,7 +206,7 @@ def truth_run(role):
     values = {**FIXED, **demo["truth_parameters"]}
     overridden = {n: v for n, v in values.items() if n in OVERRIDDEN}
     other = {n: v for n, v in values.items() if n not in OVERRIDDEN}
-    size = demo.get("truth_mesh", 0.5 * load_case(config[role]["fe_case"]).mesh.size)
+    size = demo.get("truth_mesh", 0.5 * config[role].get("mesh_size", load_case(config[role]["fe_case"]).mesh.size))
     key = frozen_case(role, mesh_size=size, material=other)[0]
     return f"{RUNS}/{key}/{point_string({n: overridden[n] for n in OVERRIDDEN})}/result.nc"
 
