@@ -513,6 +513,11 @@ CONFIGS = {
                                        ["calibration.press_record", "press_plan.csv"]),
     "verification case missing": (lambda c: c["verification"].update(fe_case="hub.yaml"),
                                   ["verification.fe_case", "hub.yaml"]),
+    "verification mesh size zero": (lambda c: c["verification"].update(mesh_size=0.0),
+                                    ["verification", "mesh_size"]),
+    "calibration mesh size in micrometres": (_cal(mesh_size=0.0002), ["calibration.fe_case", "elements"]),
+    "a scale factor out of range": (lambda c: c["calibration"]["parameters"].update(
+        hardening_scale={"lower": 0.0, "upper": 2.0, "start": 1.0}), ["hardening_scale", "0.1"]),
     "material test sheet missing": (lambda c: c.update(material_tests={
         "fill_density": 3.2, "theoretical_density": 7.85, "R": 0.8, "alpha": 0.05, "isostatic": "none.csv"}),
         ["material_tests.isostatic", "none.csv"]),
