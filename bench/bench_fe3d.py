@@ -128,6 +128,19 @@ def lug(size):
     if sol.status == "converged":
         print("  punch forces, kN: " + ", ".join(f"{n} {f:.1f}" for n, f in zip(sol.punch_names, sol.punch_force[-1])))
         print(f"  density {sol.density.min():.3f} .. {sol.density.max():.3f} g/cm3")
+    e = sol.energy
+    print(f"  linear solver {linear_name()}; internal work "
+          f"{e['internal'] / 1000:.1f} J of the quarter, hourglass {e['hourglass'] / 1000:.4f} J = "
+          f"{100 * e['hourglass'] / e['internal']:.3f} % of it")
+
+
+def linear_name():
+    """The 3-D linear solver this process uses (solver.fe.linear)."""
+    from solver.fe.linear import linear_solver
+
+    class _Disc:
+        dim, permc_spec = 3, "MMD_AT_PLUS_A"
+    return linear_solver(_Disc()).name
 
 
 def main(argv=None):

@@ -197,3 +197,29 @@ def test_compare_takes_a_prismatic_result_on_its_measured_section():
     assert out["status"] == "ok" and out["rmse"] == pytest.approx(0.0, abs=1e-12) and out["r"] == pytest.approx(1.0)
     with pytest.raises(ValueError, match="measurement.section"):
         compare(ds, measured)
+
+
+def _punch_work(sol, name):
+    """Work of a punch on the part (N mm) from its force (kN) - travel (mm) history."""
+    j = sol.punch_names.index(name)
+    d = np.concatenate([[0.0], sol.punch_displacement[:, j]])
+    F = np.concatenate([[0.0], sol.punch_force[:, j]])
+    return 1000.0 * float(np.sum(0.5 * (F[1:] + F[:-1]) * np.diff(d)))
+
+
+def test_energy_balance_and_hourglass_share(closed_die):
+    """Without friction the internal work equals the punch's work (round-off) and a uniform
+    deformation excites no hourglass; with die friction the punch also pays the friction's
+    dissipation, and the hourglass forces do a small share of the internal work (ALLAE / ALLIE)."""
+    case, mesh, sol = closed_die
+    W = _punch_work(sol, "upper_0")
+    assert abs(sol.energy["internal"] / W - 1.0) < 1e-10
+    assert abs(sol.energy["hourglass"]) < 1e-12 * sol.energy["internal"]
+    case = prism_case(mu=0.15)
+    fr = solve(case, build_mesh(case))
+    assert fr.status == "converged", fr.message
+    W = _punch_work(fr, "upper_0")
+    share = fr.energy["hourglass"] / fr.energy["internal"]
+    print(f"with friction 0.15: internal {fr.energy['internal']:.1f} N mm, punch {W:.1f}, hourglass share {share:.2e}")
+    assert fr.energy["internal"] < W
+    assert 0.0 < share < 0.01

@@ -7,8 +7,9 @@ x_i +- t(0.975, n - k - m) SE_i: the linearised (Wald) interval, which is the pr
 likelihood interval of the model linearised at x; the estimate is its centre by
 construction.  A parameter is identifiable when its interval lies inside its bounds, its
 half-width is at most ``precision[name]`` (when given), and it is not strongly correlated with a
-parameter whose estimate sits on a bound (a constrained optimum, where the linearisation of the
-others is conditional on that bound).  The eigen-directions of the
+parameter whose estimate sits on a bound or whose interval reaches past one (a constrained
+optimum, or a confidence region cut by the bound, where the linearisation of the others is
+conditional on that bound).  The eigen-directions of the
 covariance give the combinations the data do determine.
 """
 from __future__ import annotations
@@ -92,13 +93,19 @@ def summarise(x, residual, jacobian, names, bounds, precision=None, level=0.95,
     # an estimate on a bound is a constrained optimum: the linearised intervals of the parameters
     # correlated with it are conditional on that bound and not to be trusted (on the virtual lab,
     # alpha stuck at its lower bound took R's interval off the truth in 3 of 40 replicates)
+    # and so are they where a correlated parameter's interval reaches past a bound: the confidence
+    # region is cut by the bound there, not the ellipse the linearisation assumes (on the virtual lab,
+    # alpha at 0.0103 with the interval [-0.026, 0.047] left R's [0.86, 1.19] off its truth 0.74)
     span_all = hi - lo
-    on_bound = [j for j in range(k) if min(x[j] - lo[j], hi[j] - x[j]) <= 1e-9 * span_all[j]]
+    at_bound = [j for j in range(k) if finite[j] and (min(x[j] - lo[j], hi[j] - x[j]) <= 1e-9 * span_all[j]
+                                                      or x[j] - half[j] < lo[j] or x[j] + half[j] > hi[j])]
     corr = out["correlation"]
     for i, n in enumerate(names):
-        for j in on_bound:
+        for j in at_bound:
             if j != i and corr is not None and abs(corr[i][j]) > CORRELATION_AT_BOUND:
-                why = (f"its interval is conditional on {names[j]} at its bound ({x[j]:g}), with which it is "
+                where = "at its bound" if min(x[j] - lo[j], hi[j] - x[j]) <= 1e-9 * span_all[j] else \
+                    "whose interval reaches past a bound"
+                why = (f"its interval is conditional on {names[j]} {where} ({x[j]:g}), with which it is "
                        f"correlated ({corr[i][j]:+.2f}): it may lie outside it")
                 ident[n], reasons[n] = False, why if ident[n] else f"{reasons[n]}; {why}"
     out["identifiable"], out["reason"] = ident, reasons

@@ -84,6 +84,10 @@ class Discretisation:
     def volumes(self, x):
         return self._volumes(x, self.elements)[0]
 
+    def hourglass_work(self, x_n, x1, Q_n) -> float:
+        """Work of the hourglass forces over the increment just converged (N mm); NaN: not computed."""
+        return float("nan")
+
     def jacobian_ratio(self, x):
         return (self._jacobians(x, self.elements) / self.J0).min(axis=1)
 

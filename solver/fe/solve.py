@@ -91,7 +91,10 @@ class Solution:
     element loops), return_mapping, contact, linear_solve.  steps: one dict per
     finished step (name 'pressed' / 'unloaded' / 'ejected', time, nodes (n_nodes, 2),
     density (n_el,), stress (n_el, 4), ev_pl (n_el,)); crack_time (n_el,) step time
-    (NaN: never), crack_surface (n_el,) int8 (0: never), see the module docstring.
+    (NaN: never), crack_surface (n_el,) int8 (0: never), see the module docstring.  energy:
+    'internal', the work of the internal forces summed over the increments (N mm, the modelled part;
+    ABAQUS's ALLIE), and 'hourglass', its share done by the hourglass forces (ALLAE; NaN where the
+    discretisation does not compute it).
     """
 
     nodes_final: np.ndarray
@@ -119,6 +122,7 @@ class Solution:
     crack_time: np.ndarray | None = None
     crack_surface: np.ndarray | None = None
     ejection_travel: float = 0.0
+    energy: dict = field(default_factory=dict)
 
 
 class _IncrementFailed(Exception):
@@ -210,6 +214,8 @@ class _Run:
         self.crack_time = np.full(n_el, np.nan)
         self.crack_surface = np.zeros(n_el, np.int8)
         self.f_n = np.zeros(self.n_dof)
+        # work of the internal forces, 1/2 (f_n + f_1) . du per increment, and its hourglass share (N mm)
+        self.energy = {"internal": 0.0, "hourglass": 0.0}
         self.force_sum = 0.0        # sum over converged increments of their force scale, N
         self.fscale = 0.0
         self.t = 0.0
@@ -412,6 +418,8 @@ class _Run:
 
     def commit(self, t1, x1, res):
         ratio = self.jac_ratio_trial
+        self.energy["internal"] += 0.5 * float((self.f_n + self.f) @ (x1 - self.x_n).ravel())
+        self.energy["hourglass"] += self.disc.hourglass_work(self.x_n, x1, self.Q_n)
         self.t_prev = self.t
         self.x_prev_step = x1 - self.x_n
         self.x_n = x1.copy()
@@ -468,4 +476,4 @@ class _Run:
             n_increments=self.n_inc, n_newton_iterations=self.n_newton,
             wall_time_s=_time.perf_counter() - self.t_wall, timings=dict(self.timings), steps=list(self.steps),
             crack_time=self.crack_time.copy(), crack_surface=self.crack_surface.copy(),
-            ejection_travel=float(self.tooling.eject))
+            ejection_travel=float(self.tooling.eject), energy=dict(self.energy))

@@ -313,6 +313,34 @@ def assemble(x_n, x_1, elements, b_end, b_mid, V_end, grad, stress, tangent, str
 
 
 @njit(cache=True)
+def hourglass_work(x_n, x_1, elements, b_end, Q_n, Q_1, out):
+    """Work of the hourglass forces over an increment, per element: out (n_el,) N mm.
+
+    x_n, x_1 (n_nodes, 3) mm the start and end coordinates, b_end (n_el, 3, 8) 1/mm the end
+    gradients, Q_n, Q_1 (n_el, 4, 3) N the hourglass forces at the start and end; the trapezoidal
+    rule on the hourglass displacements q = gamma du (gamma at the end, as ``assemble`` uses them),
+    i.e. the hourglass share of the internal work 1/2 (f_n + f_1) . du.
+    """
+    xe = np.empty((8, 3))
+    gam = np.empty((4, 8))
+    for e in range(elements.shape[0]):
+        for a in range(8):
+            i = elements[e, a]
+            for c in range(3):
+                xe[a, c] = x_1[i, c]
+        hourglass(xe, b_end[e], 1.0, 1.0, 0.0, gam)      # gamma only: V, E, nu set k alone
+        w = 0.0
+        for al in range(4):
+            for c in range(3):
+                q = 0.0
+                for a in range(8):
+                    i = elements[e, a]
+                    q += gam[al, a] * (x_1[i, c] - x_n[i, c])
+                w += 0.5 * (Q_n[e, al, c] + Q_1[e, al, c]) * q
+        out[e] = w
+
+
+@njit(cache=True)
 def rotate_blocks(indptr, indices, data, T, rows_mask):
     """In place K -> T K T^T on the nodes where rows_mask is True (rows and columns).
 

@@ -7,6 +7,8 @@ zz, xy, yz, xz).
 """
 from __future__ import annotations
 
+import numpy as np
+
 from ..fe.discretisation import Discretisation
 
 
@@ -30,3 +32,10 @@ class Prismatic(Discretisation):
     @staticmethod
     def stress_out(stress):
         return stress
+
+    def hourglass_work(self, x_n, x1, Q_n) -> float:
+        from .assembly import hourglass_work
+
+        out = np.empty(self.elements.shape[0])
+        hourglass_work(x_n, x1, self.elements, self.b_end, Q_n, self.Q1, out)
+        return float(out.sum())

@@ -63,6 +63,11 @@ def to_prism_dataset(case, mesh, solution) -> xr.Dataset:
              "wall_time_s": float(solution.wall_time_s)}
     for k, v in sorted(dict(getattr(solution, "timings", {}) or {}).items()):
         attrs[f"timing_{k}_s"] = float(v)
+    energy = dict(getattr(solution, "energy", {}) or {})
+    if energy:
+        # of the modelled part (a quarter with two mirror planes): ABAQUS's ALLIE and ALLAE
+        attrs["energy_internal_Nmm"] = float(energy["internal"])
+        attrs["energy_hourglass_Nmm"] = float(energy["hourglass"])
     return xr.Dataset(data, coords=coords, attrs=attrs)
 
 
