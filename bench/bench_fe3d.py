@@ -105,13 +105,16 @@ def compare(name, size, angle):
     print(f"  mass of the 3-D run, relative change {mass:.2e}")
 
 
-def lug(size):
-    from solver.fe.case import load_case
+def lug(size, values=None):
+    from solver.fe.case import load_case, with_design_values
     from solver.fe.mesh import build_mesh
     from solver.fe.solve import solve
 
     case = load_case(ROOT / "config" / "cases" / "lug.yaml")
     case = dataclasses.replace(case, mesh=dataclasses.replace(case.mesh, size=size))
+    if values:
+        case = with_design_values(case, values)
+        print(f"lug at {values}")
     t0 = time.perf_counter()
     mesh = build_mesh(case)
     t_mesh = time.perf_counter() - t0
@@ -148,13 +151,15 @@ def main(argv=None):
     ap.add_argument("what", choices=("sector", "hub", "lug"))
     ap.add_argument("--size", type=float)
     ap.add_argument("--angle", type=float)
+    ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                    help="lug: a design value (R, alpha, mu, ...) over the case's; repeatable")
     a = ap.parse_args(argv)
     if a.what == "sector":
         compare("ring", a.size or 0.49, a.angle or 5.0)
     elif a.what == "hub":
         compare("hub", a.size or 0.7, a.angle or 8.0)
     else:
-        lug(a.size or 1.5)
+        lug(a.size or 1.5, {k: float(v) for k, v in (kv.split("=", 1) for kv in a.set)})
 
 
 if __name__ == "__main__":
