@@ -31,6 +31,10 @@ rule plots:
         verification_maps=report(
             f"{OUT}/plots/verification_maps.png", caption="../report/verification.rst", category="Verification"
         ),
+    params:
+        # the map's horizontal axis: r of an axisymmetric part, s along a prismatic part's section
+        cal_axis="section" if measurement("calibration").get("section") else "radius",
+        ver_axis="section" if "verification" in config and measurement("verification").get("section") else "radius",
     log:
         f"{OUT}/logs/plots.log",
     conda:

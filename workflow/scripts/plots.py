@@ -20,7 +20,11 @@ from capfit.estimate.loading import load_optimiser  # noqa: E402
 sm = snakemake  # noqa: F821  (injected by Snakemake)
 
 
-def map_panels(map_path, compare_path, out, title):
+#: horizontal axis of a map: r (axisymmetric) or s, the distance along a prismatic part's section
+AXIS_LABEL = {"radius": "r (mm)", "section": "s along the section (mm)"}
+
+
+def map_panels(map_path, compare_path, out, title, axis="radius"):
     with open(compare_path) as fh:
         cmp = json.load(fh)
     with read_map(map_path) as mp:
@@ -43,7 +47,7 @@ def map_panels(map_path, compare_path, out, title):
             ax.set_xlim((r - w / 2).min(), (r + w / 2).max())
             ax.set_ylim((z - h / 2).min(), (z + h / 2).max())
             ax.set_aspect("equal")
-            ax.set_xlabel("r (mm)")
+            ax.set_xlabel(AXIS_LABEL[axis])
             ax.set_title(name)
         axes[0].set_ylabel("z (mm)")
         sm_ = plt.cm.ScalarMappable(cmap=cmap, norm=plt.Normalize(vmin, vmax))
@@ -98,6 +102,7 @@ def search_plots(state_path, surface_out, objective_out):
     plt.close(fig)
 
 
-map_panels(sm.input.cal_map, sm.input.cal_compare, sm.output.maps, "calibration at the optimum")
-map_panels(sm.input.ver_map, sm.input.ver_compare, sm.output.verification_maps, "verification part")
+map_panels(sm.input.cal_map, sm.input.cal_compare, sm.output.maps, "calibration at the optimum", sm.params.cal_axis)
+map_panels(sm.input.ver_map, sm.input.ver_compare, sm.output.verification_maps, "verification part",
+           sm.params.ver_axis)
 search_plots(sm.input.state, sm.output.surface, sm.output.objective)
