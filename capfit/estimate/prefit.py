@@ -35,7 +35,8 @@ def lab_start(names, bounds, start, measured, sigma, simulate_at, seen=None, max
     """(start {name: value}, the tests' chi2 at the configured start, at the returned start, number of
     simulations).  ``bounds`` {name: (lower, upper)}; ``measured``, ``sigma`` (n,) the tests' values;
     ``simulate_at(values) -> (n,)`` the simulated tests, raising or returning None where the material
-    point cannot follow a test; ``seen``: the names the tests depend on (default all);
+    point cannot follow a test; ``seen``: the names the tests depend on (default: all but the wall
+    friction's, solver.fe.case.FRICTION_PARAMETERS);
     ``max_fit_evaluations``: of the local fit's residual (scipy's max_nfev; its difference Jacobians
     come on top)."""
     lo = np.array([bounds[n][0] for n in names], float)
@@ -57,7 +58,11 @@ def lab_start(names, bounds, start, measured, sigma, simulate_at, seen=None, max
 
     r0 = lab_chi(u0)
     chi0 = np.inf if r0 is None else float(r0 @ r0)
-    dims = [j for j, n in enumerate(names) if seen is None or n in seen]
+    if seen is None:
+        from solver.fe.case import FRICTION_PARAMETERS
+
+        seen = set(names) - set(FRICTION_PARAMETERS)
+    dims = [j for j, n in enumerate(names) if n in seen]
     best_u, best = u0, chi0
     if dims:
         per = max(3, int(round(GRID_POINTS ** (1.0 / len(dims)))))

@@ -136,8 +136,6 @@ def calibrate(model, measurement, parameters: dict, start: dict, precision=None,
         return opt
 
     if lab_tests:
-        from solver.fe.case import FRICTION_PARAMETERS
-
         from .prefit import lab_start
 
         def lab_values(p):
@@ -147,8 +145,7 @@ def calibrate(model, measurement, parameters: dict, start: dict, precision=None,
                 return None
 
         start = lab_start(list(parameters), parameters, start, [t.value for t in lab_tests],
-                          [t.sigma for t in lab_tests], lab_values,
-                          seen=set(parameters) - set(FRICTION_PARAMETERS))[0]
+                          [t.sigma for t in lab_tests], lab_values)[0]
     opt = search(model, start, **(COARSE_SEARCH if fine_model is not None else {}))
     out, fine = None, None
     if fine_model is not None and opt.best() is not None:

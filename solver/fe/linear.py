@@ -44,10 +44,9 @@ class SuperLU:
     def factor(self, indptr, indices, data, n: int) -> None:
         # CSR data of K read as CSC is K^T: solve with trans='T'
         KT = sp.csc_matrix((data, indices, indptr), shape=(n, n))
-        opts = {"SymmetricMode": True} if self.symmetric_mode else None
         try:
-            self._lu = splu(KT, permc_spec=self.permc_spec, options=opts) if opts else splu(
-                KT, permc_spec=self.permc_spec)
+            self._lu = splu(KT, permc_spec=self.permc_spec,
+                            options={"SymmetricMode": True} if self.symmetric_mode else {})
         except RuntimeError as exc:
             raise LinearSolverError(str(exc)) from None
 

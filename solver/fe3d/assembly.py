@@ -322,20 +322,18 @@ def hourglass_work(x_n, x_1, elements, b_end, Q_n, Q_1, out):
     i.e. the hourglass share of the internal work 1/2 (f_n + f_1) . du.
     """
     xe = np.empty((8, 3))
+    x0 = np.empty((8, 3))
     gam = np.empty((4, 8))
     for e in range(elements.shape[0]):
-        for a in range(8):
-            i = elements[e, a]
-            for c in range(3):
-                xe[a, c] = x_1[i, c]
+        element_nodes(x_1, elements, e, xe)
+        element_nodes(x_n, elements, e, x0)
         hourglass(xe, b_end[e], 1.0, 1.0, 0.0, gam)      # gamma only: V, E, nu set k alone
         w = 0.0
         for al in range(4):
             for c in range(3):
                 q = 0.0
                 for a in range(8):
-                    i = elements[e, a]
-                    q += gam[al, a] * (x_1[i, c] - x_n[i, c])
+                    q += gam[al, a] * (xe[a, c] - x0[a, c])
                 w += 0.5 * (Q_n[e, al, c] + Q_1[e, al, c]) * q
         out[e] = w
 

@@ -66,11 +66,9 @@ if k == 0:
     if tests and cls is GaussNewton and "coarse" not in sm.input.keys():
         # the start moved onto the material tests (capfit.estimate.prefit): no FE run
         from capfit.estimate.prefit import lab_start
-        from solver.fe.case import FRICTION_PARAMETERS
 
         moved, chi0, chi1, n_sim = lab_start(list(p.bounds), p.bounds, start, [t.value for t in tests],
-                                             [t.sigma for t in tests], lab_values,
-                                             seen=set(p.bounds) - set(FRICTION_PARAMETERS))
+                                             [t.sigma for t in tests], lab_values)
         prefit_log = (f"start {start} -> {moved} on the lab tests (chi2 {chi0:.4g} -> {chi1:.4g}, "
                       f"{n_sim} material-point simulations)")
         start = moved
