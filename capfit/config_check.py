@@ -102,12 +102,15 @@ def _method(cal):
     if cal["objective"] not in allowed:
         raise ConfigError(f"config calibration.objective = {cal['objective']!r} does not go with method "
                           f"{cal['method']!r}; allowed: {', '.join(allowed)}")
-    for key in ("lab_tests", "press_record"):
-        if cal.get(key) and cal["method"] != "gauss_newton":
+    demo = cal["measurement"].get("demo", {})
+    for key, given in (("lab_tests", cal.get("lab_tests")), ("press_record", cal.get("press_record")),
+                       ("measurement.demo.lab_test_plan", demo.get("lab_test_plan")),
+                       ("measurement.demo.press_plan", demo.get("press_plan"))):
+        if given and cal["method"] != "gauss_newton":
             raise ConfigError(f"config calibration.{key} needs method gauss_newton (the rsm method fits the map only)")
 
 
-def _lab_tests(cal, case):
+def _lab_tests(cal, case, path, key, require_values=True):
     """The sheet, and its strength tests against the card at the start values (a path that cannot
     fail on the shear side is refused here, not at the first step)."""
     from capfit.labtests import LabTestError, check_lab_tests, read_lab_tests
@@ -115,21 +118,21 @@ def _lab_tests(cal, case):
 
     start = {**cal.get("fixed", {}), **{n: q["start"] for n, q in cal["parameters"].items()}}
     try:
-        check_lab_tests(read_lab_tests(cal["lab_tests"]), with_design_values(case, start).material)
+        check_lab_tests(read_lab_tests(path, require_values=require_values), with_design_values(case, start).material)
     except LabTestError as exc:
-        raise ConfigError(f"config calibration.lab_tests: {exc}") from None
+        raise ConfigError(f"config calibration.{key}: {exc}") from None
 
 
-def _press_record(cal, case):
-    """The press record against the calibration case's punches and strokes."""
+def _press_record(cal, case, path, key, require_values=True):
+    """The press record (or plan) against the calibration case's punches and strokes."""
     from capfit.press import EJECTION, PressRecordError, read_press_record
 
     names = list(case.punch_names) + ([EJECTION] if "ejection" in case.steps else [])
     try:
-        readings = read_press_record(cal["press_record"], punch_names=names)
+        readings = read_press_record(path, punch_names=names, require_values=require_values)
     except PressRecordError as exc:
         hint = "" if "ejection" in case.steps else " (an ejection row needs steps [pressing, unloading, ejection])"
-        raise ConfigError(f"config calibration.press_record: {exc}{hint}") from None
+        raise ConfigError(f"config calibration.{key}: {exc}{hint}") from None
     for rd in readings:
         if rd.punch == EJECTION:
             travel = case.ejection_travel
@@ -267,6 +270,25 @@ def _measurement(role, m, case, names, fixed, case_path):
     _case(case_path, f"{key}.demo.truth_mesh = {size:g} mm", mesh_size=size)
 
 
+def _virtual_lab_plans(cal, case):
+    """The virtual lab's test and press plans: with truth_parameters, instead of measured sheets."""
+    demo = cal["measurement"].get("demo", {})
+    for plan, measured, check in (("lab_test_plan", "lab_tests", _lab_tests),
+                                  ("press_plan", "press_record", _press_record)):
+        if plan not in demo:
+            continue
+        key = f"measurement.demo.{plan}"
+        if cal.get(measured):
+            raise ConfigError(f"config calibration.{key} and calibration.{measured} both give the {measured}: "
+                              f"keep one (the plan measures them on the virtual lab's truth, the other is a "
+                              "measured sheet)")
+        if "truth_parameters" not in demo:
+            raise ConfigError(f"config calibration.{key} needs calibration.measurement.demo.truth_parameters "
+                              "(the values its tests are measured at)")
+        _exists(demo[plan], f"calibration.{key}")
+        check(cal, case, demo[plan], key, require_values=False)
+
+
 def _compare_at(cal, case, key):
     from solver.fe.case import STEP_STATE
 
@@ -289,9 +311,10 @@ def check_config(config: dict) -> None:
         c = cal["mesh_check"]["search_coarsening"]
         _case(cal["fe_case"], f"calibration.mesh_check.search_coarsening = {c:g}", mesh_size=case.mesh.size * c)
     if cal.get("lab_tests"):
-        _lab_tests(cal, case)
+        _lab_tests(cal, case, cal["lab_tests"], "lab_tests")
     if cal.get("press_record"):
-        _press_record(cal, case)
+        _press_record(cal, case, cal["press_record"], "press_record")
+    _virtual_lab_plans(cal, case)
     fixed = {k: float(v) for k, v in cal.get("fixed", {}).items()}
     names = list(cal["parameters"])
     _measurement("calibration", cal["measurement"], case, names, fixed, cal["fe_case"])
@@ -300,6 +323,10 @@ def check_config(config: dict) -> None:
         vcase = _case(v["fe_case"], "verification.fe_case", mesh_size=v.get("mesh_size"))
         _compare_at(cal, vcase, "verification.fe_case")
         _measurement("verification", v["measurement"], vcase, names, fixed, v["fe_case"])
+        extra = [k for k in ("lab_test_plan", "press_plan") if k in v["measurement"].get("demo", {})]
+        if extra:
+            raise ConfigError(f"config verification.measurement.demo.{extra[0]}: the verification compares maps "
+                              "only; a virtual lab's tests and press record belong to calibration.measurement.demo")
     for k, path in (config.get("material_tests") or {}).items():
         if k in ("bars", "strength", "isostatic", "closed_die"):
             _exists(path, f"material_tests.{k}")

@@ -69,8 +69,10 @@ USES = {
     "brazilian": ("preload_MPa",),
 }
 STRENGTH_KINDS = ("uniaxial", "brazilian")
-#: increments of each path segment of the shear tests: preload, unload, test
-STEPS = (100, 20, 200)
+#: increments of each path segment of the shear tests: preload, unload, test (doubling them moves q
+#: by less than 0.01 MPa, a few thousandths of a triaxial cell's sigma: tests/test_labtests.py; the
+#: profile-likelihood intervals simulate the tests some hundred times)
+STEPS = (25, 5, 50)
 MAX_STRAIN = 0.2
 #: the largest pressure or preload of a sheet, MPa (beyond any die pressing or isostatic press)
 MAX_PRESSURE = 2000.0
@@ -502,6 +504,22 @@ def simulate_details(card, tests) -> list[dict]:
 def simulate(card, tests) -> np.ndarray:
     """The simulated quantity (n,) of each test for a material card (solver.card.MaterialCard)."""
     return np.array([d[t.quantity] for t, d in zip(tests, simulate_details(card, tests))], dtype=float)
+
+
+def case_simulator(case, tests, fixed=None):
+    """point {name: value} -> the tests simulated on the FE case's material at the point (and the
+    fixed values; design values such as mu allowed, solver.fe.case.with_design_values), or None
+    where the material point cannot follow a path."""
+    from solver.fe.case import with_design_values
+
+    fixed = dict(fixed or {})
+
+    def at(point):
+        try:
+            return simulate(with_design_values(case, {**fixed, **point}).material, tests)
+        except LabTestError:
+            return None
+    return at
 
 
 def synthesise(card, tests, seed: int) -> list[LabTest]:

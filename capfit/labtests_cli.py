@@ -2,6 +2,7 @@
 
     python -m capfit labtests simulate SHEET --material CARD [--set R=0.88 ...]
     python -m capfit labtests synth PLAN --material CARD --set R=0.88 --set alpha=0.09 --seed 1 -o OUT.csv
+    python -m capfit labtests synth PLAN --case CASE --set R=0.88 ... --seed 1 -o OUT.csv
 
 ``simulate`` prints each test's simulated value (and the measured one, with its residual in
 sigma; for a strength test also the compact's density and where its peak lies: on the shear
@@ -14,10 +15,13 @@ from .cli import UserError
 
 
 def _card(args):
+    """The material card of --material, or of the FE case --case (whose --set may also name its design
+    values mu, mu_scale, hardening_scale), with the --set values."""
     from solver.card import CardError, load_material
 
+    if (args.material is None) == (args.case is None):
+        raise UserError("give exactly one of --material CARD and --case CASE")
     try:
-        card = load_material(args.material)
         values = {}
         for kv in args.set or []:
             name, _, v = kv.partition("=")
@@ -25,6 +29,11 @@ def _card(args):
                 values[name.strip()] = float(v)
             except ValueError:
                 raise UserError(f"--set {kv}: expected NAME=NUMBER") from None
+        if args.case is not None:
+            from solver.fe.case import load_case, with_design_values   # its errors are CardErrors
+
+            return with_design_values(load_case(args.case), values).material
+        card = load_material(args.material)
         return card.with_values(**values) if values else card
     except CardError as exc:
         raise UserError(str(exc)) from None
@@ -62,7 +71,8 @@ def add_parser(subparsers) -> None:
     p.add_argument("action", choices=("simulate", "synth"))
     p.add_argument("sheet", help="lab-test sheet (CSV: test,preload_MPa,pressure_MPa,strain,quantity,value,sigma; test one of "
                         "constant_p_shear, triaxial, closed_die, uniaxial, brazilian)")
-    p.add_argument("--material", required=True, help="material card (YAML)")
+    p.add_argument("--material", help="material card (YAML)")
+    p.add_argument("--case", help="FE case (YAML) whose material to use, instead of --material")
     p.add_argument("--set", action="append", metavar="NAME=VALUE", help="replace a card value (repeatable)")
     p.add_argument("--seed", type=int, help="seed of the measurement noise (synth)")
     p.add_argument("-o", "--output", help="measured sheet to write (synth)")

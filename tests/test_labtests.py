@@ -309,6 +309,23 @@ def test_closed_die_extrapolation_has_converged(monkeypatch):
     assert np.all(np.abs(np.array(plain) / finer[:2] - 1) > 5 * np.abs(finer[:2] / base[:2] - 1))
 
 
+@pytest.mark.parametrize("values", [{"R": 0.41, "alpha": 0.11}, {"R": 0.6, "alpha": 0.06}, {"R": 1.0, "alpha": 0.15}])
+def test_shear_tests_are_converged_in_their_increments(monkeypatch, values):
+    """Constant-p shear and triaxial values move by less than 0.01 MPa when every segment's increments
+    are doubled, on the shear line, the transition arc and the cap alike."""
+    import capfit.labtests as lt
+
+    card = load_material(CARD).with_values(**values)
+    plan = [LabTest("constant_p_shear", 300.0, p, 0.01, "q_MPa", float("nan"), 3.0, i, "plan")
+            for i, p in enumerate((40.0, 55.0, 70.0, 85.0))]
+    plan.append(LabTest("triaxial", 300.0, 60.0, 0.01, "q_MPa", float("nan"), 3.0, 9, "plan"))
+    base = simulate(card, plan)
+    monkeypatch.setattr(lt, "STEPS", tuple(2 * n for n in lt.STEPS))
+    finer = simulate(card, plan)
+    print(values, "doubling the increments moves q by", np.abs(finer - base))
+    assert np.all(np.abs(finer - base) < 0.01)
+
+
 def test_closed_die_that_pulls_off_the_wall_is_refused():
     """With a small cap eccentricity the radial stress turns tensile (dpc-model.md check 2): the powder
     would leave a frictionless wall, so the lateral strain would not be zero."""
@@ -476,7 +493,9 @@ def test_new_kinds_flow_through_the_estimator_and_separate_R_from_alpha():
     for n in ("R", "alpha"):
         est, lo, hi = both[n]
         assert lo <= est <= hi and lo <= truth[n] <= hi, (n, both[n])
-        assert die_only[n][2] - die_only[n][1] > 3 * (hi - lo), (n, die_only[n], both[n])
+        # without the disc the profile interval runs to a bound (the map and the die leave the valley open)
+        assert die_only[n][1] <= bounds[n][0] or die_only[n][2] >= bounds[n][1], (n, die_only[n], both[n])
+        assert die_only[n][2] - die_only[n][1] > 2 * (hi - lo), (n, die_only[n], both[n])
     assert both["alpha"][2] - both["alpha"][1] < 0.05
 
 

@@ -51,14 +51,15 @@ def mesh_allowance(x_coarse, x_fine, refinement: float = 2.0, order: float = ORD
     return safety * np.abs(d) / (refinement ** order - 1.0)
 
 
-def mesh_check_summary(coarse, fine, precision=None, refinement: float = 2.0) -> dict | None:
+def mesh_check_summary(coarse, fine, precision=None, refinement: float = 2.0, lab_model=None) -> dict | None:
     """Inference at the refined estimate of ``fine`` (a GaussNewton run on the refined mesh from
-    the estimate of ``coarse``), its intervals widened by the discretisation allowance."""
+    the estimate of ``coarse``), its intervals widened by the discretisation allowance;
+    lab_model: as for :meth:`.GaussNewton.summary`."""
     xc, xf = coarse.optimum(), fine.optimum()
     if xc is None or xf is None:
         return None
     allowance = mesh_allowance(xc, xf, refinement)
-    out = fine.summary(precision=precision, systematic=allowance)
+    out = fine.summary(precision=precision, systematic=allowance, lab_model=lab_model)
     out["discretisation"] = {
         "refinement": float(refinement), "order": ORDER, "safety_factor": SAFETY,
         "coarse_estimate": dict(zip(coarse.names, xc.tolist())),

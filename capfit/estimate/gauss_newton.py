@@ -214,9 +214,12 @@ class GaussNewton(StateOptimiser):
         lo, hi = self._bounds
         return x + lsq_linear(J, -r, bounds=(lo - x, hi - x), method="bvls").x
 
-    def summary(self, precision=None, level: float = 0.95, systematic=None) -> dict | None:
-        """Inference at the estimate (:func:`.inference.summarise`), with the profiled bias;
-        systematic (k,): a 95 % allowance for the discretisation error (:mod:`.discretisation`)."""
+    def summary(self, precision=None, level: float = 0.95, systematic=None, lab_model=None) -> dict | None:
+        """Inference at the estimate (:func:`.inference.summarise`), with the profiled bias and
+        profile-likelihood intervals (:mod:`.profile`); systematic (k,): a 95 % allowance for the
+        discretisation error (:mod:`.discretisation`); lab_model: {name: value} -> the material
+        tests simulated there (n,), or None where they cannot be: the profiles then evaluate the
+        tests exactly (without it they are linearised with the FE blocks)."""
         from .inference import summarise
 
         c = self.state["centre"]
@@ -229,7 +232,8 @@ class GaussNewton(StateOptimiser):
         out = summarise(c["point"], r, J, self.names, list(zip(lo, hi)), precision=precision, level=level,
                         n_nuisance=obs.n_nuisance, systematic=systematic, s2=1.0, dof=self._dof(),
                         offset_info=(obs.count, obs._sim(raw), obs.bias(sim0), s2)
-                        if obs.offset and not obs.scale else None)
+                        if obs.offset and not obs.scale else None,
+                        profile=self._profile(c["point"], r, J, lab_model))
         values = self._index[point_key(self.names, c["point"])]["values"]
         out["residual_variance"], out["chi2"], out["n"] = s2, values["wls"], obs.n
         for name, block in self.known_observables().items():
@@ -240,6 +244,29 @@ class GaussNewton(StateOptimiser):
         out["stopping_reason"] = self.stopping_reason
         out["sensitivities"] = c["kind"]
         return out
+
+    def _profile(self, x, r, J, lab_model):
+        """The profile-likelihood callable of :func:`.inference.summarise` at the centre x."""
+        from .profile import profile_intervals
+
+        blocks = self.known_observables()
+        lo, hi = self._bounds
+        rows = np.ones(r.size, bool)
+        exact = None
+        if lab_model is not None and "lab" in blocks:
+            # the stacked rows: the map's, then the known blocks in KNOWN order ("lab" first)
+            first = r.size - sum(b.n for b in blocks.values())
+            rows[first:first + blocks["lab"].n] = False
+            lab, names = blocks["lab"], self.names
+
+            def exact(theta):
+                sim = lab_model(dict(zip(names, (float(v) for v in theta))))
+                return None if sim is None else lab.residual(sim)
+
+        def run(threshold, wald_half):
+            return profile_intervals(np.asarray(x, float), r[rows], J[rows], list(zip(lo, hi)), threshold,
+                                     np.asarray(wald_half, float), J, exact=exact)
+        return run
 
     def tell(self, results) -> None:
         """Results of the pending points, in the order of :meth:`ask` or as {key: result}: each a dict

@@ -35,7 +35,7 @@ def _combination_text(names, c, half) -> str:
 
 
 def summarise(x, residual, jacobian, names, bounds, precision=None, level=0.95,
-              n_nuisance=1, offset_info=None, systematic=None, s2=None, dof=None) -> dict:
+              n_nuisance=1, offset_info=None, systematic=None, s2=None, dof=None, profile=None) -> dict:
     """Inference at the estimate.
 
     x (k,) natural units; residual (n,); jacobian (n, k) d residual / d x; bounds [(lo, hi)]*k;
@@ -44,7 +44,9 @@ def summarise(x, residual, jacobian, names, bounds, precision=None, level=0.95,
     error; s2, dof: a known residual variance (residuals already in units of their noise: 1) and
     the degrees of freedom of the t quantile, instead of |r|^2 / (n - k - m) and n - k - m;
     systematic (k,): a 95 % allowance for a systematic error (the FE discretisation), combined
-    with the statistical half-width in quadrature.
+    with the statistical half-width in quadrature; profile: a callable (tq^2, wald half-widths) ->
+    :func:`.profile.profile_intervals`'s answer, whose intervals then replace the linearised ones
+    (each side combined with the allowance in quadrature).
     """
     x = np.asarray(x, float)
     r = np.asarray(residual, float)
@@ -73,7 +75,21 @@ def summarise(x, residual, jacobian, names, bounds, precision=None, level=0.95,
     out.update(residual_variance=s2, t_quantile=tq, estimate=dict(zip(names, x.tolist())),
                se=dict(zip(names, se.tolist())),
                statistical_half_width=dict(zip(names, half_stat.tolist())))
-    out["interval"] = {n: [float(x[i] - half[i]), float(x[i] + half[i])] for i, n in enumerate(names)}
+    lo_i, hi_i = x - half, x + half
+    reaches = (x - half < lo) | (x + half > hi)
+    if profile is not None:
+        prof = profile(tq ** 2, half_stat)
+        p_lo = np.array([a for a, _ in prof["interval"]], float)
+        p_hi = np.array([b for _, b in prof["interval"]], float)
+        lo_i = np.maximum(x - np.sqrt((x - p_lo) ** 2 + sys_half ** 2), lo)
+        hi_i = np.minimum(x + np.sqrt((p_hi - x) ** 2 + sys_half ** 2), hi)
+        reaches = np.array([a or b for a, b in prof["at_bound"]])
+        out["linearised_interval"] = {n: [float(x[i] - half[i]), float(x[i] + half[i])] for i, n in enumerate(names)}
+        out["profile"] = {"lower": prof["lower"], "material_point_runs": prof["material_point_runs"],
+                          "reference_chi2": prof["reference"]}
+        half = np.maximum(x - lo_i, hi_i - x)
+    out["interval"] = {n: [float(lo_i[i]), float(hi_i[i])] for i, n in enumerate(names)}
+    out["interval_method"] = "profile" if profile is not None else "linearised"
     finite = np.isfinite(se)
     d = np.where(finite, se, 1.0)
     out["correlation"] = (cov / np.outer(d, d)).tolist() if finite.all() else None
@@ -82,9 +98,10 @@ def summarise(x, residual, jacobian, names, bounds, precision=None, level=0.95,
     for i, n in enumerate(names):
         if not finite[i]:
             ident[n], reasons[n] = False, "the data carry no information on it (a flat direction of the fit)"
-        elif x[i] - half[i] < lo[i] or x[i] + half[i] > hi[i]:
-            ident[n], reasons[n] = False, (f"its 95 % interval [{x[i] - half[i]:.4g}, {x[i] + half[i]:.4g}] "
-                                           f"leaves the bounds [{lo[i]:g}, {hi[i]:g}]")
+        elif reaches[i]:
+            ident[n], reasons[n] = False, (f"its 95 % interval [{lo_i[i]:.4g}, {hi_i[i]:.4g}] "
+                                           + ("reaches" if profile is not None else "leaves")
+                                           + f" the bounds [{lo[i]:g}, {hi[i]:g}]")
         elif n in precision and half[i] > precision[n]:
             ident[n], reasons[n] = False, (f"its 95 % half-width {half[i]:.3g} exceeds the required "
                                            f"precision {precision[n]:g}")
@@ -98,7 +115,7 @@ def summarise(x, residual, jacobian, names, bounds, precision=None, level=0.95,
     # alpha at 0.0103 with the interval [-0.026, 0.047] left R's [0.86, 1.19] off its truth 0.74)
     span_all = hi - lo
     at_bound = [j for j in range(k) if finite[j] and (min(x[j] - lo[j], hi[j] - x[j]) <= 1e-9 * span_all[j]
-                                                      or x[j] - half[j] < lo[j] or x[j] + half[j] > hi[j])]
+                                                      or reaches[j])]
     corr = out["correlation"]
     for i, n in enumerate(names):
         for j in at_bound:
@@ -108,6 +125,15 @@ def summarise(x, residual, jacobian, names, bounds, precision=None, level=0.95,
                 why = (f"its interval is conditional on {names[j]} {where} ({x[j]:g}), with which it is "
                        f"correlated ({corr[i][j]:+.2f}): it may lie outside it")
                 ident[n], reasons[n] = False, why if ident[n] else f"{reasons[n]}; {why}"
+    if profile is not None and prof["lower"] is not None:
+        # the merit is lower elsewhere along a profile: the search stopped in a local minimum (of the
+        # FE blocks linearised and the material tests exact), so no interval is to be trusted
+        low = prof["lower"]
+        at = ", ".join(f"{n} {v:.4g}" for n, v in zip(names, low["point"]))
+        why = (f"a profile found chi2 {low['chi2']:.4g} at {at}, below the estimate's "
+               f"{prof['reference']:.4g}: the search may have ended in a local minimum")
+        for n in names:
+            ident[n], reasons[n] = False, why if ident[n] else f"{reasons[n]}; {why}"
     out["identifiable"], out["reason"] = ident, reasons
     # combinations: eigen-directions of the information, scaled to the bound ranges for choosing
     # the leading parameter, best determined first

@@ -45,17 +45,18 @@ def _advice(name, summ) -> str:
 
 
 def calibration_entries(opt: GaussNewton, precision=None, fine: GaussNewton | None = None,
-                        refinement: float = 2.0) -> dict:
+                        refinement: float = 2.0, lab_model=None) -> dict:
     """{'parameters': {name: {...}}, 'correlation', 'determined', 'offset', 'fit', 'discretisation',
     'warnings'}.  ``fine``: the mesh check's search on the refined mesh (:mod:`.discretisation`),
-    whose estimate is then the one reported.
+    whose estimate is then the one reported; lab_model: the material tests' simulator
+    ({name: value} -> (n,) or None), which the profile-likelihood intervals evaluate exactly.
 
     Every reported interval contains its value (asserted); a parameter not identifiable keeps
     its estimate and interval, with the reason and the combinations the data do determine.
     """
     summ, warnings = None, []
     if fine is not None:
-        summ = mesh_check_summary(opt, fine, precision, refinement)
+        summ = mesh_check_summary(opt, fine, precision, refinement, lab_model=lab_model)
         if summ is None:
             warnings.append(f"mesh check without result ({fine.stopping_reason}): the intervals leave "
                             "out the discretisation error")
@@ -64,7 +65,7 @@ def calibration_entries(opt: GaussNewton, precision=None, fine: GaussNewton | No
                 warnings.append(f"the mesh check's search did not converge ({fine.stopping_reason})")
             opt = fine
     if summ is None:
-        summ = opt.summary(precision=precision)
+        summ = opt.summary(precision=precision, lab_model=lab_model)
     lo = {q["name"]: q["lower"] for q in opt.state["parameters"]}
     hi = {q["name"]: q["upper"] for q in opt.state["parameters"]}
     if summ is None:
@@ -77,6 +78,11 @@ def calibration_entries(opt: GaussNewton, precision=None, fine: GaussNewton | No
                         "accepted point and its interval is computed there")
     if "warning" in summ:
         warnings.append(summ["warning"])
+    lower = (summ.get("profile") or {}).get("lower")
+    if lower is not None:
+        warnings.append(f"a profile found a lower chi2 ({lower['chi2']:.4g} against {summ['profile']['reference_chi2']:.4g}) "
+                        f"at {dict(zip(opt.names, lower['point']))}: the search may have ended in a local minimum; "
+                        "start it there (calibration.parameters.<name>.start) to check")
     determined = [c["text"] for c in summ.get("determined", [])]
     params = {}
     for n in opt.names:

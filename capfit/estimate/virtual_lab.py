@@ -135,14 +135,14 @@ def calibrate(model, measurement, parameters: dict, start: dict, precision=None,
             opt.tell([evaluate(m, p) for p in opt.ask()])
         return opt
 
+    def lab_values(p):
+        try:
+            return simulate(model.card(p), lab_tests)
+        except LabTestError:
+            return None
+
     if lab_tests:
         from .prefit import lab_start
-
-        def lab_values(p):
-            try:
-                return simulate(model.card(p), lab_tests)
-            except LabTestError:
-                return None
 
         start = lab_start(list(parameters), parameters, start, [t.value for t in lab_tests],
                           [t.sigma for t in lab_tests], lab_values)[0]
@@ -150,9 +150,9 @@ def calibrate(model, measurement, parameters: dict, start: dict, precision=None,
     out, fine = None, None
     if fine_model is not None and opt.best() is not None:
         fine = search(fine_model, opt.best()["point"], **REFINED_SEARCH)
-        out = mesh_check_summary(opt, fine, precision, refinement)
+        out = mesh_check_summary(opt, fine, precision, refinement, lab_model=lab_values if lab_tests else None)
     if out is None:
-        out = opt.summary(precision=precision) or {}
+        out = opt.summary(precision=precision, lab_model=lab_values if lab_tests else None) or {}
     out["evaluations"] = opt.n_evaluations
     out["refined_evaluations"] = fine.n_evaluations if fine is not None else 0
     out["log"] = opt.state["log"] + (fine.state["log"] if fine is not None else [])

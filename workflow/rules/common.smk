@@ -59,8 +59,15 @@ METHOD = CAL["method"]
 MESH_CHECK = METHOD == "gauss_newton" and CAL["mesh_check"]["enabled"]
 COARSENING = float(CAL["mesh_check"]["search_coarsening"])
 SEARCH_REFINEMENT = 1.0 / COARSENING if MESH_CHECK else 1.0   # mesh of the search, relative to the case's
-LAB_TESTS = CAL.get("lab_tests")   # material tests fitted with the map (simulated inside the optimiser steps)
-PRESS_RECORD = CAL.get("press_record")   # punch forces fitted with the map (extracted by the compare jobs)
+DEMO = CAL["measurement"].get("demo", {})
+# a virtual lab (demo.truth_parameters) may measure its own material tests and press record on the
+# truth (rules virtual_lab_tests, virtual_press_record) instead of reading measured sheets
+VIRTUAL_LAB_TESTS = f"{OUT}/calibration/virtual_lab/lab_tests.csv"
+VIRTUAL_PRESS_RECORD = f"{OUT}/calibration/virtual_lab/press_record.csv"
+# material tests fitted with the map (simulated inside the optimiser steps)
+LAB_TESTS = CAL.get("lab_tests") or (VIRTUAL_LAB_TESTS if "lab_test_plan" in DEMO else None)
+# punch forces fitted with the map (extracted by the compare jobs)
+PRESS_RECORD = CAL.get("press_record") or (VIRTUAL_PRESS_RECORD if "press_plan" in DEMO else None)
 
 
 def sha256_of(paths, root=None):
@@ -325,10 +332,14 @@ def final_step(wc, stage="search"):
 
 
 def final_states(wc):
-    """The search's final state and, with the mesh check, the refined search's."""
+    """The search's final state and, with the mesh check, the refined search's; with lab tests, the
+    sheet and the case they are simulated on."""
     out = {"state": final_step(wc)}
     if MESH_CHECK:
         out["fine_state"] = final_step(wc, "mesh_check")
+    if LAB_TESTS and METHOD == "gauss_newton":
+        # the profile-likelihood intervals simulate the material tests (the frozen case's card)
+        out.update(lab_tests=LAB_TESTS, case=frozen_case("calibration")[1], numba=ancient(NUMBA_READY))
     return out
 
 

@@ -24,6 +24,53 @@ rule virtual_experiment:
         "../scripts/virtual_experiment.py"
 
 
+rule virtual_lab_tests:
+    # the virtual lab's material tests: the plan's tests simulated on the truth's material, plus noise
+    input:
+        plan=DEMO.get("lab_test_plan", "lab_test_plan"),
+        case=lambda wc: frozen_case("calibration")[1],
+        numba=ancient(NUMBA_READY),
+    output:
+        VIRTUAL_LAB_TESTS,
+    params:
+        sets=lambda wc: " ".join(f"--set {n}={v!r}" for n, v in {**FIXED, **DEMO["truth_parameters"]}.items()),
+        seed=DEMO.get("seed", 0) + 1,
+    resources:
+        runtime=10,
+        mem_mb=1000,
+    log:
+        f"{OUT}/logs/calibration/virtual_lab_tests.log",
+    benchmark:
+        f"{OUT}/benchmarks/virtual_lab_tests/calibration.tsv"
+    conda:
+        "../../envs/capfit.yaml"
+    shell:
+        "NUMBA_CACHE_DIR=$(dirname {input.numba}) python -m capfit labtests synth {input.plan} --case {input.case}"
+        " {params.sets} --seed {params.seed} -o {output} > {log} 2>&1"
+
+
+rule virtual_press_record:
+    # the virtual lab's press record: the truth run's punch forces at the plan's travels, plus noise
+    input:
+        plan=DEMO.get("press_plan", "press_plan"),
+        truth=lambda wc: truth_run("calibration"),
+    output:
+        VIRTUAL_PRESS_RECORD,
+    params:
+        seed=DEMO.get("seed", 0) + 2,
+    resources:
+        runtime=10,
+        mem_mb=1000,
+    log:
+        f"{OUT}/logs/calibration/virtual_press_record.log",
+    benchmark:
+        f"{OUT}/benchmarks/virtual_press_record/calibration.tsv"
+    conda:
+        "../../envs/capfit.yaml"
+    shell:
+        "python -m capfit press synth {input.plan} --result {input.truth} --seed {params.seed} -o {output} > {log} 2>&1"
+
+
 rule measure:
     input:
         unpack(measure_inputs),

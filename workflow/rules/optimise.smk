@@ -65,6 +65,7 @@ checkpoint calibration:
         n_boot=CAL["n_boot"],
         precision=CAL["precision"],
         refinement=COARSENING,
+        numba_cache=NUMBA_CACHE,
     log:
         f"{OUT}/logs/calibration.log",
     conda:

@@ -3,6 +3,7 @@ import csv
 import hashlib
 import io
 import math
+import os
 from importlib import metadata
 from pathlib import Path
 
@@ -115,7 +116,15 @@ def rsm_entries():
 
 fine = load_optimiser(sm.input.fine_state) if "fine_state" in sm.input.keys() else None
 if GN:
-    entries = calibration_entries(opt, p.precision, fine=fine, refinement=p.refinement)
+    lab_model = None
+    if "lab_tests" in sm.input.keys():
+        # the profile-likelihood intervals simulate the material tests exactly (capfit.estimate.profile)
+        os.environ.setdefault("NUMBA_CACHE_DIR", os.path.abspath(p.numba_cache))
+        from capfit.labtests import case_simulator, read_lab_tests
+        from solver.fe.case import load_case
+
+        lab_model = case_simulator(load_case(sm.input.case), read_lab_tests(sm.input.lab_tests), p.fixed)
+    entries = calibration_entries(opt, p.precision, fine=fine, refinement=p.refinement, lab_model=lab_model)
     best = entries["estimator"].best()     # the refined search's estimate when the mesh check ran
 else:
     entries = rsm_entries()

@@ -17,7 +17,7 @@ from capfit.compare import photo_footprints
 from capfit.densitymap import read_map
 from capfit.estimate.gauss_newton import GaussNewton
 from capfit.estimate.loading import load_optimiser
-from capfit.labtests import LabTestError, lab_measurement, read_lab_tests, simulate
+from capfit.labtests import LabTestError, case_simulator, lab_measurement, read_lab_tests, simulate
 from capfit.press import press_measurement, read_press_record
 from capfit.rsm.optimizer import Optimizer
 from solver.fe.case import load_case, with_design_values
@@ -29,12 +29,7 @@ tests = read_lab_tests(sm.input.lab_tests) if "lab_tests" in sm.input.keys() els
 case = load_case(sm.input.case) if tests else None
 
 
-def lab_values(point):
-    """The lab tests simulated at a point (None when the material point cannot follow one)."""
-    try:
-        return simulate(with_design_values(case, {**p.fixed, **point}).material, tests)
-    except LabTestError:
-        return None
+lab_values = case_simulator(case, tests, p.fixed) if tests else None
 
 
 def with_lab(point, result):

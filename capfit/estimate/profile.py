@@ -1,0 +1,174 @@
+"""Profile-likelihood 95 % intervals of a Gauss-Newton estimate.
+
+The merit is the stacked chi^2 of the blocks in units of their noise (:mod:`.gauss_newton`),
+
+    S(theta) = |r_FE + J_FE (theta - x)|^2 + |e(theta)|^2,
+
+with the FE observables (map, press record) linearised at the estimate x -- every further FE
+run would be a job of the workflow -- and the material tests ``e`` evaluated exactly by the
+material-point driver, which costs a fraction of a second.  The profile of parameter i is
+S_i(v) = min S over the other parameters (inside their bounds) with theta_i = v, and its 95 %
+interval is the set of v with S_i(v) - S(x) <= t^2, t the quantile of the linearised interval
+(:mod:`.inference`).  Without material tests, and away from the bounds, this is the linearised
+(Wald) interval exactly; with them it follows the tests' nonlinearity: where a test's path
+moves from the shear line onto the transition arc as the parameters change, its information
+changes along the valley the map leaves open, which a linearisation at x cannot see (on the
+coarse ring at R = 0.6, alpha = 0.06 it put the truth 1.3 half-widths outside the linearised
+interval of R).
+
+Each side is found by marching from x in steps of the linearised half-width (doubling) until the
+profile passes t^2 or the bound is reached, then by secant steps on sqrt(S_i - S(x)), which is
+linear in v for a linear model (so a linear problem ends after one profile point per side).
+A profile point lower than S(x) by more than one unit says the search ended in a local
+minimum of the merit: it is reported (``lower``), not hidden.
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy.optimize import least_squares, lsq_linear
+
+#: a profile point this much below S(x) (chi^2 units) is reported as a lower minimum
+LOWER_BY = 1.0
+#: relative resolution of an interval end (fraction of its distance from the estimate)
+RTOL = 0.03
+#: largest number of profile points per side
+MAX_POINTS = 8
+#: residual of a point whose material tests cannot be simulated (noise units, per test)
+FAILED_RESIDUAL = 1e3
+
+
+class _Merit:
+    """S(theta) and its profile; theta in natural units."""
+
+    def __init__(self, x, r_fe, J_fe, bounds, exact):
+        self.x = np.asarray(x, float)
+        self.r_fe, self.J_fe = np.asarray(r_fe, float), np.asarray(J_fe, float).reshape(len(r_fe), -1)
+        self.lo = np.array([b[0] for b in bounds], float)
+        self.hi = np.array([b[1] for b in bounds], float)
+        self.exact = exact
+        self.n_exact = 0 if exact is None else len(exact(self.x))
+        self.calls = 0
+        self.lower = None         # (S, theta) of the lowest point seen below S(x) - LOWER_BY
+
+    def residual(self, theta):
+        fe = self.r_fe + self.J_fe @ (theta - self.x)
+        if self.exact is None:
+            return fe
+        self.calls += 1
+        e = self.exact(theta)
+        if e is None:
+            e = np.full(self.n_exact, FAILED_RESIDUAL)
+        return np.concatenate([fe, np.asarray(e, float)])
+
+    def profile(self, i, v, guess):
+        """(S_i(v), theta at the minimum) with theta_i = v, from the guess (k,) of the others."""
+        k = self.x.size
+        free = [j for j in range(k) if j != i]
+        theta = np.array(guess, float)
+        theta[i] = v
+        if not free:
+            r = self.residual(theta)
+            return float(r @ r), theta
+        span = self.hi - self.lo
+        if self.exact is None:
+            # linear: the box-constrained least squares over the others, exactly
+            A = self.J_fe[:, free] * span[free]
+            b = -(self.r_fe + self.J_fe[:, i] * (v - self.x[i]) + self.J_fe[:, free] @ (self.lo[free] - self.x[free]))
+            u = lsq_linear(A, b, bounds=(0.0, 1.0), method="bvls").x
+            theta[free] = self.lo[free] + u * span[free]
+        else:
+            def fun(u):
+                t = theta.copy()
+                t[free] = self.lo[free] + u * span[free]
+                return self.residual(t)
+
+            u0 = np.clip((theta[free] - self.lo[free]) / span[free], 0.0, 1.0)
+            sol = least_squares(fun, u0, bounds=(0.0, 1.0), method="trf", diff_step=1e-3,
+                                xtol=1e-4, ftol=1e-4, max_nfev=12)
+            theta[free] = self.lo[free] + sol.x * span[free]
+        r = self.residual(theta)
+        s = float(r @ r)
+        return s, theta
+
+
+def profile_intervals(x, r_fe, J_fe, bounds, threshold, wald_half, slope_jacobian, exact=None) -> dict:
+    """Profile-likelihood intervals at the estimate x (k,).
+
+    r_fe (n,), J_fe (n, k): the FE blocks' residuals and sensitivities in noise units (natural
+    parameter units); exact: theta (k,) -> the material tests' residuals in noise units (m,), or
+    None where they cannot be simulated; threshold: the chi^2 rise of the interval (t^2);
+    wald_half (k,): the linearised half-widths (the first step); slope_jacobian (n + m, k): the
+    stacked Jacobian whose conditional optimum guesses where the others go along a profile.
+    Returns {'interval': [(lo, hi)]*k, 'at_bound': [(bool, bool)]*k, 'reference': S(x),
+    'lower': None or {'chi2': S, 'point': theta}, 'material_point_runs': int}.
+    """
+    m = _Merit(x, r_fe, J_fe, bounds, exact)
+    r0 = m.residual(m.x)
+    s_ref = float(r0 @ r0)
+    k = m.x.size
+    Js = np.asarray(slope_jacobian, float).reshape(-1, k)
+    out_int, out_bound = [], []
+    for i in range(k):
+        free = [j for j in range(k) if j != i]
+        # the linear model's path of the others along theta_i: d theta_F / d theta_i
+        if free:
+            slope = -np.linalg.lstsq(Js[:, free], Js[:, i], rcond=None)[0]
+        ends, hits = [], []
+        for side in (-1.0, 1.0):
+            limit = m.lo[i] if side < 0 else m.hi[i]
+            room = abs(limit - m.x[i])
+            w = wald_half[i] if np.isfinite(wald_half[i]) and wald_half[i] > 0 else 0.25 * (m.hi[i] - m.lo[i])
+
+            def at(t):
+                guess = m.x.copy()
+                if free:
+                    guess[free] = np.clip(m.x[free] + slope * side * t, m.lo[free], m.hi[free])
+                s, theta = m.profile(i, m.x[i] + side * t, guess)
+                if s < s_ref - LOWER_BY and (m.lower is None or s < m.lower[0]):
+                    m.lower = (s, theta)
+                return np.sqrt(max(s - s_ref, 0.0)) - np.sqrt(threshold)
+
+            t_in, h_in = 0.0, -np.sqrt(threshold)
+            t, found, n = min(w, room), None, 0
+            tol = RTOL * np.sqrt(threshold)
+            while n < MAX_POINTS:
+                h = at(t)
+                n += 1
+                if abs(h) <= tol:       # on the crossing (a linear model's first point)
+                    found = t
+                    break
+                if h < 0:
+                    t_in, h_in = t, h
+                    if t >= room:
+                        break
+                    t = min(2.0 * t, room)
+                    continue
+                # bracketed between t_in (inside) and t (outside): secant on the linear-in-t root
+                t_out, h_out = t, h
+                while n < MAX_POINTS:
+                    if t_out - t_in <= RTOL * t_out:
+                        break
+                    t_new = t_in + (t_out - t_in) * (-h_in) / (h_out - h_in)
+                    t_new = min(max(t_new, t_in + 0.1 * (t_out - t_in)), t_out - 0.1 * (t_out - t_in))
+                    h_new = at(t_new)
+                    n += 1
+                    if abs(h_new) <= tol:
+                        t_out = t_new
+                        break
+                    if h_new < 0:
+                        t_in, h_in = t_new, h_new
+                    else:
+                        t_out, h_out = t_new, h_new
+                found = t_out
+                break
+            if found is None:       # no crossing before the bound (or before MAX_POINTS: taken as the bound)
+                ends.append(float(limit))
+                hits.append(True)
+            else:
+                ends.append(m.x[i] + side * found)
+                hits.append(False)
+        out_int.append((float(ends[0]), float(ends[1])))
+        out_bound.append((hits[0], hits[1]))
+    lower = None if m.lower is None else {"chi2": float(m.lower[0]), "point": m.lower[1].tolist()}
+    return {"interval": out_int, "at_bound": out_bound, "reference": s_ref, "lower": lower,
+            "material_point_runs": m.calls}
