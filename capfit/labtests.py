@@ -72,7 +72,7 @@ STRENGTH_KINDS = ("uniaxial", "brazilian")
 #: increments of each path segment of the shear tests: preload, unload, test (doubling them moves q
 #: by less than 0.01 MPa, a few thousandths of a triaxial cell's sigma: tests/test_labtests.py; the
 #: profile-likelihood intervals simulate the tests some hundred times)
-STEPS = (25, 5, 50)
+STEPS = (20, 4, 25)
 MAX_STRAIN = 0.2
 #: the largest pressure or preload of a sheet, MPa (beyond any die pressing or isostatic press)
 MAX_PRESSURE = 2000.0

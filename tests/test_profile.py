@@ -98,3 +98,40 @@ def test_a_lower_minimum_along_a_profile_is_reported_and_makes_nothing_identifia
     assert "local minimum" in out["reason"]["R"]
     for n, (lo, hi) in out["interval"].items():
         assert lo <= out["estimate"][n] <= hi
+
+
+def test_curvature_without_exact_block():
+    """The FE blocks with a curvature term and no material tests (a map alone)."""
+    r = optimum_residual(J, R0)
+    tq = stats.t.ppf(0.975, 28)
+    w = wald(J, r, tq)
+    g = np.array([1.0, 0.0])
+    flat = profile_intervals(X, r, J, WIDE, tq ** 2, w, J, curvature=(g, np.zeros(r.size), 0.1))
+    for i in range(2):
+        assert np.allclose(flat["interval"][i], (X[i] - w[i], X[i] + w[i]), atol=0.06 * w[i])
+    # a curvature that flattens the residual growth along x0 widens x0's interval on both sides
+    bent = profile_intervals(X, r, J, WIDE, tq ** 2, w, J, curvature=(g, -0.5 * J[:, 0] / w[0], w[0]))
+    assert bent["interval"][0][1] - X[0] > 1.1 * w[0] and flat["material_point_runs"] == 0
+
+
+def test_a_profile_that_comes_back_below_the_threshold_extends_the_interval():
+    """A bump (a test that leaves the transition arc for the shear line and comes back) where the
+    profile's first step lands: the values inside form two pieces, and the interval is their hull,
+    as without the bump."""
+    Jm = np.array([[1.0, 5.0]] * 20) + RNG.normal(size=(20, 2)) * 0.01
+    rm = optimum_residual(Jm, RNG.normal(size=20) * 0.01)
+    x = np.array([0.3, 0.1])
+    # the linearisation at x overstates the test's slope (4 against 2.5): the first step is short
+    Js = np.vstack([Jm, [[0.0, 0.0], [4.0, 0.0]]])
+    tq = stats.t.ppf(0.975, 18)
+    w = wald(Js, np.concatenate([rm, [0.0, 0.0]]), tq)
+
+    def lab(th, bump=True):   # chi2 5 at x0 = 0.3 + w, 0.05 w wide
+        b = np.sqrt(5.0) * np.exp(-((th[0] - 0.3 - w[0]) / (0.05 * w[0])) ** 2) if bump else 0.0
+        return np.array([b, 2.5 * (th[0] - 0.3)])
+
+    smooth = profile_intervals(x, rm, Jm, WIDE, tq ** 2, w, Js, exact=lambda th: lab(th, bump=False))
+    bumpy = profile_intervals(x, rm, Jm, WIDE, tq ** 2, w, Js, exact=lab)
+    print(smooth["interval"][0], bumpy["interval"][0], w)
+    assert abs(smooth["interval"][0][1] - (0.3 + tq / 2.5)) < 0.05 * w[0]
+    assert abs(bumpy["interval"][0][1] - smooth["interval"][0][1]) < 0.05 * w[0]

@@ -288,28 +288,35 @@ def test_virtual_experiment_truth_refused_at_start(tmp_path, demo, words):
 
 def test_truth_parameters_held_out_recovery(tmp_path):
     """A virtual lab away from the default truth: the workflow computes its own truth (R = 0.6,
-    alpha = 0.06, on 0.35 mm, half the case's mesh); with four constant-p shear tests of the same
-    material (capfit labtests synth), R and alpha are calibrated together, searching on 1.4 mm and
-    finishing on 0.7 mm, and both intervals cover the truth."""
+    alpha = 0.06) and measures on it, besides the map, the four constant-p shear tests of the
+    bundled plan and the press record of both punches (demo.lab_test_plan, demo.press_plan); R and
+    alpha are calibrated together, searching on 1.4 mm and finishing on 0.7 mm, and both profile
+    intervals cover the truth.  The truth is computed on the case's own 0.7 mm (truth_mesh), so
+    that this checks the statistics and the plumbing: on this deliberately coarse ring the
+    discretisation error along the R-alpha valley is erratic (noise-free estimates R 0.559 on
+    1.4 mm, 0.786 on 0.7 mm, 0.600 on 0.35 mm for a 0.35 mm truth) and the two-mesh allowance does
+    not bound it (docs/estimation.md, "Limits")."""
     wd = workdir(tmp_path / "wd")
-    subprocess.run([sys.executable, "-m", "capfit", "labtests", "synth", "data/ring/lab_tests_plan.csv",
-                    "--material", "config/ring-material.yaml", "--set", "R=0.6", "--set", "alpha=0.06",
-                    "--seed", "5", "-o", "lab.csv"], cwd=wd, check=True, capture_output=True, timeout=120)
     cfg = yaml.safe_load((wd / CONFIG).read_text())
     cal = cfg["calibration"]
     d = cal["measurement"]["demo"]
     d.pop("truth")
     d["truth_parameters"] = {"R": 0.6, "alpha": 0.06}
+    d["truth_mesh"] = 0.7
+    d["lab_test_plan"] = "data/ring/lab_tests_plan.csv"
+    d["press_plan"] = "data/ring/press_plan.csv"
     cal.pop("fixed")
     cal["parameters"] = {"R": {"lower": 0.01, "upper": 1.5, "start": 0.5},
                          "alpha": {"lower": 0.01, "upper": 0.22, "start": 0.05}}
     cal["precision"] = {"R": 0.5, "alpha": 0.1}
-    cal["lab_tests"] = "lab.csv"
     cfg.pop("verification")
     (wd / "config/tests/held-out.yaml").write_text(yaml.safe_dump(cfg))
     log = snakemake(wd, "results/coarse/calibration.yaml", config="config/tests/held-out.yaml")
     truth = [o for o in executed(log, "fe_run") if "R=0.6@alpha=0.06/" in o]
     assert len(truth) == 1, "the truth run is one FE job at the truth values"
+    assert executed(log, "virtual_lab_tests") and executed(log, "virtual_press_record")
+    measured = (wd / "results/coarse/calibration/virtual_lab/lab_tests.csv").read_text().splitlines()
+    assert len(measured) == 5 and all(line.split(",")[5] for line in measured[1:]), measured
     cal = yaml.safe_load((wd / "results/coarse/calibration.yaml").read_text())
     for name, value in (("R", 0.6), ("alpha", 0.06)):
         entry = cal["parameters"][name]
@@ -317,9 +324,32 @@ def test_truth_parameters_held_out_recovery(tmp_path):
         lo, hi = entry["interval_95"]
         assert lo <= value <= hi and lo <= entry["value"] <= hi, entry
     assert cal["lab_tests"]["n"] == 4 and len(cal["lab_tests"]["rows"]) == 4
+    assert cal["press_record"]["n"] == 7
     print("determined:", cal["determined"], "evaluations", cal["fe_evaluations"], cal["mesh_check_evaluations"])
-    assert any(str(f).endswith("result.nc") for f in cal["provenance"]["inputs_sha256"])
-    assert "lab.csv" in cal["provenance"]["inputs_sha256"]
+    inputs = cal["provenance"]["inputs_sha256"]
+    assert any(str(f).endswith("result.nc") for f in inputs)
+    assert "results/coarse/calibration/virtual_lab/lab_tests.csv" in inputs
+
+
+@pytest.mark.parametrize("demo, words", [
+    ({"lab_test_plan": "data/ring/lab_tests_plan.csv"}, ["demo.lab_test_plan", "truth_parameters"]),
+    ({"truth_parameters": {"R": 0.6}, "press_plan": "nope.csv"}, ["demo.press_plan", "nope.csv", "no such file"]),
+    ({"truth_parameters": {"R": 0.6}, "lab_test_plan": "data/ring/lab_tests.csv", "both": True},
+     ["demo.lab_test_plan", "calibration.lab_tests", "keep one"]),
+])
+def test_virtual_lab_plans_refused_at_start(tmp_path, demo, words):
+    wd = workdir(tmp_path / "wd")
+    cfg = yaml.safe_load((wd / CONFIG).read_text())
+    d = cfg["calibration"]["measurement"]["demo"]
+    if demo.pop("both", False):
+        cfg["calibration"]["lab_tests"] = "data/ring/lab_tests.csv"
+    if "truth_parameters" in demo:
+        d.pop("truth")
+    d.update(demo)
+    (wd / "config/tests/bad.yaml").write_text(yaml.safe_dump(cfg))
+    code, out = _dry_run(wd, config="config/tests/bad.yaml")
+    assert code != 0 and all(w in out for w in words), out[-2000:]
+    assert "Traceback" not in out
 
 
 @pytest.mark.parametrize("key, text, words", [

@@ -50,7 +50,7 @@ __all__ = ["GaussNewton", "DEFAULTS", "FORMAT", "default_max_evaluations"]
 FORMAT = "capfit.gauss_newton.state/1"
 DEFAULTS = {"fd_step": 0.01, "trust_radius": 0.25, "chi2_tol": 0.01, "max_evaluations": None,
             "round_rel": 1e-6, "offset": True, "scale": True, "central_at_estimate": True,
-            "confirm_convergence": True, "start_central": False}
+            "confirm_convergence": True, "start_central": False, "curvature_probe": True}
 
 
 #: measured blocks with a stated noise beside the map: material tests, press records
@@ -263,10 +263,45 @@ class GaussNewton(StateOptimiser):
                 sim = lab_model(dict(zip(names, (float(v) for v in theta))))
                 return None if sim is None else lab.residual(sim)
 
+        sensitive = np.any(J[~rows] != 0.0, axis=0) if exact is not None else None
+        curvature = self._curvature(x, r)
+        if curvature is not None:
+            g, slope, c, a = curvature
+            # the probe's central difference replaces the Jacobian's slope along the least determined
+            # direction: over its 2a it sees past the FE outputs' roughness at the difference step
+            # (the map and forces move by a fraction of chi2 at 1 % of the bounds; along the valley
+            # that roughness is all the finite differences see)
+            span = hi - lo
+            J = J + np.outer(slope - J @ (g * span * span), g)
+            curvature = (g, c[rows], a)
+
         def run(threshold, wald_half):
             return profile_intervals(np.asarray(x, float), r[rows], J[rows], list(zip(lo, hi)), threshold,
-                                     np.asarray(wald_half, float), J, exact=exact)
+                                     np.asarray(wald_half, float), J, exact=exact, curvature=curvature,
+                                     exact_sensitive=sensitive)
         return run
+
+    def _curvature(self, x, r):
+        """(g (k,), b (n,), c (n,), a) from the probe runs: along the least determined direction the
+        stacked residual is r + b t + c t^2 / 2 (t = g . d, d natural units, t the distance along it in
+        coded units), measured at t = +-a; None without probe runs."""
+        probe = self.state["centre"].get("probe")
+        if probe is None:
+            return None
+        evs = [self._ev(q) for q in probe["points"]]
+        if any(e is None or e["status"] != "ok" for e in evs):
+            return None
+        lo, hi = self._bounds
+        span = hi - lo
+        sd = math.sqrt(self._ev(self.state["centre"]["point"])["values"]["wls"] / self._dof())
+        # the distances actually stepped (the points are rounded)
+        w = np.array(probe["direction"], float)
+        t = [float(w @ ((np.array(e["point"]) - x) / span)) for e in evs]
+        rp, rm = (self._stacked(e["values"], sd) for e in evs)
+        # the second divided difference on the (possibly unequal) steps t[0] > 0 > t[1]
+        c = 2.0 * ((rp - r) / t[0] - (rm - r) / t[1]) / (t[0] - t[1])
+        b = (rp - r) / t[0] - 0.5 * c * t[0]       # the slope at t = 0 of the parabola through the three
+        return w / span, b, c, min(abs(t[0]), abs(t[1]))
 
     def tell(self, results) -> None:
         """Results of the pending points, in the order of :meth:`ask` or as {key: result}: each a dict
@@ -347,11 +382,18 @@ class GaussNewton(StateOptimiser):
         raw = np.array(c["sens"]["sim"], float)
         s2 = e0["wls"] / self._dof()
         sd = math.sqrt(s2) if s2 > 0 else 1.0
-        r, J = obs.residual(sim0) / sd, obs.jacobian(raw, sim0) / sd
+        J = obs.jacobian(raw, sim0) / sd
         for name, block in self.known_observables().items():
-            r = np.concatenate([r, block.residual(e0[name])])
             J = np.vstack([J, block.jacobian(np.array(c["sens"][name], float))])
-        return r, J, raw, sim0, s2
+        return self._stacked(e0, sd), J, raw, sim0, s2
+
+    def _stacked(self, values, sd) -> np.ndarray:
+        """An evaluation's stacked residual (n,): the map's weighted residuals over sd, then the known
+        blocks' in units of their sigma."""
+        r = self.observable.residual(np.array(values["sim"], float)) / sd
+        for name, block in self.known_observables().items():
+            r = np.concatenate([r, block.residual(values[name])])
+        return r
 
     # ---- batches: start, candidate, jacobian (forward differences), refine (central differences)
     def _offsets(self, x, sign=1.0) -> list[list[float] | None]:
@@ -456,6 +498,11 @@ class GaussNewton(StateOptimiser):
         names = self.names
         x = np.array(b["point"], float)
         e0 = self._ev(b["point"])
+        if b["kind"] == "probe":
+            ok = all((e := self._ev(q)) is not None and e["status"] == "ok" for q in s["centre"]["probe"]["points"])
+            if not ok:
+                self._log("a run along the least determined direction failed: the intervals use the linear FE model")
+            return self._stop(b["then_stop"])
         if b["kind"] == "start":
             if e0["status"] != "ok":
                 return self._stop(f"the start point's FE run failed: {e0['reason']}")
@@ -566,8 +613,41 @@ class GaussNewton(StateOptimiser):
                      [cand.tolist()])
 
     def _stop(self, reason: str) -> None:
-        self.state.update(done=True, stopping_reason=reason, pending=[], batch=None)
+        s = self.state
+        if (s["settings"]["curvature_probe"] and s["centre"] is not None and "probe" not in s["centre"]
+                and reason.startswith(("CONVERGED", "NO_DECREASE"))):
+            points = self._probe_points()
+            if points is not None:
+                s["centre"]["probe"] = points
+                self._log(f"{reason}; two runs along the least determined direction, for the intervals")
+                s["batch"], s["pending"] = {"kind": "probe", "point": s["centre"]["point"], "then_stop": reason}, [
+                    q for q in points["points"] if self._ev(q) is None]
+                if not s["pending"]:
+                    return self._advance()
+                return None
+        s.update(done=True, stopping_reason=reason, pending=[], batch=None)
         self._log("stop: " + reason)
+
+    def _probe_points(self) -> dict | None:
+        """The two points x +- a w along the least determined direction w (unit, coded units) of the
+        centre's linearisation, a its 95 % half-width there (shortened to stay inside the bounds);
+        their FE runs give the curvature of the FE blocks along w (:mod:`.profile`)."""
+        lo, hi = self._bounds
+        span = hi - lo
+        x, r, J = self.centre_linearisation()
+        lam, V = np.linalg.eigh((J * span).T @ (J * span))
+        w = V[:, 0] / np.linalg.norm(V[:, 0])
+        u = (x - lo) / span
+        a = 2.0 / math.sqrt(max(lam[0], 1e-300))        # about the 95 % half-width along w
+        for sign in (1.0, -1.0):                        # largest a keeping both points inside [0, 1]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                room = np.where(sign * w > 0, (1 - u) / (sign * w), np.where(sign * w < 0, -u / (sign * w), np.inf))
+            a = min(a, float(np.min(room)))
+        a = min(a, 0.5)
+        if not a > 5 * self.state["settings"]["fd_step"]:
+            return None                                 # at a bound along w: no symmetric pair
+        pts = [self._round(x + sign * a * w * span).tolist() for sign in (1.0, -1.0)]
+        return {"points": pts, "direction": w.tolist(), "step": a}
 
     def _reject(self, b, why) -> None:
         s = self.state

@@ -81,9 +81,11 @@ def summarise(x, residual, jacobian, names, bounds, precision=None, level=0.95,
         prof = profile(tq ** 2, half_stat)
         p_lo = np.array([a for a, _ in prof["interval"]], float)
         p_hi = np.array([b for _, b in prof["interval"]], float)
-        lo_i = np.maximum(x - np.sqrt((x - p_lo) ** 2 + sys_half ** 2), lo)
-        hi_i = np.minimum(x + np.sqrt((p_hi - x) ** 2 + sys_half ** 2), hi)
-        reaches = np.array([a or b for a, b in prof["at_bound"]])
+        lo_i = x - np.sqrt((x - p_lo) ** 2 + sys_half ** 2)
+        hi_i = x + np.sqrt((p_hi - x) ** 2 + sys_half ** 2)
+        # the profile ran to a bound, or the allowance carries the interval past one: cut there
+        reaches = np.array([a or b for a, b in prof["at_bound"]]) | (lo_i < lo) | (hi_i > hi)
+        lo_i, hi_i = np.maximum(lo_i, lo), np.minimum(hi_i, hi)
         out["linearised_interval"] = {n: [float(x[i] - half[i]), float(x[i] + half[i])] for i, n in enumerate(names)}
         out["profile"] = {"lower": prof["lower"], "material_point_runs": prof["material_point_runs"],
                           "reference_chi2": prof["reference"]}
@@ -117,6 +119,8 @@ def summarise(x, residual, jacobian, names, bounds, precision=None, level=0.95,
     at_bound = [j for j in range(k) if finite[j] and (min(x[j] - lo[j], hi[j] - x[j]) <= 1e-9 * span_all[j]
                                                       or reaches[j])]
     corr = out["correlation"]
+    if profile is not None:
+        at_bound = []       # the profiles minimise inside the bounds: their intervals already are conditional on them
     for i, n in enumerate(names):
         for j in at_bound:
             if j != i and corr is not None and abs(corr[i][j]) > CORRELATION_AT_BOUND:

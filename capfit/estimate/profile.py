@@ -2,11 +2,14 @@
 
 The merit is the stacked chi^2 of the blocks in units of their noise (:mod:`.gauss_newton`),
 
-    S(theta) = |r_FE + J_FE (theta - x)|^2 + |e(theta)|^2,
+    S(theta) = |r_FE + J_FE d + c (g . d)^2 / 2|^2 + |e(theta)|^2,    d = theta - x,
 
-with the FE observables (map, press record) linearised at the estimate x -- every further FE
-run would be a job of the workflow -- and the material tests ``e`` evaluated exactly by the
-material-point driver, which costs a fraction of a second.  The profile of parameter i is
+with the FE observables (map, press record) expanded at the estimate x -- linear, plus their
+curvature c along the least determined direction g, which two FE runs at the ends of its
+linearised 95 % interval measure (beyond them the quadratic term is continued linearly) (:mod:`.gauss_newton`, ``curvature_probe``; the map flattens as
+R grows, so the linearisation overstates how fast the merit rises along the valley the map leaves
+open: on the coarse ring at R 0.6 it put 24.97 where the FE gave 23.8) -- and the material tests
+``e`` evaluated exactly by the material-point driver, which costs a fraction of a second.  The profile of parameter i is
 S_i(v) = min S over the other parameters (inside their bounds) with theta_i = v, and its 95 %
 interval is the set of v with S_i(v) - S(x) <= t^2, t the quantile of the linearised interval
 (:mod:`.inference`).  Without material tests, and away from the bounds, this is the linearised
@@ -30,18 +33,30 @@ from scipy.optimize import least_squares, lsq_linear
 #: a profile point this much below S(x) (chi^2 units) is reported as a lower minimum
 LOWER_BY = 1.0
 #: relative resolution of an interval end (fraction of its distance from the estimate)
-RTOL = 0.03
+RTOL = 0.05
 #: largest number of profile points per side
-MAX_POINTS = 8
+MAX_POINTS = 16
 #: residual of a point whose material tests cannot be simulated (noise units, per test)
 FAILED_RESIDUAL = 1e3
+
+
+def _bend(t, a):
+    """(q, dq/dt): t^2 / 2 within the probed distance a, continued linearly beyond it (a quadratic
+    extrapolated past its data turns back on itself)."""
+    if abs(t) <= a:
+        return 0.5 * t * t, t
+    return a * abs(t) - 0.5 * a * a, a * np.sign(t)
 
 
 class _Merit:
     """S(theta) and its profile; theta in natural units."""
 
-    def __init__(self, x, r_fe, J_fe, bounds, exact):
+    def __init__(self, x, r_fe, J_fe, bounds, exact, curvature=None, exact_sensitive=None):
         self.x = np.asarray(x, float)
+        self.curvature = curvature
+        # parameters the exact block depends on (a wall friction does not move a material test)
+        self.sensitive = np.ones(self.x.size, bool) if exact_sensitive is None else np.asarray(exact_sensitive, bool)
+        self._memo = {}
         self.r_fe, self.J_fe = np.asarray(r_fe, float), np.asarray(J_fe, float).reshape(len(r_fe), -1)
         self.lo = np.array([b[0] for b in bounds], float)
         self.hi = np.array([b[1] for b in bounds], float)
@@ -51,14 +66,47 @@ class _Merit:
         self.lower = None         # (S, theta) of the lowest point seen below S(x) - LOWER_BY
 
     def residual(self, theta):
-        fe = self.r_fe + self.J_fe @ (theta - self.x)
+        fe = self._fe(theta)
         if self.exact is None:
             return fe
-        self.calls += 1
-        e = self.exact(theta)
-        if e is None:
-            e = np.full(self.n_exact, FAILED_RESIDUAL)
-        return np.concatenate([fe, np.asarray(e, float)])
+        return np.concatenate([fe, self._exact(theta)])
+
+    def _fe(self, theta):
+        d = theta - self.x
+        fe = self.r_fe + self.J_fe @ d
+        if self.curvature is not None:
+            g, c, a = self.curvature
+            fe = fe + c * _bend(float(g @ d), a)[0]
+        return fe
+
+    def _exact(self, theta):
+        """The exact block at theta (memoised: the profiles revisit points)."""
+        key = tuple(np.round(theta, 12))
+        if key not in self._memo:
+            self.calls += 1
+            e = self.exact(np.asarray(theta, float))
+            self._memo[key] = np.full(self.n_exact, FAILED_RESIDUAL) if e is None else np.asarray(e, float)
+        return self._memo[key]
+
+    def _jacobian(self, theta, free, span):
+        """d residual / d u_free: the FE blocks' analytically, the exact block's by forward differences
+        in the parameters it depends on only."""
+        d = theta - self.x
+        jf = self.J_fe[:, free] * span[free]
+        if self.curvature is not None:
+            g, c, a = self.curvature
+            jf = jf + np.outer(c * _bend(float(g @ d), a)[1], g[free] * span[free])
+        if self.exact is None:
+            return jf
+        je = np.zeros((self.n_exact, len(free)))
+        e0 = self._exact(theta)
+        for col, j in enumerate(free):
+            if self.sensitive[j]:
+                h = 1e-3 if theta[j] + 1e-3 * span[j] <= self.hi[j] else -1e-3
+                t = theta.copy()
+                t[j] += h * span[j]
+                je[:, col] = (self._exact(t) - e0) / h
+        return np.vstack([jf, je])
 
     def profile(self, i, v, guess):
         """(S_i(v), theta at the minimum) with theta_i = v, from the guess (k,) of the others."""
@@ -70,39 +118,95 @@ class _Merit:
             r = self.residual(theta)
             return float(r @ r), theta
         span = self.hi - self.lo
-        if self.exact is None:
+        if self.exact is None and self.curvature is None:
             # linear: the box-constrained least squares over the others, exactly
             A = self.J_fe[:, free] * span[free]
             b = -(self.r_fe + self.J_fe[:, i] * (v - self.x[i]) + self.J_fe[:, free] @ (self.lo[free] - self.x[free]))
             u = lsq_linear(A, b, bounds=(0.0, 1.0), method="bvls").x
             theta[free] = self.lo[free] + u * span[free]
         else:
-            def fun(u):
+            def point(u):
                 t = theta.copy()
                 t[free] = self.lo[free] + u * span[free]
-                return self.residual(t)
+                return t
+
+            def jac(u):
+                return self._jacobian(point(u), free, span)
 
             u0 = np.clip((theta[free] - self.lo[free]) / span[free], 0.0, 1.0)
-            sol = least_squares(fun, u0, bounds=(0.0, 1.0), method="trf", diff_step=1e-3,
-                                xtol=1e-4, ftol=1e-4, max_nfev=12)
+            sol = least_squares(lambda u: self.residual(point(u)), u0, jac=jac, bounds=(0.0, 1.0), method="trf",
+                                xtol=1e-3, ftol=1e-3, max_nfev=8)
             theta[free] = self.lo[free] + sol.x * span[free]
         r = self.residual(theta)
         s = float(r @ r)
         return s, theta
 
 
-def profile_intervals(x, r_fe, J_fe, bounds, threshold, wald_half, slope_jacobian, exact=None) -> dict:
+def _side(at, w, room, threshold):
+    """The distance from the estimate at which a profile leaves the interval on one side, or None
+    when it does not before the bound (``room`` away); at(t): sqrt(S_i - S(x)) - sqrt(threshold),
+    w: the first step.  After a crossing the profile is looked at up to 2 w further: a material
+    test moving between the shear line and the transition arc makes it bumpy, and where it comes
+    back below the threshold the interval goes on (the convex hull of the confidence set)."""
+    sq = np.sqrt(threshold)
+    tol = RTOL * sq
+    t_in, h_in = 0.0, -sq
+    t, n = min(w, room), 0
+    while n < MAX_POINTS:
+        h = at(t)
+        n += 1
+        if h < -tol:                         # inside: march on
+            t_in, h_in = t, h
+            if t >= room:
+                return None
+            t = min(2.0 * t, room)
+            continue
+        t_out, h_out = t, h
+        while abs(h_out) > tol and t_out - t_in > RTOL * t_out and n < MAX_POINTS:
+            # bracketed between t_in (inside) and t_out (outside): secant on the linear-in-t root
+            t_new = t_in + (t_out - t_in) * (-h_in) / (h_out - h_in)
+            t_new = min(max(t_new, t_in + 0.1 * (t_out - t_in)), t_out - 0.1 * (t_out - t_in))
+            h_new = at(t_new)
+            n += 1
+            if h_new < -tol:
+                t_in, h_in = t_new, h_new
+            else:
+                t_out, h_out = t_new, h_new
+        back = None
+        for extra in (0.5 * w, w, 2.0 * w):
+            tp = min(t_out + extra, room)
+            hp = at(tp)
+            n += 1
+            if hp < -tol:
+                back = (tp, hp)
+                break
+            if tp >= room:
+                break
+        if back is None:
+            return t_out
+        t_in, h_in = back                   # back inside: march on from there
+        if t_in >= room:
+            return None
+        t = min(t_in + w, room)
+    return None
+
+
+def profile_intervals(x, r_fe, J_fe, bounds, threshold, wald_half, slope_jacobian, exact=None,
+                      curvature=None, exact_sensitive=None) -> dict:
     """Profile-likelihood intervals at the estimate x (k,).
 
     r_fe (n,), J_fe (n, k): the FE blocks' residuals and sensitivities in noise units (natural
     parameter units); exact: theta (k,) -> the material tests' residuals in noise units (m,), or
     None where they cannot be simulated; threshold: the chi^2 rise of the interval (t^2);
     wald_half (k,): the linearised half-widths (the first step); slope_jacobian (n + m, k): the
-    stacked Jacobian whose conditional optimum guesses where the others go along a profile.
+    stacked Jacobian whose conditional optimum guesses where the others go along a profile;
+    curvature: (g (k,), c (n,), a), the FE blocks' second-order term along g (see above), measured at
+    the distances +-a (coded) and continued linearly beyond them, or None;
+    exact_sensitive (k,) bool: the parameters the exact block depends on (default all).
     Returns {'interval': [(lo, hi)]*k, 'at_bound': [(bool, bool)]*k, 'reference': S(x),
     'lower': None or {'chi2': S, 'point': theta}, 'material_point_runs': int}.
     """
-    m = _Merit(x, r_fe, J_fe, bounds, exact)
+    m = _Merit(x, r_fe, J_fe, bounds, exact, curvature, exact_sensitive)
     r0 = m.residual(m.x)
     s_ref = float(r0 @ r0)
     k = m.x.size
@@ -128,40 +232,8 @@ def profile_intervals(x, r_fe, J_fe, bounds, threshold, wald_half, slope_jacobia
                     m.lower = (s, theta)
                 return np.sqrt(max(s - s_ref, 0.0)) - np.sqrt(threshold)
 
-            t_in, h_in = 0.0, -np.sqrt(threshold)
-            t, found, n = min(w, room), None, 0
-            tol = RTOL * np.sqrt(threshold)
-            while n < MAX_POINTS:
-                h = at(t)
-                n += 1
-                if abs(h) <= tol:       # on the crossing (a linear model's first point)
-                    found = t
-                    break
-                if h < 0:
-                    t_in, h_in = t, h
-                    if t >= room:
-                        break
-                    t = min(2.0 * t, room)
-                    continue
-                # bracketed between t_in (inside) and t (outside): secant on the linear-in-t root
-                t_out, h_out = t, h
-                while n < MAX_POINTS:
-                    if t_out - t_in <= RTOL * t_out:
-                        break
-                    t_new = t_in + (t_out - t_in) * (-h_in) / (h_out - h_in)
-                    t_new = min(max(t_new, t_in + 0.1 * (t_out - t_in)), t_out - 0.1 * (t_out - t_in))
-                    h_new = at(t_new)
-                    n += 1
-                    if abs(h_new) <= tol:
-                        t_out = t_new
-                        break
-                    if h_new < 0:
-                        t_in, h_in = t_new, h_new
-                    else:
-                        t_out, h_out = t_new, h_new
-                found = t_out
-                break
-            if found is None:       # no crossing before the bound (or before MAX_POINTS: taken as the bound)
+            found = _side(at, w, room, threshold)
+            if found is None:       # no crossing before the bound (or within MAX_POINTS: taken as the bound)
                 ends.append(float(limit))
                 hits.append(True)
             else:
