@@ -41,14 +41,13 @@ def test_R_recovered_with_alpha_fixed_on_the_coarse_ring(truth):
     assert out["stopping_reason"].startswith("CONVERGED") or not out["identifiable"]["R"]
     # at R = 1.2 the coarse map hardly changes with R: its interval passes the bound 1.5 and R
     # is reported not identifiable, with the reason; elsewhere it is identified
-    assert out["identifiable"]["R"] == (hi <= BOUNDS["R"][1] and lo >= BOUNDS["R"][0]), out["reason"]
+    assert out["identifiable"]["R"] == (hi < BOUNDS["R"][1] and lo > BOUNDS["R"][0]), out["reason"]
     assert lo <= out["estimate"]["R"] <= hi
-    if out["identifiable"]["R"]:
-        assert lo <= truth["R"] <= hi
-    else:
-        # measured: truth 1.2, estimate 1.43, interval [1.27, 1.58] -- where the map saturates the
-        # linearised interval is not to be trusted, and the report says R is not identified
-        assert "leaves the bounds" in out["reason"]["R"]
+    assert lo <= truth["R"] <= hi            # identifiable or not, the profile interval covers it
+    if not out["identifiable"]["R"]:
+        # where the map saturates (truth 1.2) the profile interval runs to the bound (measured:
+        # [0.835, 1.5]), and the report says R is not identified
+        assert "reaches the bounds" in out["reason"]["R"]
     assert truth["R"] > 1.0 or out["identifiable"]["R"]
     assert out["evaluations"] <= 12
 
