@@ -1,6 +1,6 @@
 """Coverage of the Gauss-Newton 95 % intervals over seeded virtual-lab replicates.
 
-    python bench/study_coverage.py [--replicates 40] [--joint] [--lab] [--no-mesh-check] [--workers 2]
+    python bench/study_coverage.py [--replicates 40] [--joint] [--lab] [--press] [--mu] [--no-mesh-check] [--workers 2]
 
 Truth run on a finer mesh (--truth-mesh, 0.175 mm) than the calibration (the coarse ring,
 0.7 mm, with the mesh check at 0.35 mm unless --no-mesh-check);
@@ -8,7 +8,9 @@ each replicate's map: 3 specimens, photo noise 0.015 g/cm3, specimen offsets 0.0
 bias +0.02 g/cm3 and a pore fraction misjudged by 3 % (capfit.estimate.virtual_lab).
 Truths are drawn per replicate (seeded) from R 0.4-1.0 (alpha 0.03-0.13 with --joint;
 alpha fixed at its truth otherwise).  With --lab, the four constant-p shear tests of the
-bundled plan join the map, measured on each truth with their sigma (3 MPa).  Prints each
+bundled plan join the map, measured on each truth with their sigma (3 MPa); with --press, the
+press record of data/ring/press_plan.csv read off each truth run (sigma 2 %); with --mu, the wall
+friction mu is drawn per replicate from 0.08-0.2 and calibrated too (start 0.12).  Prints each
 replicate and the coverage with its binomial 95 % range.
 """
 from __future__ import annotations
@@ -21,12 +23,14 @@ from scipy import stats
 
 from capfit.estimate.virtual_lab import FEMap, PhotoPlan, calibrate, noisy_map
 from capfit.labtests import read_lab_tests, synthesise
+from capfit.press import read_press_record, synthesise_press
 
 CASE = "config/tests/ring-coarse.yaml"
 LAB_PLAN = "data/ring/lab_tests_plan.csv"
+PRESS_PLAN = "data/ring/press_plan.csv"
 PLAN = PhotoPlan((7.35, 11.2), (15.5, 23.25), (0.77, 0.775))
-BOUNDS = {"R": (0.01, 1.5), "alpha": (0.01, 0.22)}
-START = {"R": 0.3, "alpha": 0.05}
+BOUNDS = {"R": (0.01, 1.5), "alpha": (0.01, 0.22), "mu": (0.05, 0.35)}
+START = {"R": 0.3, "alpha": 0.05, "mu": 0.12}
 
 
 def main() -> None:
@@ -37,13 +41,18 @@ def main() -> None:
     ap.add_argument("--no-mesh-check", action="store_true", help="leave out the mesh check at the estimate")
     ap.add_argument("--lab", action="store_true",
                     help="add the lab tests of data/ring/lab_tests_plan.csv, measured on each truth (seeded)")
+    ap.add_argument("--press", action="store_true", help="add the press record of data/ring/press_plan.csv")
+    ap.add_argument("--mu", action="store_true", help="draw the wall friction per replicate and calibrate it")
     ap.add_argument("--workers", type=int, default=1, help="replicates run in parallel processes")
     args = ap.parse_args()
     rng = np.random.default_rng(2026)
-    names = ["R", "alpha"] if args.joint else ["R"]
-    # the truths are drawn in order before any replicate runs: the same for any --workers
+    names = (["R", "alpha"] if args.joint else ["R"]) + (["mu"] if args.mu else [])
+    # the truths are drawn in order before any replicate runs: the same for any --workers (mu drawn
+    # after the others, so that R and alpha are those of the runs without --mu)
     truths = [{"R": round(float(rng.uniform(0.4, 1.0)), 3), "alpha": round(float(rng.uniform(0.03, 0.13)), 3)}
               for _ in range(args.replicates)]
+    for t in truths:
+        t["mu"] = round(float(rng.uniform(0.08, 0.2)), 3) if args.mu else 0.17
     t0 = time.perf_counter()
     jobs = [(i, truths[i], names, args) for i in range(args.replicates)]
     if args.workers > 1:
@@ -71,14 +80,18 @@ def main() -> None:
 def replicate(job) -> dict:
     """One seeded virtual lab and its calibration; prints its line when done."""
     i, truth, names, args = job
-    sim = FEMap(CASE, PLAN, mesh_size=args.truth_mesh)(truth)
-    meas = noisy_map(sim, 3, 0.015, 0.005, 0.02, seed=1000 + i, porosity_error=0.03)
-    fixed = {} if args.joint else {"alpha": truth["alpha"]}
+    truth_map = FEMap(CASE, PLAN, mesh_size=args.truth_mesh)
+    ds = truth_map.run(truth)
+    meas = noisy_map(truth_map.photo_map(ds), 3, 0.015, 0.005, 0.02, seed=1000 + i, porosity_error=0.03)
+    fixed = {n: truth[n] for n in ("alpha", "mu") if n not in names}
     model = FEMap(CASE, PLAN, fixed=fixed)
     tests = synthesise(model.card(truth), read_lab_tests(LAB_PLAN, require_values=False),
                        seed=2000 + i) if args.lab else None
+    press = synthesise_press(ds, read_press_record(PRESS_PLAN, punch_names=truth_map.case.punch_names,
+                                                   require_values=False), seed=3000 + i) if args.press else None
     out = calibrate(model, meas, {n: BOUNDS[n] for n in names}, {n: START[n] for n in names},
-                    fine_model=None if args.no_mesh_check else model.refined(2.0), lab_tests=tests)
+                    fine_model=None if args.no_mesh_check else model.refined(2.0), lab_tests=tests,
+                    press_record=press)
     res = {"hit": {}, "identifiable": {}, "evaluations": out["evaluations"],
            "refined_evaluations": out["refined_evaluations"]}
     row = []

@@ -91,8 +91,9 @@ def test_end_to_end_recovers_R(coarse):
     assert R["discretisation_95"] > 2 * R["se"], R
     assert cal["method"] == "gauss_newton" and cal["stopping_reason"].startswith("CONVERGED")
     # the 1.4 mm search may stop at its start (its misfit makes every step small in its own
-    # variances); the search on the case's mesh does the work
-    assert cal["fe_failed"] == 0 and 2 <= cal["fe_evaluations"] <= 12 and cal["mesh_check_evaluations"] <= 12
+    # variances); the search on the case's mesh does the work, plus its two runs along the least
+    # determined direction for the profile intervals
+    assert cal["fe_failed"] == 0 and 2 <= cal["fe_evaluations"] <= 12 and cal["mesh_check_evaluations"] <= 14
     # the mesh check repeated the search on the refined mesh from the coarse estimate
     disc = cal["discretisation"]
     assert cal["mesh_check_evaluations"] >= 2 and disc["refinement"] == 2.0
@@ -140,8 +141,8 @@ def test_damaged_and_deleted_runs_are_recomputed_by_a_rerun(coarse, tmp_path):
 
 
 def test_design_target_predicts_the_reported_interval(coarse):
-    """snakemake design: the configured data's predicted half-width is the reported one (allowance
-    included), no FE job runs, and the candidates are listed."""
+    """snakemake design: the configured data's predicted half-width is the reported linearised one
+    (allowance included), no FE job runs, and the candidates are listed."""
     wd, _, _ = coarse
     log = snakemake(wd, "design")
     assert executed(log, "fe_run") == []
@@ -149,7 +150,7 @@ def test_design_target_predicts_the_reported_interval(coarse):
     des = yaml.safe_load((wd / "results/coarse/design.yaml").read_text())
     R = cal["parameters"]["R"]
     conf = next(r for r in des["rows"] if r["data"] == "configured data")
-    assert conf["half_width"]["R"] == pytest.approx(R["interval_95"][1] - R["value"], rel=1e-6)
+    assert conf["half_width"]["R"] == pytest.approx(R["linearised_interval_95"][1] - R["value"], rel=1e-6)
     assert len(des["rows"]) > 10 and (wd / "results/coarse/design.csv").read_text().startswith("data,half_width_R")
 
 

@@ -142,12 +142,13 @@ class _Merit:
         return s, theta
 
 
-def _side(at, w, room, threshold):
+def _side(at, w, room, threshold, look_beyond=True):
     """The distance from the estimate at which a profile leaves the interval on one side, or None
     when it does not before the bound (``room`` away); at(t): sqrt(S_i - S(x)) - sqrt(threshold),
-    w: the first step.  After a crossing the profile is looked at up to 2 w further: a material
-    test moving between the shear line and the transition arc makes it bumpy, and where it comes
-    back below the threshold the interval goes on (the convex hull of the confidence set)."""
+    w: the first step.  After a crossing the profile is looked at 0.5 w and 1.5 w further
+    (``look_beyond``: with material tests): a test moving between the shear line and the transition
+    arc makes it bumpy, and where it comes back below the threshold the interval goes on (the
+    convex hull of the confidence set)."""
     sq = np.sqrt(threshold)
     tol = RTOL * sq
     t_in, h_in = 0.0, -sq
@@ -173,7 +174,7 @@ def _side(at, w, room, threshold):
             else:
                 t_out, h_out = t_new, h_new
         back = None
-        for extra in (0.5 * w, w, 2.0 * w):
+        for extra in (0.5 * w, 1.5 * w) if look_beyond else ():
             tp = min(t_out + extra, room)
             hp = at(tp)
             n += 1
@@ -232,7 +233,7 @@ def profile_intervals(x, r_fe, J_fe, bounds, threshold, wald_half, slope_jacobia
                     m.lower = (s, theta)
                 return np.sqrt(max(s - s_ref, 0.0)) - np.sqrt(threshold)
 
-            found = _side(at, w, room, threshold)
+            found = _side(at, w, room, threshold, look_beyond=exact is not None)
             if found is None:       # no crossing before the bound (or within MAX_POINTS: taken as the bound)
                 ends.append(float(limit))
                 hits.append(True)

@@ -92,6 +92,9 @@ def calibration_entries(opt: GaussNewton, precision=None, fine: GaussNewton | No
             raise AssertionError(f"{n}: interval {iv} does not contain the estimate {x}")
         entry = {"value": x, "interval_95": iv, "identifiable": bool(summ["identifiable"][n]),
                  "se": summ.get("se", {}).get(n), "bounds": [lo[n], hi[n]]}
+        if "linearised_interval" in summ:
+            # the Wald interval beside the profile's: what snakemake design predicts
+            entry["linearised_interval_95"] = summ["linearised_interval"][n]
         if "discretisation" in summ:
             entry["discretisation_95"] = summ["discretisation"]["half_width_95"][n]
         if not entry["identifiable"]:
