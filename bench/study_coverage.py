@@ -44,6 +44,8 @@ def main() -> None:
     ap.add_argument("--press", action="store_true", help="add the press record of data/ring/press_plan.csv")
     ap.add_argument("--mu", action="store_true", help="draw the wall friction per replicate and calibrate it")
     ap.add_argument("--workers", type=int, default=1, help="replicates run in parallel processes")
+    ap.add_argument("--skip", type=int, default=0,
+                    help="run only the replicates from this index on (the same draws; to extend a study)")
     args = ap.parse_args()
     rng = np.random.default_rng(2026)
     names = (["R", "alpha"] if args.joint else ["R"]) + (["mu"] if args.mu else [])
@@ -54,7 +56,7 @@ def main() -> None:
     for t in truths:
         t["mu"] = round(float(rng.uniform(0.08, 0.2)), 3) if args.mu else 0.17
     t0 = time.perf_counter()
-    jobs = [(i, truths[i], names, args) for i in range(args.replicates)]
+    jobs = [(i, truths[i], names, args) for i in range(args.skip, args.replicates)]
     if args.workers > 1:
         from concurrent.futures import ProcessPoolExecutor
 
@@ -66,7 +68,7 @@ def main() -> None:
     ident_hits = {n: [r["hit"][n] for r in results if r["identifiable"][n]] for n in names}
     evals = [r["evaluations"] for r in results]
     evals_fine = [r["refined_evaluations"] for r in results]
-    n = args.replicates
+    n = len(results)
     lo_b, hi_b = stats.binom.ppf([0.025, 0.975], n, 0.95) / n
     print(f"\n{n} replicates, {time.perf_counter() - t0:.0f} s; FE runs per calibration: median "
           f"{int(np.median(evals))}, max {max(evals)} on the search mesh; median {int(np.median(evals_fine))}, "
