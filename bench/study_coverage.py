@@ -1,6 +1,6 @@
 """Coverage of the Gauss-Newton 95 % intervals over seeded virtual-lab replicates.
 
-    python bench/study_coverage.py [--replicates 40] [--joint] [--lab] [--press] [--mu] [--no-mesh-check] [--workers 2]
+    python bench/study_coverage.py [--replicates 40] [--joint] [--lab] [--press] [--mu] [--no-mesh-check] [--workers 2] [--skip I] [--stop J]
 
 Truth run on a finer mesh (--truth-mesh, 0.175 mm) than the calibration (the coarse ring,
 0.7 mm, with the mesh check at 0.35 mm unless --no-mesh-check);
@@ -46,6 +46,8 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=1, help="replicates run in parallel processes")
     ap.add_argument("--skip", type=int, default=0,
                     help="run only the replicates from this index on (the same draws; to extend a study)")
+    ap.add_argument("--stop", type=int, default=None,
+                    help="and only those before this index (the same draws; to rerun one replicate)")
     args = ap.parse_args()
     rng = np.random.default_rng(2026)
     names = (["R", "alpha"] if args.joint else ["R"]) + (["mu"] if args.mu else [])
@@ -56,7 +58,7 @@ def main() -> None:
     for t in truths:
         t["mu"] = round(float(rng.uniform(0.08, 0.2)), 3) if args.mu else 0.17
     t0 = time.perf_counter()
-    jobs = [(i, truths[i], names, args) for i in range(args.skip, args.replicates)]
+    jobs = [(i, truths[i], names, args) for i in range(args.skip, min(args.stop or args.replicates, args.replicates))]
     if args.workers > 1:
         from concurrent.futures import ProcessPoolExecutor
 
@@ -104,8 +106,9 @@ def replicate(job) -> dict:
         res["hit"][n], res["identifiable"][n] = hit, bool(out["identifiable"][n])
         row.append(f"{n} {truth[n]:.3f} -> {out['estimate'][n]:.4f} [{lo:.4f}, {hi:.4f}] "
                    f"{'covered' if hit else 'MISSED'}{'' if out['identifiable'][n] else ' (not identifiable)'}")
-    print(f"{i:3d}  " + "; ".join(row) + f"; {out['evaluations']} FE runs + {out['refined_evaluations']} refined",
-          flush=True)
+    why = sorted({out["reason"][n] for n in names if out.get("reason", {}).get(n)})
+    print(f"{i:3d}  " + "; ".join(row) + f"; {out['evaluations']} FE runs + {out['refined_evaluations']} refined"
+          + "".join(f"\n       not identifiable: {w}" for w in why), flush=True)
     return res
 
 

@@ -190,3 +190,48 @@ def test_bad_inputs_are_refused(kw, message):
 def test_summarise_without_degrees_of_freedom():
     out = summarise([1.0], np.zeros(2), np.ones((2, 1)), ["a"], [(0, 2)], n_nuisance=1)
     assert out["identifiable"] == {"a": False} and "no degrees of freedom" in out["warning"]
+
+
+def test_the_probe_runs_on_one_side_of_an_estimate_on_a_bound():
+    """b's truth beyond its lower bound: the estimate sits on it, so the probe along the least determined
+    direction has room on one side only; both its runs lie there, inside the bounds, and the parabola they
+    give is the residual along that direction up to third order."""
+    truth = {"a": 1.2, "b": -1.3}
+    opt = run(measured(truth, seed=7, sigma=0.03, bias=0.0), start={"a": 0.8, "b": -0.5})
+    x = np.array(opt.state["centre"]["point"])
+    assert x[1] == BOUNDS["b"][0], opt.state["log"]
+    probe = opt.state["centre"]["probe"]
+    lo, hi = np.array([BOUNDS[n] for n in "ab"]).T
+    span = hi - lo
+    w = np.array(probe["direction"])
+    t = [float(w @ ((np.array(p) - x) / span)) for p in probe["points"]]
+    assert t[0] * t[1] > 0 and abs(abs(t[0]) - 2 * abs(t[1])) < 1e-3 * abs(t[0]), t
+    assert all(np.all((np.array(p) >= lo) & (np.array(p) <= hi)) for p in probe["points"])
+    r0 = opt._linearise()[0]
+    g, b, c, reach = opt._curvature(x, r0)
+    assert reach == pytest.approx(max(abs(v) for v in t))
+    sd = np.sqrt(opt._ev(x.tolist())["values"]["wls"] / opt._dof())
+    for frac in (0.25, 0.75):
+        tt = frac * t[0]
+        p = x + tt * w * span
+        exact = opt.observable.residual(model(dict(zip("ab", p)))) / sd
+        quad = r0 + b * tt + 0.5 * c * tt ** 2
+        assert np.max(np.abs(exact - quad)) < 0.02 * np.max(np.abs(exact - r0)), frac
+
+
+def test_a_probe_run_lower_than_the_estimate_continues_the_search():
+    """A map flat within a difference step along a (the FE outputs' roughness: the finite differences see
+    no slope there) stops the search far from the truth; the probe's run along the least determined
+    direction is lower by many residual variances, so the search goes on from it and reaches the truth's
+    step of the staircase."""
+    def stairs(p):
+        return 6.0 + 0.15 * np.exp(-0.15 * np.floor(p["a"] / 0.15) * T) + 0.2 * p["b"] * T ** 2
+
+    truth = {"a": 2.0, "b": -0.4}
+    meas = stairs(truth)[None, :] + np.random.default_rng(11).normal(0, 0.003, (3, T.size))
+    opt = run(meas, f=stairs, start={"a": 0.62, "b": 0.0})
+    log = "\n".join(opt.state["log"])
+    assert "from the probe" in log and "the search goes on" in log, log
+    best = opt.best()
+    assert np.floor(best["point"]["a"] / 0.15) == np.floor(truth["a"] / 0.15), log
+    assert best["point"]["b"] == pytest.approx(truth["b"], abs=0.01)

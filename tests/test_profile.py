@@ -135,3 +135,25 @@ def test_a_profile_that_comes_back_below_the_threshold_extends_the_interval():
     print(smooth["interval"][0], bumpy["interval"][0], w)
     assert abs(smooth["interval"][0][1] - (0.3 + tq / 2.5)) < 0.05 * w[0]
     assert abs(bumpy["interval"][0][1] - smooth["interval"][0][1]) < 0.05 * w[0]
+
+
+def test_a_bound_correlated_parameter_is_not_trusted_without_the_fe_curvature():
+    """b on its bound and strongly correlated with a: a's profile interval stands only where the FE model
+    along the valley was measured (a probe ran); with the finite differences' slope alone, a is not
+    called identifiable."""
+    Jm = (np.array([[1.0, 5.0]] * 20) + RNG.normal(size=(20, 2)) * 0.2) * 20.0
+    rm = optimum_residual(Jm, RNG.normal(size=20))
+    x = np.array([0.5, 0.0])            # b on its lower bound
+
+    def summary(curvature):
+        def prof(thr, half):
+            out = profile_intervals(x, rm, Jm, BOUNDS, thr, half, Jm)
+            return {**out, "curvature": curvature}
+        return summarise(x, rm, Jm, ["a", "b"], BOUNDS, s2=1.0, dof=18, profile=prof)
+
+    measured, linear = summary(True), summary(False)
+    print(measured["interval"], measured["reason"], measured["correlation"])
+    assert abs(measured["correlation"][0][1]) > 0.5
+    assert measured["identifiable"]["a"] and not linear["identifiable"]["a"]
+    assert "conditional on b at its bound" in linear["reason"]["a"]
+    assert measured["interval"] == linear["interval"]

@@ -298,10 +298,12 @@ class GaussNewton(StateOptimiser):
         w = np.array(probe["direction"], float)
         t = [float(w @ ((np.array(e["point"]) - x) / span)) for e in evs]
         rp, rm = (self._stacked(e["values"], sd) for e in evs)
-        # the second divided difference on the (possibly unequal) steps t[0] > 0 > t[1]
+        # the second divided difference on the (possibly unequal) steps: t[0] > 0 > t[1], or both on one side
         c = 2.0 * ((rp - r) / t[0] - (rm - r) / t[1]) / (t[0] - t[1])
         b = (rp - r) / t[0] - 0.5 * c * t[0]       # the slope at t = 0 of the parabola through the three
-        return w / span, b, c, min(abs(t[0]), abs(t[1]))
+        # the parabola is measured out to the nearer probe on both sides, or to the farther on one
+        reach = min(abs(t[0]), abs(t[1])) if t[0] * t[1] < 0 else max(abs(t[0]), abs(t[1]))
+        return w / span, b, c, reach
 
     def tell(self, results) -> None:
         """Results of the pending points, in the order of :meth:`ask` or as {key: result}: each a dict
@@ -499,10 +501,7 @@ class GaussNewton(StateOptimiser):
         x = np.array(b["point"], float)
         e0 = self._ev(b["point"])
         if b["kind"] == "probe":
-            ok = all((e := self._ev(q)) is not None and e["status"] == "ok" for q in s["centre"]["probe"]["points"])
-            if not ok:
-                self._log("a run along the least determined direction failed: the intervals use the linear FE model")
-            return self._stop(b["then_stop"])
+            return self._after_probe(b)
         if b["kind"] == "start":
             if e0["status"] != "ok":
                 return self._stop(f"the start point's FE run failed: {e0['reason']}")
@@ -628,25 +627,62 @@ class GaussNewton(StateOptimiser):
         s.update(done=True, stopping_reason=reason, pending=[], batch=None)
         self._log("stop: " + reason)
 
+    def _after_probe(self, b) -> None:
+        """The probe's runs done: stop, or, where one of them lowers chi2 by a residual variance or
+        more (the finite differences misjudged the valley: the FE outputs' roughness at their step),
+        go on searching from it, its sensitivities the centre's carried there by the secant update."""
+        s = self.state
+        c = s["centre"]
+        evs = [self._ev(q) for q in c["probe"]["points"]]
+        if not all(e is not None and e["status"] == "ok" for e in evs):
+            self._log("a run along the least determined direction failed: the intervals use the linear FE model")
+            return self._stop(b["then_stop"])
+        vc = self._ev(c["point"])["values"]
+        s2 = vc["wls"] / self._dof()
+        m_c = self._merit(vc, s2)
+        merits = [self._merit(e["values"], s2) for e in evs]
+        self._log("along the least determined direction: chi2 " + ", ".join(f"{m:.6g}" for m in merits)
+                  + f" against the centre's {m_c:.6g}")
+        best = int(np.argmin(merits))
+        if not m_c - merits[best] >= 1.0:
+            return self._stop(b["then_stop"])
+        x = np.array(evs[best]["point"], float)
+        s["centre"] = {"point": evs[best]["point"], "sens": self._secant(c, x), "kind": "secant", "age": 1}
+        self._log(f"accepted {dict(zip(self.names, evs[best]['point']))} from the probe: chi2 {m_c:.6g} -> "
+                  f"{merits[best]:.6g}; the search goes on")
+        s["path"].append({"point": s["centre"]["point"], "wls": evs[best]["values"]["wls"],
+                          "trust": s["trust"], "sensitivities": "secant"})
+        self._propose()
+
     def _probe_points(self) -> dict | None:
-        """The two points x +- a w along the least determined direction w (unit, coded units) of the
-        centre's linearisation, a its 95 % half-width there (shortened to stay inside the bounds);
-        their FE runs give the curvature of the FE blocks along w (:mod:`.profile`)."""
+        """Two points along the least determined direction w (unit, coded units) of the centre's
+        linearisation, whose FE runs give the curvature of the FE blocks along w (:mod:`.profile`):
+        x +- a w, a its 95 % half-width there (shortened to stay inside the bounds); where a bound
+        leaves no room on one side (an estimate on a bound), x + a w and x + a w / 2 on the other.
+        None when neither fits."""
         lo, hi = self._bounds
         span = hi - lo
         x, r, J = self.centre_linearisation()
         lam, V = np.linalg.eigh((J * span).T @ (J * span))
         w = V[:, 0] / np.linalg.norm(V[:, 0])
         u = (x - lo) / span
-        a = 2.0 / math.sqrt(max(lam[0], 1e-300))        # about the 95 % half-width along w
-        for sign in (1.0, -1.0):                        # largest a keeping both points inside [0, 1]
+        a = min(2.0 / math.sqrt(max(lam[0], 1e-300)), 0.5)     # about the 95 % half-width along w
+        room = {}
+        for sign in (1.0, -1.0):                        # largest distance keeping x + sign t w inside [0, 1]
             with np.errstate(divide="ignore", invalid="ignore"):
-                room = np.where(sign * w > 0, (1 - u) / (sign * w), np.where(sign * w < 0, -u / (sign * w), np.inf))
-            a = min(a, float(np.min(room)))
-        a = min(a, 0.5)
-        if not a > 5 * self.state["settings"]["fd_step"]:
-            return None                                 # at a bound along w: no symmetric pair
-        pts = [self._round(x + sign * a * w * span).tolist() for sign in (1.0, -1.0)]
+                t = np.where(sign * w > 0, (1 - u) / (sign * w), np.where(sign * w < 0, -u / (sign * w), np.inf))
+            room[sign] = float(np.min(t))
+        least = 5 * self.state["settings"]["fd_step"]
+        if min(a, room[1.0], room[-1.0]) > least:
+            a = min(a, room[1.0], room[-1.0])
+            steps = (a, -a)
+        else:
+            sign = max(room, key=room.get)
+            a = min(a, room[sign])
+            if not a > 2 * least:
+                return None                             # no room along w on either side
+            steps = (sign * a, sign * a / 2)
+        pts = [self._round(x + t * w * span).tolist() for t in steps]
         return {"points": pts, "direction": w.tolist(), "step": a}
 
     def _reject(self, b, why) -> None:

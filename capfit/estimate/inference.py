@@ -119,8 +119,13 @@ def summarise(x, residual, jacobian, names, bounds, precision=None, level=0.95,
     at_bound = [j for j in range(k) if finite[j] and (min(x[j] - lo[j], hi[j] - x[j]) <= 1e-9 * span_all[j]
                                                       or reaches[j])]
     corr = out["correlation"]
-    if profile is not None:
-        at_bound = []       # the profiles minimise inside the bounds: their intervals already are conditional on them
+    if profile is not None and prof["curvature"]:
+        # the profiles minimise inside the bounds, so their intervals are conditional on them already,
+        # where the FE model along the least determined direction was measured by FE runs; without
+        # those the profile follows the finite differences' slope along the valley, which sees the FE
+        # outputs' roughness (on the virtual lab, alpha on its bound without a probe left R's profile
+        # interval [0.851, 1.048] off its truth 0.738): the rule stays
+        at_bound = []
     for i, n in enumerate(names):
         for j in at_bound:
             if j != i and corr is not None and abs(corr[i][j]) > CORRELATION_AT_BOUND:

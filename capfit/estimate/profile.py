@@ -205,7 +205,8 @@ def profile_intervals(x, r_fe, J_fe, bounds, threshold, wald_half, slope_jacobia
     the distances +-a (coded) and continued linearly beyond them, or None;
     exact_sensitive (k,) bool: the parameters the exact block depends on (default all).
     Returns {'interval': [(lo, hi)]*k, 'at_bound': [(bool, bool)]*k, 'reference': S(x),
-    'lower': None or {'chi2': S, 'point': theta}, 'material_point_runs': int}.
+    'lower': None or {'chi2': S, 'point': theta}, 'material_point_runs': int, 'curvature': whether
+    the FE blocks' curvature was given}.
     """
     m = _Merit(x, r_fe, J_fe, bounds, exact, curvature, exact_sensitive)
     r0 = m.residual(m.x)
@@ -244,4 +245,4 @@ def profile_intervals(x, r_fe, J_fe, bounds, threshold, wald_half, slope_jacobia
         out_bound.append((hits[0], hits[1]))
     lower = None if m.lower is None else {"chi2": float(m.lower[0]), "point": m.lower[1].tolist()}
     return {"interval": out_int, "at_bound": out_bound, "reference": s_ref, "lower": lower,
-            "material_point_runs": m.calls}
+            "material_point_runs": m.calls, "curvature": curvature is not None}
