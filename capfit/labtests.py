@@ -506,10 +506,10 @@ def simulate(card, tests) -> np.ndarray:
     return np.array([d[t.quantity] for t, d in zip(tests, simulate_details(card, tests))], dtype=float)
 
 
-def case_simulator(case, tests, fixed=None):
+def case_simulator(case, tests, fixed=None, strict=False):
     """point {name: value} -> the tests simulated on the FE case's material at the point (and the
     fixed values; design values such as mu allowed, solver.fe.case.with_design_values), or None
-    where the material point cannot follow a path."""
+    where the material point cannot follow a path (strict: the LabTestError, which says why)."""
     from solver.fe.case import with_design_values
 
     fixed = dict(fixed or {})
@@ -518,6 +518,8 @@ def case_simulator(case, tests, fixed=None):
         try:
             return simulate(with_design_values(case, {**fixed, **point}).material, tests)
         except LabTestError:
+            if strict:
+                raise
             return None
     return at
 

@@ -403,7 +403,11 @@ def coarse_case():
         pytest.skip(f"the coarse end-to-end case {COARSE} is not committed yet")
 
 
+@pytest.mark.slow
 def test_coarse_calibration_on_cluster_equals_local(coarse_case, cluster, tmp_path):
     """The coarse end-to-end calibration, with design points that fail: on SLURM, interrupted
-    with SIGINT and restarted, as locally (about four minutes)."""
+    with SIGINT and restarted, as locally.  Slow (12 min on 2 cores, most of it waiting for the
+    plugin's status polls between the optimiser's sequential steps): the tests above cover the same
+    machinery -- a cluster run equal to the local one with a failure recorded, a restart after an
+    interruption recomputing nothing -- on a smaller target."""
     coarse_local_then_cluster(cluster, copy_checkout(tmp_path / "checkout"), tmp_path / "local-results")

@@ -7,7 +7,6 @@ checkpoint.  FE jobs executed are counted from Snakemake's log.
 from __future__ import annotations
 
 import os
-import re
 import shutil
 import signal
 import subprocess
@@ -17,46 +16,9 @@ from pathlib import Path
 
 import pytest
 import yaml
+from workflow_helpers import CONFIG, RUNS, executed, results, snakemake, snakemake_cmd, workdir
 
-ROOT = Path(__file__).resolve().parents[1]
-CONFIG = "config/tests/coarse.yaml"
 TRUE_R = 0.88
-RUNS = "results/runs"
-
-
-def workdir(base: Path) -> Path:
-    """A copy of the workflow (Snakefile, rules, config, data) sharing the repository's numba cache."""
-    base.mkdir(parents=True, exist_ok=True)
-    shutil.copy2(ROOT / "Snakefile", base / "Snakefile")
-    for name in ("workflow", "config", "data", "envs"):
-        shutil.copytree(ROOT / name, base / name, dirs_exist_ok=True)
-    cache = ROOT / ".numba_cache"
-    cache.mkdir(exist_ok=True)
-    (base / ".numba_cache").symlink_to(cache)
-    return base
-
-
-def snakemake_cmd(*args, config=CONFIG):
-    # targets before --configfile, which takes every following word as a config file
-    return [sys.executable, "-m", "snakemake", "--cores", "2", *args, "--configfile", config]
-
-
-def snakemake(wd: Path, *args, config=CONFIG, timeout=420) -> str:
-    proc = subprocess.run(snakemake_cmd(*args, config=config), cwd=wd, capture_output=True, text=True,
-                          timeout=timeout)
-    out = proc.stdout + proc.stderr
-    assert proc.returncode == 0, out[-4000:]
-    return out
-
-
-def executed(log: str, rule: str) -> list[str]:
-    """Outputs of the jobs of `rule` that Snakemake started, from its log."""
-    jobs = re.findall(rf"^(?:local)?rule {rule}:\n(.*?)(?=\n\S|\Z)", log, flags=re.M | re.S)
-    return [m.group(1).strip() for job in jobs for m in [re.search(r"output: (\S+)", job)] if m]
-
-
-def results(wd: Path) -> set[str]:
-    return {str(p.relative_to(wd)) for p in (wd / RUNS).glob("*/*/result.nc")}
 
 
 @pytest.fixture(scope="module")
@@ -191,17 +153,16 @@ def test_new_micrographs_recompute_no_fe_key(coarse, tmp_path):
     assert not set(fe) & before
 
 
-def interrupted_run(tmp_path: Path, sig: int) -> tuple[Path, dict]:
-    """Start the coarse run, stop it with `sig` once two FE runs have finished, restart it with
-    the documented command; returns the workdir and the mtimes of the runs finished before."""
-    wd = workdir(tmp_path / "wd")
-    proc = subprocess.Popen(snakemake_cmd(), cwd=wd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            start_new_session=True)
+def interrupt(wd: Path, sig: int, finished_before: int) -> dict:
+    """Start the coarse run (or continue one) and stop it with `sig` once `finished_before` FE runs
+    have finished; returns the mtimes of the runs finished by then."""
+    proc = subprocess.Popen(snakemake_cmd("--rerun-incomplete"), cwd=wd, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, start_new_session=True)
     try:
         deadline = time.time() + 300
-        while len(results(wd)) < 2:
+        while len(results(wd)) < finished_before:
             assert proc.poll() is None, "the run ended before it could be interrupted"
-            assert time.time() < deadline, "no FE run finished in 300 s"
+            assert time.time() < deadline, f"no {finished_before} FE runs finished in 300 s"
             time.sleep(0.2)
         finished = {p: (wd / p).stat().st_mtime_ns for p in results(wd)}
         if sig == signal.SIGKILL:
@@ -215,160 +176,20 @@ def interrupted_run(tmp_path: Path, sig: int) -> tuple[Path, dict]:
             proc.wait()
     if sig == signal.SIGKILL:
         snakemake(wd, "--unlock")
+    return finished
+
+
+def test_interrupted_run_restarts_with_nothing_lost(coarse, tmp_path):
+    """The coarse run stopped with SIGINT once two FE runs have finished, restarted with the documented
+    command and killed (SIGKILL, as an OOM kill would) once two more have, then restarted to the end:
+    no finished run is recomputed, and the calibration is that of the uninterrupted run."""
+    wd = workdir(tmp_path / "wd")
+    finished = interrupt(wd, signal.SIGINT, 2)
+    finished.update(interrupt(wd, signal.SIGKILL, len(finished) + 2))
     snakemake(wd, "--rerun-incomplete")
-    return wd, finished
-
-
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGKILL], ids=["SIGINT", "SIGKILL"])
-def test_interrupted_run_restarts_with_nothing_lost(coarse, tmp_path, sig):
-    wd, finished = interrupted_run(tmp_path, sig)
     for path, mtime in finished.items():
         assert (wd / path).stat().st_mtime_ns == mtime, f"{path} was recomputed"
     ref = yaml.safe_load((coarse[0] / "first-calibration.yaml").read_text())
     got = yaml.safe_load((wd / "results/coarse/calibration.yaml").read_text())
     assert got["parameters"] == ref["parameters"] and got["run_key"] == ref["run_key"]
     assert (wd / "results/coarse/verification.yaml").exists()
-
-
-def test_material_card_from_test_sheets_feeds_the_fe_runs(tmp_path):
-    """With material_tests in the config, the card is built from the sheets (a checkpoint) and
-    every frozen FE case carries it."""
-    wd = workdir(tmp_path / "wd")
-    cfg = yaml.safe_load((wd / CONFIG).read_text())
-    sheets = ROOT / "tests/data/material_tests"
-    cfg["material_tests"] = {"bars": str(sheets / "bars.csv"), "strength": str(sheets / "strength.csv"),
-                             "isostatic": str(sheets / "isostatic.csv"), "fill_density": 3.2,
-                             "theoretical_density": 7.85, "R": 0.88, "alpha": 0.09, "ev_pl0": 0.01}
-    (wd / "config/tests/sheets.yaml").write_text(yaml.safe_dump(cfg))
-    cmd = [sys.executable, "-m", "snakemake", "results/coarse/material.yaml", "--cores", "1",
-           "--configfile", "config/tests/sheets.yaml"]
-    subprocess.run(cmd, cwd=wd, check=True, capture_output=True, timeout=300)
-    card = yaml.safe_load((wd / "results/coarse/material.yaml").read_text())
-    dry = subprocess.run([sys.executable, "-m", "snakemake", "-n", "--configfile", "config/tests/sheets.yaml"],
-                         cwd=wd, capture_output=True, text=True, timeout=300)
-    assert dry.returncode == 0, dry.stdout[-3000:] + dry.stderr[-3000:]
-    frozen = [yaml.safe_load(p.read_text()) for p in (wd / RUNS).glob("*/case.yaml")]
-    assert frozen and all(c["material"]["d"] == card["d"] and c["material"]["E"] == card["E"] for c in frozen)
-
-
-def _dry_run(wd: Path, *args, config=CONFIG):
-    proc = subprocess.run(snakemake_cmd("-n", *args, config=config), cwd=wd, capture_output=True, text=True,
-                          timeout=300)
-    return proc.returncode, proc.stdout + proc.stderr
-
-
-def test_identifiability_study_keeps_its_alpha_sweep_with_alpha_fixed(tmp_path):
-    """calibration.fixed (alpha 0.09 in the coarse config) must not override the study's alpha values:
-    before the fix every study point ran at alpha = 0.09."""
-    wd = workdir(tmp_path / "wd")
-    code, out = _dry_run(wd, "identifiability")
-    assert code == 0, out[-3000:]
-    alphas = {float(m) for m in re.findall(r"compare/\w+/R=[0-9.]+@alpha=([0-9.]+)\.json", out)}
-    assert {0.01, 0.05, 0.13, 0.17, 0.21} <= alphas, sorted(alphas)
-
-
-@pytest.mark.parametrize("demo, words", [
-    ({"truth_parameters": {"R": 0.6}}, ["exactly one of truth", "truth_parameters"]),
-    ({"truth": None, "truth_parameters": {"alpha": 0.05}}, ["truth_parameters lacks R"]),
-    ({"truth_mesh": 0.3}, ["truth_mesh goes with truth_parameters"]),
-])
-def test_virtual_experiment_truth_refused_at_start(tmp_path, demo, words):
-    wd = workdir(tmp_path / "wd")
-    cfg = yaml.safe_load((wd / CONFIG).read_text())
-    d = cfg["calibration"]["measurement"]["demo"]
-    d.update(demo)
-    if d.get("truth") is None:
-        d.pop("truth", None)
-    (wd / "config/tests/bad.yaml").write_text(yaml.safe_dump(cfg))
-    code, out = _dry_run(wd, config="config/tests/bad.yaml")
-    assert code != 0
-    assert all(w in out for w in words), out[-2000:]
-    assert "calibration.measurement.demo" in out
-    assert not (wd / "results/coarse").exists()
-
-
-def test_truth_parameters_held_out_recovery(tmp_path):
-    """A virtual lab away from the default truth: the workflow computes its own truth (R = 0.6,
-    alpha = 0.06) and measures on it, besides the map, the four constant-p shear tests of the
-    bundled plan and the press record of both punches (demo.lab_test_plan, demo.press_plan); R and
-    alpha are calibrated together, searching on 1.4 mm and finishing on 0.7 mm, and both profile
-    intervals cover the truth.  The truth is computed on the case's own 0.7 mm (truth_mesh), so
-    that this checks the statistics and the plumbing: on this deliberately coarse ring the
-    discretisation error along the R-alpha valley is erratic (noise-free estimates R 0.559 on
-    1.4 mm, 0.786 on 0.7 mm, 0.600 on 0.35 mm for a 0.35 mm truth) and the two-mesh allowance does
-    not bound it (docs/estimation.md, "Limits")."""
-    wd = workdir(tmp_path / "wd")
-    cfg = yaml.safe_load((wd / CONFIG).read_text())
-    cal = cfg["calibration"]
-    d = cal["measurement"]["demo"]
-    d.pop("truth")
-    d["truth_parameters"] = {"R": 0.6, "alpha": 0.06}
-    d["truth_mesh"] = 0.7
-    d["lab_test_plan"] = "data/ring/lab_tests_plan.csv"
-    d["press_plan"] = "data/ring/press_plan.csv"
-    cal.pop("fixed")
-    cal["parameters"] = {"R": {"lower": 0.01, "upper": 1.5, "start": 0.5},
-                         "alpha": {"lower": 0.01, "upper": 0.22, "start": 0.05}}
-    cal["precision"] = {"R": 0.5, "alpha": 0.1}
-    cfg.pop("verification")
-    (wd / "config/tests/held-out.yaml").write_text(yaml.safe_dump(cfg))
-    log = snakemake(wd, "results/coarse/calibration.yaml", config="config/tests/held-out.yaml")
-    truth = [o for o in executed(log, "fe_run") if "R=0.6@alpha=0.06/" in o]
-    assert len(truth) == 1, "the truth run is one FE job at the truth values"
-    assert executed(log, "virtual_lab_tests") and executed(log, "virtual_press_record")
-    measured = (wd / "results/coarse/calibration/virtual_lab/lab_tests.csv").read_text().splitlines()
-    assert len(measured) == 5 and all(line.split(",")[5] for line in measured[1:]), measured
-    cal = yaml.safe_load((wd / "results/coarse/calibration.yaml").read_text())
-    for name, value in (("R", 0.6), ("alpha", 0.06)):
-        entry = cal["parameters"][name]
-        print(f"held-out {name} = {value}:", entry)
-        lo, hi = entry["interval_95"]
-        assert lo <= value <= hi and lo <= entry["value"] <= hi, entry
-    assert cal["lab_tests"]["n"] == 4 and len(cal["lab_tests"]["rows"]) == 4
-    assert cal["press_record"]["n"] == 7
-    print("determined:", cal["determined"], "evaluations", cal["fe_evaluations"], cal["mesh_check_evaluations"])
-    inputs = cal["provenance"]["inputs_sha256"]
-    assert any(str(f).endswith("result.nc") for f in inputs)
-    assert "results/coarse/calibration/virtual_lab/lab_tests.csv" in inputs
-
-
-@pytest.mark.parametrize("demo, words", [
-    ({"lab_test_plan": "data/ring/lab_tests_plan.csv"}, ["demo.lab_test_plan", "truth_parameters"]),
-    ({"truth_parameters": {"R": 0.6}, "press_plan": "nope.csv"}, ["demo.press_plan", "nope.csv", "no such file"]),
-    ({"truth_parameters": {"R": 0.6}, "lab_test_plan": "data/ring/lab_tests.csv", "both": True},
-     ["demo.lab_test_plan", "calibration.lab_tests", "keep one"]),
-])
-def test_virtual_lab_plans_refused_at_start(tmp_path, demo, words):
-    wd = workdir(tmp_path / "wd")
-    cfg = yaml.safe_load((wd / CONFIG).read_text())
-    d = cfg["calibration"]["measurement"]["demo"]
-    if demo.pop("both", False):
-        cfg["calibration"]["lab_tests"] = "data/ring/lab_tests.csv"
-    if "truth_parameters" in demo:
-        d.pop("truth")
-    d.update(demo)
-    (wd / "config/tests/bad.yaml").write_text(yaml.safe_dump(cfg))
-    code, out = _dry_run(wd, config="config/tests/bad.yaml")
-    assert code != 0 and all(w in out for w in words), out[-2000:]
-    assert "Traceback" not in out
-
-
-@pytest.mark.parametrize("key, text, words", [
-    ("lab_tests", "test,preload_MPa,pressure_MPa,strain,quantity,value,sigma\n"
-                  "constant_p_shear,300,40,0.01,q_MPa,180,-3", ["lab.csv, line 2, column sigma"]),
-    ("lab_tests", None, ["lab.csv", "cannot read"]),
-    ("press_record", "punch,displacement_mm,force_kN,sigma_kN\nmiddle_0,2,20,1", ["column punch", "lower_0, upper_0"]),
-    ("press_record", "punch,displacement_mm,force_kN,sigma_kN\nupper_0,9,20,1", ["beyond the stroke of upper_0"]),
-])
-def test_bad_lab_tests_and_press_records_refused_at_start(tmp_path, key, text, words):
-    wd = workdir(tmp_path / "wd")
-    cfg = yaml.safe_load((wd / CONFIG).read_text())
-    name = "lab.csv" if key == "lab_tests" else "press.csv"
-    if text is not None:
-        (wd / name).write_text(text)
-    cfg["calibration"][key] = name
-    (wd / "config/tests/bad.yaml").write_text(yaml.safe_dump(cfg))
-    code, out = _dry_run(wd, config="config/tests/bad.yaml")
-    assert code != 0 and f"calibration.{key}" in out and all(w in out for w in words), out[-2000:]
-    assert "Traceback" not in out
-    assert not (wd / "results/coarse").exists()

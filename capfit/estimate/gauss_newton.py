@@ -254,9 +254,7 @@ class GaussNewton(StateOptimiser):
         rows = np.ones(r.size, bool)
         exact = None
         if lab_model is not None and "lab" in blocks:
-            # the stacked rows: the map's, then the known blocks in KNOWN order ("lab" first)
-            first = r.size - sum(b.n for b in blocks.values())
-            rows[first:first + blocks["lab"].n] = False
+            rows[self._block_rows()["lab"]] = False
             lab, names = blocks["lab"], self.names
 
             def exact(theta):
@@ -388,6 +386,15 @@ class GaussNewton(StateOptimiser):
         for name, block in self.known_observables().items():
             J = np.vstack([J, block.jacobian(np.array(c["sens"][name], float))])
         return self._stacked(e0, sd), J, raw, sim0, s2
+
+    def _block_rows(self) -> dict:
+        """{block name: slice} of the stacked residual's rows (:meth:`_stacked`): 'map', then the known
+        blocks in KNOWN order."""
+        rows, at = {"map": slice(0, self.observable.n)}, self.observable.n
+        for name, block in self.known_observables().items():
+            rows[name] = slice(at, at + block.n)
+            at += block.n
+        return rows
 
     def _stacked(self, values, sd) -> np.ndarray:
         """An evaluation's stacked residual (n,): the map's weighted residuals over sd, then the known

@@ -17,19 +17,18 @@ from capfit.compare import photo_footprints
 from capfit.densitymap import read_map
 from capfit.estimate.gauss_newton import GaussNewton
 from capfit.estimate.loading import load_optimiser
-from capfit.labtests import LabTestError, case_simulator, lab_measurement, read_lab_tests, simulate
+from capfit.labtests import LabTestError, case_simulator, lab_measurement, read_lab_tests
 from capfit.press import press_measurement, read_press_record
 from capfit.rsm.optimizer import Optimizer
-from solver.fe.case import load_case, with_design_values
+from solver.fe.case import load_case
 
 sm = snakemake  # noqa: F821  (injected by Snakemake)
 p = sm.params
 k = int(sm.wildcards.k)
 tests = read_lab_tests(sm.input.lab_tests) if "lab_tests" in sm.input.keys() else None
 case = load_case(sm.input.case) if tests else None
-
-
 lab_values = case_simulator(case, tests, p.fixed) if tests else None
+lab_strict = case_simulator(case, tests, p.fixed, strict=True) if tests else None
 
 
 def with_lab(point, result):
@@ -37,8 +36,7 @@ def with_lab(point, result):
     if tests is None or result.get("status") == "failed":
         return result
     try:
-        card = with_design_values(case, {**p.fixed, **point}).material
-        return {**result, "lab": simulate(card, tests).tolist()}
+        return {**result, "lab": lab_strict(point).tolist()}
     except LabTestError as exc:
         return {"status": "failed", "reason": str(exc)}
 

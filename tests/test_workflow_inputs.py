@@ -1,0 +1,157 @@
+"""Workflow tests that need no finished calibration: inputs refused at start, the material card from
+test sheets, the identifiability study's plan, and a held-out virtual lab calibrated end to end.
+Split from test_workflow.py so that the two test workers share the runs evenly."""
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+from workflow_helpers import CONFIG, ROOT, RUNS, executed, snakemake, snakemake_cmd, workdir
+
+
+def test_material_card_from_test_sheets_feeds_the_fe_runs(tmp_path):
+    """With material_tests in the config, the card is built from the sheets (a checkpoint) and
+    every frozen FE case carries it."""
+    wd = workdir(tmp_path / "wd")
+    cfg = yaml.safe_load((wd / CONFIG).read_text())
+    sheets = ROOT / "tests/data/material_tests"
+    cfg["material_tests"] = {"bars": str(sheets / "bars.csv"), "strength": str(sheets / "strength.csv"),
+                             "isostatic": str(sheets / "isostatic.csv"), "fill_density": 3.2,
+                             "theoretical_density": 7.85, "R": 0.88, "alpha": 0.09, "ev_pl0": 0.01}
+    (wd / "config/tests/sheets.yaml").write_text(yaml.safe_dump(cfg))
+    cmd = [sys.executable, "-m", "snakemake", "results/coarse/material.yaml", "--cores", "1",
+           "--configfile", "config/tests/sheets.yaml"]
+    subprocess.run(cmd, cwd=wd, check=True, capture_output=True, timeout=300)
+    card = yaml.safe_load((wd / "results/coarse/material.yaml").read_text())
+    dry = subprocess.run([sys.executable, "-m", "snakemake", "-n", "--configfile", "config/tests/sheets.yaml"],
+                         cwd=wd, capture_output=True, text=True, timeout=300)
+    assert dry.returncode == 0, dry.stdout[-3000:] + dry.stderr[-3000:]
+    frozen = [yaml.safe_load(p.read_text()) for p in (wd / RUNS).glob("*/case.yaml")]
+    assert frozen and all(c["material"]["d"] == card["d"] and c["material"]["E"] == card["E"] for c in frozen)
+
+
+def _dry_run(wd: Path, *args, config=CONFIG):
+    proc = subprocess.run(snakemake_cmd("-n", *args, config=config), cwd=wd, capture_output=True, text=True,
+                          timeout=300)
+    return proc.returncode, proc.stdout + proc.stderr
+
+
+def test_identifiability_study_keeps_its_alpha_sweep_with_alpha_fixed(tmp_path):
+    """calibration.fixed (alpha 0.09 in the coarse config) must not override the study's alpha values:
+    before the fix every study point ran at alpha = 0.09."""
+    wd = workdir(tmp_path / "wd")
+    code, out = _dry_run(wd, "identifiability")
+    assert code == 0, out[-3000:]
+    alphas = {float(m) for m in re.findall(r"compare/\w+/R=[0-9.]+@alpha=([0-9.]+)\.json", out)}
+    assert {0.01, 0.05, 0.13, 0.17, 0.21} <= alphas, sorted(alphas)
+
+
+@pytest.mark.parametrize("demo, words", [
+    ({"truth_parameters": {"R": 0.6}}, ["exactly one of truth", "truth_parameters"]),
+    ({"truth": None, "truth_parameters": {"alpha": 0.05}}, ["truth_parameters lacks R"]),
+    ({"truth_mesh": 0.3}, ["truth_mesh goes with truth_parameters"]),
+])
+def test_virtual_experiment_truth_refused_at_start(tmp_path, demo, words):
+    wd = workdir(tmp_path / "wd")
+    cfg = yaml.safe_load((wd / CONFIG).read_text())
+    d = cfg["calibration"]["measurement"]["demo"]
+    d.update(demo)
+    if d.get("truth") is None:
+        d.pop("truth", None)
+    (wd / "config/tests/bad.yaml").write_text(yaml.safe_dump(cfg))
+    code, out = _dry_run(wd, config="config/tests/bad.yaml")
+    assert code != 0
+    assert all(w in out for w in words), out[-2000:]
+    assert "calibration.measurement.demo" in out
+    assert not (wd / "results/coarse").exists()
+
+
+def test_truth_parameters_held_out_recovery(tmp_path):
+    """A virtual lab away from the default truth: the workflow computes its own truth (R = 0.6,
+    alpha = 0.06) and measures on it, besides the map, the four constant-p shear tests of the
+    bundled plan and the press record of both punches (demo.lab_test_plan, demo.press_plan); R and
+    alpha are calibrated together, searching on 1.4 mm and finishing on 0.7 mm, and both profile
+    intervals cover the truth.  The truth is computed on the case's own 0.7 mm (truth_mesh), so
+    that this checks the statistics and the plumbing: on this deliberately coarse ring the
+    discretisation error along the R-alpha valley is erratic (noise-free estimates R 0.559 on
+    1.4 mm, 0.786 on 0.7 mm, 0.600 on 0.35 mm for a 0.35 mm truth) and the two-mesh allowance does
+    not bound it (docs/estimation.md, "Limits")."""
+    wd = workdir(tmp_path / "wd")
+    cfg = yaml.safe_load((wd / CONFIG).read_text())
+    cal = cfg["calibration"]
+    d = cal["measurement"]["demo"]
+    d.pop("truth")
+    d["truth_parameters"] = {"R": 0.6, "alpha": 0.06}
+    d["truth_mesh"] = 0.7
+    d["lab_test_plan"] = "data/ring/lab_tests_plan.csv"
+    d["press_plan"] = "data/ring/press_plan.csv"
+    cal.pop("fixed")
+    cal["parameters"] = {"R": {"lower": 0.01, "upper": 1.5, "start": 0.5},
+                         "alpha": {"lower": 0.01, "upper": 0.22, "start": 0.05}}
+    cal["precision"] = {"R": 0.5, "alpha": 0.1}
+    cfg.pop("verification")
+    (wd / "config/tests/held-out.yaml").write_text(yaml.safe_dump(cfg))
+    log = snakemake(wd, "results/coarse/calibration.yaml", config="config/tests/held-out.yaml")
+    truth = [o for o in executed(log, "fe_run") if "R=0.6@alpha=0.06/" in o]
+    assert len(truth) == 1, "the truth run is one FE job at the truth values"
+    assert executed(log, "virtual_lab_tests") and executed(log, "virtual_press_record")
+    measured = (wd / "results/coarse/calibration/virtual_lab/lab_tests.csv").read_text().splitlines()
+    assert len(measured) == 5 and all(line.split(",")[5] for line in measured[1:]), measured
+    cal = yaml.safe_load((wd / "results/coarse/calibration.yaml").read_text())
+    for name, value in (("R", 0.6), ("alpha", 0.06)):
+        entry = cal["parameters"][name]
+        print(f"held-out {name} = {value}:", entry)
+        lo, hi = entry["interval_95"]
+        assert lo <= value <= hi and lo <= entry["value"] <= hi, entry
+    assert cal["lab_tests"]["n"] == 4 and len(cal["lab_tests"]["rows"]) == 4
+    assert cal["press_record"]["n"] == 7
+    print("determined:", cal["determined"], "evaluations", cal["fe_evaluations"], cal["mesh_check_evaluations"])
+    inputs = cal["provenance"]["inputs_sha256"]
+    assert any(str(f).endswith("result.nc") for f in inputs)
+    assert "results/coarse/calibration/virtual_lab/lab_tests.csv" in inputs
+
+
+@pytest.mark.parametrize("demo, words", [
+    ({"lab_test_plan": "data/ring/lab_tests_plan.csv"}, ["demo.lab_test_plan", "truth_parameters"]),
+    ({"truth_parameters": {"R": 0.6}, "press_plan": "nope.csv"}, ["demo.press_plan", "nope.csv", "no such file"]),
+    ({"truth_parameters": {"R": 0.6}, "lab_test_plan": "data/ring/lab_tests.csv", "both": True},
+     ["demo.lab_test_plan", "calibration.lab_tests", "keep one"]),
+])
+def test_virtual_lab_plans_refused_at_start(tmp_path, demo, words):
+    wd = workdir(tmp_path / "wd")
+    cfg = yaml.safe_load((wd / CONFIG).read_text())
+    d = cfg["calibration"]["measurement"]["demo"]
+    if demo.pop("both", False):
+        cfg["calibration"]["lab_tests"] = "data/ring/lab_tests.csv"
+    if "truth_parameters" in demo:
+        d.pop("truth")
+    d.update(demo)
+    (wd / "config/tests/bad.yaml").write_text(yaml.safe_dump(cfg))
+    code, out = _dry_run(wd, config="config/tests/bad.yaml")
+    assert code != 0 and all(w in out for w in words), out[-2000:]
+    assert "Traceback" not in out
+
+
+@pytest.mark.parametrize("key, text, words", [
+    ("lab_tests", "test,preload_MPa,pressure_MPa,strain,quantity,value,sigma\n"
+                  "constant_p_shear,300,40,0.01,q_MPa,180,-3", ["lab.csv, line 2, column sigma"]),
+    ("lab_tests", None, ["lab.csv", "cannot read"]),
+    ("press_record", "punch,displacement_mm,force_kN,sigma_kN\nmiddle_0,2,20,1", ["column punch", "lower_0, upper_0"]),
+    ("press_record", "punch,displacement_mm,force_kN,sigma_kN\nupper_0,9,20,1", ["beyond the stroke of upper_0"]),
+])
+def test_bad_lab_tests_and_press_records_refused_at_start(tmp_path, key, text, words):
+    wd = workdir(tmp_path / "wd")
+    cfg = yaml.safe_load((wd / CONFIG).read_text())
+    name = "lab.csv" if key == "lab_tests" else "press.csv"
+    if text is not None:
+        (wd / name).write_text(text)
+    cfg["calibration"][key] = name
+    (wd / "config/tests/bad.yaml").write_text(yaml.safe_dump(cfg))
+    code, out = _dry_run(wd, config="config/tests/bad.yaml")
+    assert code != 0 and f"calibration.{key}" in out and all(w in out for w in words), out[-2000:]
+    assert "Traceback" not in out
+    assert not (wd / "results/coarse").exists()
