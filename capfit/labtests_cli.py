@@ -18,17 +18,12 @@ def _card(args):
     """The material card of --material, or of the FE case --case (whose --set may also name its design
     values mu, mu_scale, hardening_scale), with the --set values."""
     from solver.card import CardError, load_material
+    from solver.fe.cli import number_assignments
 
     if (args.material is None) == (args.case is None):
         raise UserError("give exactly one of --material CARD and --case CASE")
     try:
-        values = {}
-        for kv in args.set or []:
-            name, _, v = kv.partition("=")
-            try:
-                values[name.strip()] = float(v)
-            except ValueError:
-                raise UserError(f"--set {kv}: expected NAME=NUMBER") from None
+        values = number_assignments(args.set or [])
         if args.case is not None:
             from solver.fe.case import load_case, with_design_values   # its errors are CardErrors
 

@@ -120,6 +120,12 @@ class HardeningExponential:
 PB_FLOOR = 1.0e-3
 
 
+def ev_pl_at_full_density(ev_pl0: float, fill_density: float, theoretical_density: float) -> float:
+    """The volumetric plastic strain at theoretical density, from fill at ev_pl0: the plastic density is
+    fill_density exp(ev_pl - ev_pl0)."""
+    return ev_pl0 + math.log(theoretical_density / fill_density)
+
+
 @dataclass(frozen=True)
 class MaterialCard:
     d: Any
@@ -146,7 +152,7 @@ class MaterialCard:
     @property
     def ev_pl_max(self) -> float:
         """ev_pl at theoretical density, reached from fill at ev_pl0."""
-        return self.ev_pl0 + math.log(self.theoretical_density / self.fill_density)
+        return ev_pl_at_full_density(self.ev_pl0, self.fill_density, self.theoretical_density)
 
     def pb(self, ev_pl: float) -> float:
         return self.hardening(ev_pl)
@@ -315,6 +321,6 @@ class _Validator:
         limit = alpha_limit(beta_max)
         out["alpha"] = self.number("alpha", data["alpha"], 0.0, limit, hi_open=True,
                                    what=f" (cos(beta)/sin^2(beta) at beta = {beta_max:g} degrees)")
-        ev_pl_max = out["ev_pl0"] + math.log(rho_th / rho0)
+        ev_pl_max = ev_pl_at_full_density(out["ev_pl0"], rho0, rho_th)
         out["hardening"] = self.hardening(data["hardening"], out["ev_pl0"], ev_pl_max)
         return MaterialCard(source=self.src, **out)

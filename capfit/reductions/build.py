@@ -16,11 +16,10 @@ Laws stored in the card:
 """
 from __future__ import annotations
 
-import math
 
 import numpy as np
 
-from solver.card import load_material
+from solver.card import ev_pl_at_full_density, load_material
 
 from . import ReductionError
 from .elastic import EDITION, fit_modulus, fit_poisson, moduli_by_density, resonant_moduli
@@ -144,7 +143,7 @@ def build_card(*, fill_density, theoretical_density, R, alpha, K=1.0, ev_pl0=0.0
     pts = hardening_points(ev, pb, rows=[f"line {n}" for n in frame.line], where=src)
     report["hardening_points"] = {"route": kind, "ev_pl": pts.ev_pl.tolist(), "pb": pts.pb.tolist(),
                                   "elastic_part_removed": bool(under_load)}
-    W_max = ev_pl0 + math.log(rho_th / rho0)
+    W_max = ev_pl_at_full_density(ev_pl0, rho0, rho_th)
     fits = {}
     for name, fitter in (("equation12", lambda: fit_equation12(pts, W_max)),
                          ("exponential", lambda: fit_exponential_pb(pts))):

@@ -45,7 +45,8 @@ def add_parser(subparsers) -> None:
     warm.set_defaults(func=_warm)
 
 
-def _overrides(pairs) -> dict:
+def number_assignments(pairs) -> dict[str, float]:
+    """--set NAME=NUMBER items -> {NAME: NUMBER} (raises CardError naming the item)."""
     out = {}
     for item in pairs:
         name, sep, value = item.partition("=")
@@ -76,7 +77,7 @@ def load(args):
     material = case.material
     if getattr(args, "material", None) is not None:
         material = load_material(args.material)
-    values = _overrides(getattr(args, "set", []))
+    values = number_assignments(getattr(args, "set", []))
     case = dataclasses.replace(case, material=material)
     if values:
         allowed = list(material.to_dict()) + list(DESIGN_PARAMETERS)

@@ -64,8 +64,7 @@ def pack(card: MaterialCard) -> MaterialArrays:
     scalars[S_RHO_FILL] = card.fill_density
     scalars[S_RHO_TH] = card.theoretical_density
     scalars[S_PB_FLOOR] = PB_FLOOR
-    # the ev_pl of theoretical density: (plastic) density rho_fill exp(ev_pl - ev_pl0)
-    scalars[S_EV_MAX] = card.ev_pl0 + math.log(card.theoretical_density / card.fill_density)
+    scalars[S_EV_MAX] = card.ev_pl_max
     hard = card.hardening
     if isinstance(hard, HardeningExponential):
         scalars[S_HARD_KIND] = HARD_EXPONENTIAL
