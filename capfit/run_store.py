@@ -3,13 +3,14 @@
 Snakemake recomputes a missing file only for a job that must run anyway: while the comparison
 made from a run exists, a deleted or truncated ``results/runs/<key>/<point>/result.nc`` is
 never made again, and a damaged one breaks whichever job reads it next.  So at the start of a
-workflow run, :func:`recover_runs` looks at the run behind every comparison of the case
-(``results/<case>/<role>/compare/<key>/<point>.json``): a damaged result is moved aside to
-``result.nc.damaged`` (kept for inspection, never read again), and the comparison made from a
-missing or damaged result is removed (it is derived and recomputed identically).  Snakemake runs
+workflow run, :func:`recover_runs` looks at the runs behind every comparison of the case
+(``results/<case>/<role>/compare/<key>/<point>.json``) and every optimiser step (which compares
+the previous step's runs itself): a damaged result is moved aside to ``result.nc.damaged`` (kept
+for inspection, never read again), and the file made from a missing or damaged result is removed
+(it is derived and recomputed identically).  Snakemake runs
 a job whose output is missing only when a job that needs it runs, so the workflow also makes each
-removed comparison a target of its default rule: the FE run and the comparison are recomputed, and
-the optimiser steps after them rerun only if the comparison came out different (Snakemake compares
+removed file a target of its default rule: the FE run and the file are recomputed, and the
+optimiser steps after them rerun only if it came out different (Snakemake compares
 the checksums of small inputs).  Only the opening of each file is
 checked (about 2 ms: HDF5 refuses a truncated file at open); damage deeper inside is found
 where the fields are read, and :func:`quarantine` serves there too.
@@ -44,20 +45,38 @@ def dry_run_requested(argv) -> bool:
     return False
 
 
-def recover_runs(out_dir, runs_dir, dry_run: bool = False) -> list[tuple[str, str]]:
-    """Find comparisons whose FE result is missing or damaged; unless ``dry_run``, quarantine the
-    damaged results and remove those comparisons.  (comparison path, report line) per run."""
-    lines = []
+def recover_runs(out_dir, runs_dir, dry_run: bool = False, consumers=()) -> list[tuple[str, str]]:
+    """Find derived files whose FE result is missing or damaged; unless ``dry_run``, quarantine the
+    damaged results and remove those files.  The derived files are the comparisons under
+    ``out_dir`` (``<role>/compare/<key>/<point>.json``, one run each) and ``consumers``: (optimiser
+    step, [the FE results it compared]) pairs.  (derived path, report
+    line) per removed file."""
+    pairs = []
     for comparison in sorted(Path(out_dir).glob("*/compare/*/*.json")):
-        key, point = comparison.parent.name, comparison.stem
-        result = Path(runs_dir) / key / point / "result.nc"
-        reason = "missing" if not result.exists() else result_damage(result)
-        if reason is None:
+        pairs.append((comparison, [Path(runs_dir) / comparison.parent.name / comparison.stem / "result.nc"]))
+    pairs += [(Path(path), [Path(r) for r in results]) for path, results in consumers]
+    lines, moved = [], {}
+    for derived, results in pairs:
+        if not derived.exists():
             continue
-        action = "would be recomputed (dry run)" if dry_run else "is recomputed"
-        if not dry_run:
-            if result.exists():
+        bad = []
+        for result in results:
+            if result in moved:
+                bad.append((result, moved[result]))
+                continue
+            reason = "missing" if not result.exists() else result_damage(result)
+            if reason is None:
+                continue
+            action = "would be recomputed (dry run)" if dry_run else "is recomputed"
+            if not dry_run and result.exists():
                 action = f"moved to {quarantine(result).name}; the run {action}"
-            comparison.unlink()
-        lines.append((str(comparison), f"FE result {result}: {reason}; {action}, with the comparison {comparison}"))
+            moved[result] = (reason, action)
+            bad.append((result, moved[result]))
+        if not bad:
+            continue
+        if not dry_run:
+            derived.unlink()
+        what = "the comparison" if derived.parent.parent.name == "compare" else "the optimiser step"
+        for result, (reason, action) in bad:
+            lines.append((str(derived), f"FE result {result}: {reason}; {action}, with {what} {derived}"))
     return lines

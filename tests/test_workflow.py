@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 import yaml
-from workflow_helpers import CONFIG, RUNS, executed, results, snakemake, snakemake_cmd, workdir
+from workflow_helpers import CONFIG, executed, results, snakemake, snakemake_cmd, workdir
 
 TRUE_R = 0.88
 
@@ -84,8 +84,7 @@ def test_damaged_and_deleted_runs_are_recomputed_by_a_rerun(coarse, tmp_path):
     damaged one aside, recomputes exactly those two FE runs, and the calibration is unchanged."""
     wd = tmp_path / "wd"
     shutil.copytree(coarse[0], wd, symlinks=True)
-    used = sorted({str(Path(RUNS) / p.parent.name / p.stem / "result.nc")
-                   for p in (wd / "results/coarse/calibration/compare").glob("*/*.json")})
+    used = sorted(results(wd))
     damaged, deleted = wd / used[0], wd / used[-1]
     damaged.write_bytes(damaged.read_bytes()[:20000])
     deleted.unlink()

@@ -39,16 +39,6 @@ OUT = f"results/{CASE}"
 RUNS = "results/runs"              # FE runs of every case, keyed by content: reused across cases and reruns
 ROLES = [r for r in ("calibration", "verification") if r in config]
 
-# a finished run deleted or damaged since its comparison was made is recomputed (capfit.run_store):
-# its comparison is removed and made a target of rule all; only the main process looks (cluster
-# jobs parse this file too)
-RECOMPARE = []
-if workflow.is_main_process:
-    from capfit.run_store import dry_run_requested, recover_runs
-
-    for _path, _line in recover_runs(OUT, RUNS, dry_run=dry_run_requested(sys.argv)):
-        print(_line, file=sys.stderr)
-        RECOMPARE.append(_path)
 CAL = config["calibration"]
 NAMES = list(CAL["parameters"])    # calibrated parameters, in config order
 FIXED = {k: float(v) for k, v in CAL.get("fixed", {}).items()}
@@ -190,6 +180,11 @@ def run_point(values):
     return point_string({**values, **FIXED})
 
 
+def result_path(role, values, refinement=1.0):
+    """The role's FE result at optimiser values (plus the fixed ones)."""
+    return f"{RUNS}/{fe_key(role, refinement)}/{run_point(values)}/result.nc"
+
+
 def compare_path(role, values, refinement=1.0, study=False):
     """The comparison of the role's FE run at values; ``study``: the values win over calibration.fixed
     (a side study's sweep of a fixed parameter stays a sweep)."""
@@ -260,6 +255,14 @@ STEP = f"{OUT}/calibration/steps/step_{{k}}.json"   # one checkpoint per step (G
 FINE_STEP = f"{OUT}/calibration/mesh_check/step_{{k}}.json"   # the same on the case's mesh
 
 
+def comparison_settings(role="calibration"):
+    """How an FE result is compared with the role's map (calibration.compare, the measurement's order
+    and section): the keyword arguments of capfit.compare.compare_result_file."""
+    m = measurement(role)
+    return {"variable": CAL["compare"]["variable"], "fit": CAL["compare"]["fit"], "n_sub": CAL["compare"]["n_sub"],
+            "at": CAL["compare"]["at"], "order": m["order"], "section": m.get("section")}
+
+
 def optimiser_settings(stage="search"):
     """The optimiser's settings from the config; with the mesh check the first (coarse) search only
     brings the second close (capfit.estimate.discretisation.COARSE_SEARCH)."""
@@ -309,8 +312,9 @@ def _stage_inputs(wc, stage):
         names = [p["name"] for p in state["parameters"]]
         refinement = SEARCH_REFINEMENT if stage == "search" else 1.0
         inputs["state"] = prev
-        inputs["compares"] = [compare_path("calibration", dict(zip(names, x)), refinement)
-                              for x in state["pending"]]
+        # the step compares its points' FE results with the map itself: one process per step, not one
+        # per point (a comparison's own work is a fraction of a Python start-up with xarray)
+        inputs["results"] = [result_path("calibration", dict(zip(names, x)), refinement) for x in state["pending"]]
     return inputs
 
 
@@ -341,17 +345,6 @@ def final_states(wc):
         # the profile-likelihood intervals simulate the material tests (the frozen case's card)
         out.update(lab_tests=LAB_TESTS, case=frozen_case("calibration")[1], numba=ancient(NUMBA_READY))
     return out
-
-
-def evaluated_compares(wc):
-    paths = []
-    for stage, refinement in [("search", SEARCH_REFINEMENT)] + ([("mesh_check", 1.0)] if MESH_CHECK else []):
-        with open(final_step(wc, stage)) as fh:
-            state = json.load(fh)
-        names = [p["name"] for p in state["parameters"]]
-        paths += [compare_path("calibration", dict(zip(names, e["point"])), refinement)
-                  for e in state["evaluations"]]
-    return paths
 
 
 def calibrated_point():
@@ -421,3 +414,33 @@ def search_space_results(wc):
     # the study's own values win over calibration.fixed (an alpha sweep stays a sweep)
     return [f"{RUNS}/{fe_key('calibration')}/{point_string({**FIXED, **p})}/result.nc"
             for p in search_space_points()]
+
+
+# ---- recovery of finished runs ------------------------------------------------------------------
+def step_consumers():
+    """(optimiser step file, the FE results it compared): step k compares step k - 1's pending points."""
+    out = []
+    stages = [(STEP, SEARCH_REFINEMENT)] + ([(FINE_STEP, 1.0)] if MESH_CHECK else [])
+    for pattern, refinement in stages:
+        k = 1
+        while Path(pattern.format(k=k)).exists() and Path(pattern.format(k=k - 1)).exists():
+            with open(pattern.format(k=k - 1)) as fh:
+                state = json.load(fh)
+            names = [p["name"] for p in state["parameters"]]
+            out.append((pattern.format(k=k),
+                        [result_path("calibration", dict(zip(names, x)), refinement) for x in state["pending"]]))
+            k += 1
+    return out
+
+
+# a finished run deleted or damaged since a comparison or an optimiser step read it is recomputed
+# (capfit.run_store): the derived file is removed and made a target of rule all; only the main
+# process looks (cluster jobs parse this file too)
+RECOMPARE = []
+if workflow.is_main_process:
+    from capfit.run_store import dry_run_requested, recover_runs
+
+    for _path, _line in recover_runs(OUT, RUNS, dry_run=dry_run_requested(sys.argv), consumers=step_consumers()):
+        print(_line, file=sys.stderr)
+        if _path not in RECOMPARE:
+            RECOMPARE.append(_path)

@@ -58,12 +58,7 @@ rule compare:
     output:
         f"{OUT}/{{role}}/compare/{{fekey}}/{{point}}.json",
     params:
-        variable=CAL["compare"]["variable"],
-        fit=CAL["compare"]["fit"],
-        n_sub=CAL["compare"]["n_sub"],
-        at=CAL["compare"]["at"],
-        order=lambda wc: measurement(wc.role)["order"],
-        section=lambda wc: measurement(wc.role).get("section"),
+        settings=lambda wc: comparison_settings(wc.role),
     log:
         f"{OUT}/logs/{{role}}/compare/{{fekey}}/{{point}}.log",
     benchmark:

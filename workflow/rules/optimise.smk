@@ -14,6 +14,7 @@ checkpoint calibration_step:
         settings=optimiser_settings(),
         fixed=FIXED,
         numba_cache=NUMBA_CACHE,
+        compare=comparison_settings(),
     log:
         f"{OUT}/logs/steps/step_{{k}}.log",
     benchmark:
@@ -37,6 +38,7 @@ checkpoint mesh_check_step:
         settings=optimiser_settings("mesh_check"),
         fixed=FIXED,
         numba_cache=NUMBA_CACHE,
+        compare=comparison_settings(),
     log:
         f"{OUT}/logs/mesh_check/step_{{k}}.log",
     benchmark:
@@ -50,7 +52,6 @@ checkpoint mesh_check_step:
 checkpoint calibration:
     input:
         unpack(final_states),
-        compares=evaluated_compares,
         checksums=input_checksums,
     output:
         calibration=f"{OUT}/calibration.yaml",

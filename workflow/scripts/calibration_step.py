@@ -1,11 +1,11 @@
 """Snakemake script: one step of the optimiser (ask/tell).
 
 Step 0 creates the optimiser (Gauss-Newton or Box-Wilson, config calibration.method) from
-the config and the measured map; step k tells it the comparisons of step k-1's points
-and saves the state with the next points.  The mesh check's step 0 (input ``coarse``, the
-search's final state) starts the same search at the search's estimate.
+the config and the measured map; step k compares step k-1's FE results with the map (in this
+one process: capfit.compare.compare_result_file), tells it the comparisons and saves the state
+with the next points.  The mesh check's step 0 (input ``coarse``, the search's final state)
+starts the same search at the search's estimate.
 """
-import json
 import os
 
 # the lab tests' material-point kernels come from the workflow's numba cache (rule warm_numba)
@@ -13,7 +13,7 @@ os.environ.setdefault("NUMBA_CACHE_DIR", os.path.abspath(snakemake.params.numba_
 
 import numpy as np  # noqa: E402
 
-from capfit.compare import photo_footprints
+from capfit.compare import DamagedResult, compare_result_file, photo_footprints
 from capfit.densitymap import read_map
 from capfit.estimate.gauss_newton import GaussNewton
 from capfit.estimate.loading import load_optimiser
@@ -72,10 +72,14 @@ if k == 0:
         opt.abandon("mesh check not run: the search has no estimate")
 else:
     opt = load_optimiser(sm.input.state)
+    mp = read_map(sm.input.map)
+    press = sm.input.press_record if "press_record" in sm.input.keys() else None
     results = []
-    for point, path in zip(opt.ask(), sm.input.compares):
-        with open(path) as fh:
-            v = json.load(fh)
+    for point, path in zip(opt.ask(), sm.input.results):
+        try:
+            v = compare_result_file(path, mp, **p.compare, press_record=press)
+        except DamagedResult as exc:
+            raise SystemExit(str(exc)) from None
         results.append(with_lab(point, v) if v["status"] == "ok" else {"status": "failed", "reason": v.get("reason")})
     opt.tell(results)
 with open(sm.log[0], "w") as log:
