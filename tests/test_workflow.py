@@ -155,8 +155,10 @@ def test_new_micrographs_recompute_no_fe_key(coarse, tmp_path):
 def interrupt(wd: Path, sig: int, finished_before: int) -> dict:
     """Start the coarse run (or continue one) and stop it with `sig` once `finished_before` FE runs
     have finished; returns the mtimes of the runs finished by then."""
-    proc = subprocess.Popen(snakemake_cmd("--rerun-incomplete"), cwd=wd, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL, start_new_session=True)
+    log = wd / f"interrupted-{signal.Signals(sig).name}.log"
+    with open(log, "w") as out:
+        proc = subprocess.Popen(snakemake_cmd("--rerun-incomplete"), cwd=wd, stdout=out, stderr=subprocess.STDOUT,
+                                start_new_session=True)
     try:
         deadline = time.time() + 300
         while len(results(wd)) < finished_before:
@@ -168,7 +170,13 @@ def interrupt(wd: Path, sig: int, finished_before: int) -> dict:
             os.killpg(proc.pid, signal.SIGKILL)   # snakemake and its running jobs, as an OOM kill would
         else:
             proc.send_signal(sig)
-        proc.wait(timeout=120)
+        # after SIGINT Snakemake waits for its running jobs (on a loaded machine, a virtual experiment
+        # and FE runs: more than the 120 s this waited before, once in a CI run)
+        try:
+            proc.wait(timeout=300)
+        except subprocess.TimeoutExpired:
+            raise AssertionError(f"Snakemake still running 300 s after {signal.Signals(sig).name}:\n"
+                                 + log.read_text()[-3000:]) from None
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
