@@ -224,12 +224,14 @@ def interrupt(cluster, workdir: Path, sig: signal.Signals, log_name: str,
         proc = subprocess.Popen(cmd or cluster_command(jobs=1), cwd=workdir, env=site_env(cluster),
                                 stdout=out, stderr=subprocess.STDOUT)
     finished_then: set[str] = set()
+    signalled = None
     try:
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline and proc.poll() is None:
             finished_then = job_outputs(log_path.read_text(), rule)[1]
-            if (finished_then or not after_finish) and cluster.jobs():
+            if (finished_then or not after_finish) and (in_slurm := cluster.jobs()):
                 proc.send_signal(sig)
+                signalled = f"{sig.name} sent at {time.strftime('%H:%M:%S')} with {in_slurm} in SLURM"
                 break
             time.sleep(0.1)
         proc.wait(timeout=300)
@@ -238,8 +240,15 @@ def interrupt(cluster, workdir: Path, sig: signal.Signals, log_name: str,
             proc.kill()
             proc.wait(timeout=10)
     log = log_path.read_text()
-    assert proc.returncode != 0, "run ended before it could be interrupted:\n" + log[-3000:]
+    if signalled is None and proc.returncode == 0:
+        # the jobs came and went between two looks (a loaded machine): no signal was sent
+        raise WindowMissed(log[-3000:])
+    assert proc.returncode != 0, f"run ended although {signalled}:\n" + log[-3000:]
     return log, finished_then
+
+
+class WindowMissed(Exception):
+    """The run finished before :func:`interrupt` saw a job in SLURM at the moment it wanted."""
 
 
 def test_interrupted_runs_restart_without_recomputing(cluster, local_run, tmp_path):
@@ -262,7 +271,14 @@ def test_interrupted_runs_restart_without_recomputing(cluster, local_run, tmp_pa
         assert {out: (workdir / out).stat().st_mtime_ns for out in done} == mtimes
         return started, finished
 
-    log, finished_then = interrupt(cluster, workdir, signal.SIGINT, "SIGINT.out", after_finish=True)
+    for attempt in range(3):        # a fresh stand-in when the moment to interrupt was missed
+        try:
+            log, finished_then = interrupt(cluster, workdir, signal.SIGINT, "SIGINT.out", after_finish=True)
+            break
+        except WindowMissed:
+            if attempt == 2:
+                raise
+            workdir = write_standin(tmp_path / f"again{attempt}", failing=False)
     assert_no_jobs_left(cluster)
     started, finished = check_restart(log)
     assert "Terminating processes on user request" in log
