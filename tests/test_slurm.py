@@ -222,7 +222,7 @@ def interrupt(cluster, workdir: Path, sig: signal.Signals, log_name: str,
         # --jobs 1: one point job in SLURM at a time, so when one has finished
         # the next is in SLURM.
         proc = subprocess.Popen(cmd or cluster_command(jobs=1), cwd=workdir, env=site_env(cluster),
-                                stdout=out, stderr=subprocess.STDOUT)
+                                stdout=out, stderr=subprocess.STDOUT, preexec_fn=default_sigint)
     finished_then: set[str] = set()
     signalled = None
     try:
@@ -243,8 +243,17 @@ def interrupt(cluster, workdir: Path, sig: signal.Signals, log_name: str,
     if signalled is None and proc.returncode == 0:
         # the jobs came and went between two looks (a loaded machine): no signal was sent
         raise WindowMissed(log[-3000:])
-    assert proc.returncode != 0, f"run ended although {signalled}:\n" + log[-3000:]
+    assert proc.returncode != 0, (f"run ended although {signalled} (this process's SIGINT handler: "
+                                  f"{signal.getsignal(signal.SIGINT)}):\n" + log[-3000:])
     return log, finished_then
+
+
+def default_sigint() -> None:
+    """In the child before exec: SIGINT to its default, so that Python there installs its
+    KeyboardInterrupt handler (a child inherits an ignored SIGINT, and Python leaves it ignored).
+    In CI this test's SIGINT went unheeded three times, late in the suite, and was heeded whenever
+    the file ran alone; an inherited disposition is the suspected cause, not a confirmed one."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 class WindowMissed(Exception):

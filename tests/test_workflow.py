@@ -158,7 +158,7 @@ def interrupt(wd: Path, sig: int, finished_before: int) -> dict:
     log = wd / f"interrupted-{signal.Signals(sig).name}.log"
     with open(log, "w") as out:
         proc = subprocess.Popen(snakemake_cmd("--rerun-incomplete"), cwd=wd, stdout=out, stderr=subprocess.STDOUT,
-                                start_new_session=True)
+                                start_new_session=True, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         deadline = time.time() + 300
         while len(results(wd)) < finished_before:
