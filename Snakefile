@@ -48,6 +48,9 @@ wildcard_constraints:
 
 rule all:
     input:
+        # the numba cache: in the DAG from the start (not only once the first step names its FE runs),
+        # so that it compiles beside the virtual experiments and image analysis
+        NUMBA_READY,
         f"{OUT}/calibration.yaml",
         f"{OUT}/evaluations.csv",
         f"{OUT}/verification.yaml",

@@ -21,9 +21,6 @@ from pathlib import Path
 
 import numpy as np
 import xarray as xr
-from scipy.sparse.csgraph import connected_components
-from scipy.sparse import coo_matrix
-from scipy.spatial import cKDTree
 
 from .manifest import ManifestError, Plan, cluster
 
@@ -39,6 +36,11 @@ def match_positions(r, z, specimen, tol: float) -> tuple[np.ndarray, np.ndarray,
     Raises ManifestError when one group holds two photos of one specimen (the
     tolerance chains distinct positions together).
     """
+    # here, not at the top: the optimiser steps read maps and need none of this (~0.7 s of imports)
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
     r, z = np.asarray(r, float), np.asarray(z, float)
     specimen = np.asarray(specimen)
     n = len(r)

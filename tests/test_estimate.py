@@ -235,3 +235,23 @@ def test_a_probe_run_lower_than_the_estimate_continues_the_search():
     best = opt.best()
     assert np.floor(best["point"]["a"] / 0.15) == np.floor(truth["a"] / 0.15), log
     assert best["point"]["b"] == pytest.approx(truth["b"], abs=0.01)
+
+
+def test_the_reported_search_is_the_mesh_checks_only_where_both_searches_have_an_estimate():
+    """calibration.yaml's estimate and the workflow's verification run come from one choice
+    (capfit.estimate.report.reported_search): the refined search's, unless either has none."""
+    from capfit.estimate.report import reported_search
+
+    class Search:
+        def __init__(self, optimum):
+            self._optimum = optimum
+
+        def optimum(self):
+            return self._optimum
+
+    coarse, fine = Search(np.array([0.5])), Search(np.array([0.6]))
+    assert reported_search(coarse, fine) is fine
+    assert reported_search(coarse) is coarse
+    assert reported_search(coarse, Search(None)) is coarse
+    without = Search(None)
+    assert reported_search(without, fine) is without

@@ -536,9 +536,7 @@ class GaussNewton(StateOptimiser):
             c = s["centre"]
             if e0["status"] != "ok":
                 return self._reject(b, f"FE run failed: {e0['reason']}")
-            vc = self._ev(c["point"])["values"]
-            s2 = vc["wls"] / self._dof()
-            m_c, m = self._merit(vc, s2), self._merit(e0["values"], s2)
+            m_c, (m,) = self._merits_in_centre_units([e0["values"]])
             if not m < m_c:
                 return self._reject(b, f"chi2 {m:.6g} >= {m_c:.6g} (in units of the centre's variances)")
             rho = (m_c - m) / b["predicted"] if b["predicted"] else 1.0
@@ -549,11 +547,8 @@ class GaussNewton(StateOptimiser):
             elif rho > 0.75 and step >= 0.9 * s["trust"]:
                 s["trust"] = min(2 * s["trust"], 1.0)
             age = c.get("age", 0) + 1 if c["kind"] in ("secant", "inherited") else 1
-            s["centre"] = {"point": b["point"], "sens": self._secant(c, x), "kind": "secant", "age": age}
-            self._log(f"accepted {dict(zip(names, b['point']))}: chi2 {m_c:.6g} -> {m:.6g}, "
-                      f"rho {rho:.3f}, trust {s['trust']:.4g}")
-        s["path"].append({"point": s["centre"]["point"], "wls": self._ev(s["centre"]["point"])["values"]["wls"],
-                          "trust": s["trust"], "sensitivities": s["centre"]["kind"]})
+            self._move_centre(b["point"], age, f": chi2 {m_c:.6g} -> {m:.6g}, rho {rho:.3f}, trust {s['trust']:.4g}")
+        self._record_path()
         if b["kind"] == "refine" and b.get("then_stop"):
             return self._polish(b["then_stop"])
         if b["kind"] == "start" and s["centre"]["kind"] == "central":
@@ -644,22 +639,35 @@ class GaussNewton(StateOptimiser):
         if not all(e is not None and e["status"] == "ok" for e in evs):
             self._log("a run along the least determined direction failed: the intervals use the linear FE model")
             return self._stop(b["then_stop"])
-        vc = self._ev(c["point"])["values"]
-        s2 = vc["wls"] / self._dof()
-        m_c = self._merit(vc, s2)
-        merits = [self._merit(e["values"], s2) for e in evs]
+        m_c, merits = self._merits_in_centre_units([e["values"] for e in evs])
         self._log("along the least determined direction: chi2 " + ", ".join(f"{m:.6g}" for m in merits)
                   + f" against the centre's {m_c:.6g}")
         best = int(np.argmin(merits))
         if not m_c - merits[best] >= 1.0:
             return self._stop(b["then_stop"])
-        x = np.array(evs[best]["point"], float)
-        s["centre"] = {"point": evs[best]["point"], "sens": self._secant(c, x), "kind": "secant", "age": 1}
-        self._log(f"accepted {dict(zip(self.names, evs[best]['point']))} from the probe: chi2 {m_c:.6g} -> "
-                  f"{merits[best]:.6g}; the search goes on")
-        s["path"].append({"point": s["centre"]["point"], "wls": evs[best]["values"]["wls"],
-                          "trust": s["trust"], "sensitivities": "secant"})
+        self._move_centre(evs[best]["point"], 1, f" from the probe: chi2 {m_c:.6g} -> {merits[best]:.6g}; "
+                          "the search goes on")
+        self._record_path()
         self._propose()
+
+    def _merits_in_centre_units(self, values) -> tuple[float, list[float]]:
+        """chi2 of the centre and of each run's values, all in units of the centre's residual variance."""
+        vc = self._ev(self.state["centre"]["point"])["values"]
+        s2 = vc["wls"] / self._dof()
+        return self._merit(vc, s2), [self._merit(v, s2) for v in values]
+
+    def _move_centre(self, point, age: int, note: str) -> None:
+        """The run at point becomes the centre, with the old centre's sensitivities carried there by the
+        secant (Broyden) update."""
+        s = self.state
+        s["centre"] = {"point": point, "sens": self._secant(s["centre"], np.array(point, float)),
+                       "kind": "secant", "age": age}
+        self._log(f"accepted {dict(zip(self.names, point))}{note}")
+
+    def _record_path(self) -> None:
+        s = self.state
+        s["path"].append({"point": s["centre"]["point"], "wls": self._ev(s["centre"]["point"])["values"]["wls"],
+                          "trust": s["trust"], "sensitivities": s["centre"]["kind"]})
 
     def _probe_points(self) -> dict | None:
         """Two points along the least determined direction w (unit, coded units) of the centre's

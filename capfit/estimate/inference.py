@@ -15,7 +15,6 @@ covariance give the combinations the data do determine.
 from __future__ import annotations
 
 import numpy as np
-from scipy import stats
 
 #: eigenvalues of J^T J below this fraction of the largest count as zero (no information)
 RANK_TOL = 1e-12
@@ -60,6 +59,7 @@ def summarise(x, residual, jacobian, names, bounds, precision=None, level=0.95,
         out["identifiable"] = {n: False for n in names}
         return out
     s2 = float(r @ r) / dof if s2 is None else float(s2)
+    from scipy import stats  # here, not at the top: its import costs every optimiser step ~0.5 s
     tq = float(stats.t.ppf(0.5 + level / 2, dof))
     lam, V = np.linalg.eigh(J.T @ J)
     null = lam <= RANK_TOL * max(lam.max(), 1e-300)

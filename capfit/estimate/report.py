@@ -44,6 +44,15 @@ def _advice(name, summ) -> str:
             "interval each candidate measurement would give (docs/identifiability.md)")
 
 
+def reported_search(opt: GaussNewton, fine: GaussNewton | None = None) -> GaussNewton:
+    """The search whose estimate is reported: the mesh check's refined search where it and the search
+    both have an estimate, else the search.  The workflow starts the verification run from it
+    without waiting for the intervals."""
+    if fine is not None and opt.optimum() is not None and fine.optimum() is not None:
+        return fine
+    return opt
+
+
 def calibration_entries(opt: GaussNewton, precision=None, fine: GaussNewton | None = None,
                         refinement: float = 2.0, lab_model=None) -> dict:
     """{'parameters': {name: {...}}, 'correlation', 'determined', 'offset', 'fit', 'discretisation',
@@ -56,14 +65,14 @@ def calibration_entries(opt: GaussNewton, precision=None, fine: GaussNewton | No
     """
     summ, warnings = None, []
     if fine is not None:
-        summ = mesh_check_summary(opt, fine, precision, refinement, lab_model=lab_model)
-        if summ is None:
-            warnings.append(f"mesh check without result ({fine.stopping_reason}): the intervals leave "
-                            "out the discretisation error")
-        else:
+        if reported_search(opt, fine) is fine:
+            summ = mesh_check_summary(opt, fine, precision, refinement, lab_model=lab_model)
             if not str(fine.stopping_reason).startswith("CONVERGED"):
                 warnings.append(f"the mesh check's search did not converge ({fine.stopping_reason})")
             opt = fine
+        else:
+            warnings.append(f"mesh check without result ({fine.stopping_reason}): the intervals leave "
+                            "out the discretisation error")
     if summ is None:
         summ = opt.summary(precision=precision, lab_model=lab_model)
     lo = {q["name"]: q["lower"] for q in opt.state["parameters"]}

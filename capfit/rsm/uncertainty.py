@@ -29,7 +29,6 @@ simplification).
 from __future__ import annotations
 
 import numpy as np
-from scipy import stats
 
 from .design import Region
 from .model import fit_polynomial
@@ -58,6 +57,7 @@ def beale_region(fit, s_hat: float, n: int, region: Region, level: float = 0.95)
         return {**out, "method": "quadratic SSR surface", "identifiable": False,
                 "flat_direction": V[:, 0] * region.half}
     xs = -0.5 * np.linalg.solve(B, fit.b)
+    from scipy import stats  # here, not at the top: its import costs every optimiser step ~0.5 s
     F = stats.f.ppf(level, k, n - k)
     rhs = s_hat * k / (n - k) * F          # S(theta_hat) (1 + p F/(n-p)) minus S(theta_hat)
     Binv = np.linalg.inv(B)
@@ -98,6 +98,7 @@ def gauss_newton_region(x, sims, measured_mean, region: Region, z0, level: float
     if lam[0] <= IDENTIFIABLE_RATIO * max(lam[-1], 1e-300):
         return {**out, "identifiable": False, "flat_direction": V[:, 0] * region.half}
     s2 = float(r[w > 0] @ r[w > 0]) / (n - k)
+    from scipy import stats
     F = stats.f.ppf(level, k, n - k)
     inv = np.linalg.inv(JTJ)
     D, Dinv = np.diag(region.half), np.diag(1 / region.half)
@@ -204,6 +205,7 @@ def bootstrap_region(x, sims, measured, objective: str, constraint: dict | None,
     theta = region.to_natural(opt)
     cov = np.atleast_2d(np.cov(theta, rowvar=False))
     sd = np.sqrt(np.diag(cov))
+    from scipy import stats
     q = stats.chi2.ppf(level, k)
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = cov / np.outer(sd, sd)

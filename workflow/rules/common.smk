@@ -10,7 +10,7 @@ import yaml
 from snakemake.utils import validate
 
 from capfit.config_check import ConfigError, check_config, schema_error
-from capfit.workflow_io import parse_point, point_string, write_atomic
+from capfit.workflow_io import point_string, write_atomic
 
 
 SCHEMA = str(Path(workflow.basedir) / "config" / "schema.yaml")
@@ -307,15 +307,26 @@ def _stage_inputs(wc, stage):
         inputs["coarse"] = final_step(wc)
     if k > 0:
         prev = _checkpoint(stage).get(k=k - 1).output[0]
-        with open(prev) as fh:
-            state = json.load(fh)
-        names = [p["name"] for p in state["parameters"]]
-        refinement = SEARCH_REFINEMENT if stage == "search" else 1.0
         inputs["state"] = prev
         # the step compares its points' FE results with the map itself: one process per step, not one
         # per point (a comparison's own work is a fraction of a Python start-up with xarray)
-        inputs["results"] = [result_path("calibration", dict(zip(names, x)), refinement) for x in state["pending"]]
+        inputs["results"] = pending_results(prev, SEARCH_REFINEMENT if stage == "search" else 1.0)
     return inputs
+
+
+@functools.lru_cache(maxsize=None)
+def _pending_points(state_file, mtime_ns):
+    """(parameter names, the points a saved optimiser state waits for); keyed by the file's mtime, so a
+    rewritten state is read again."""
+    with open(state_file) as fh:
+        state = json.load(fh)
+    return [p["name"] for p in state["parameters"]], [tuple(x) for x in state["pending"]]
+
+
+def pending_results(state_file, refinement):
+    """The FE result files of the points an optimiser state waits for: what the next step compares."""
+    names, pending = _pending_points(str(state_file), os.stat(state_file).st_mtime_ns)
+    return [result_path("calibration", dict(zip(names, x)), refinement) for x in pending]
 
 
 def step_inputs(wc):
@@ -348,9 +359,19 @@ def final_states(wc):
 
 
 def calibrated_point():
-    with open(checkpoints.calibration.get().output.calibration) as fh:
-        cal = yaml.safe_load(fh)
-    return parse_point(cal["run_key"])
+    """The point calibration.yaml reports (its run_key), from the searches' final states: the runs at
+    the estimate (verification, the maps) need not wait for the intervals."""
+    from capfit.estimate.loading import load_optimiser
+    from capfit.estimate.report import reported_search
+
+    opt = load_optimiser(final_step(None))
+    if MESH_CHECK:
+        opt = reported_search(opt, load_optimiser(final_step(None, "mesh_check")))
+    best = opt.best()
+    if best is None:
+        checkpoints.calibration.get()     # calibration.yaml first: it records why there is no estimate
+        raise ValueError(f"the calibration has no estimate ({opt.stopping_reason}): see {OUT}/calibration.yaml")
+    return {**best["point"], **FIXED}
 
 
 def best_compare(role):
@@ -424,11 +445,7 @@ def step_consumers():
     for pattern, refinement in stages:
         k = 1
         while Path(pattern.format(k=k)).exists() and Path(pattern.format(k=k - 1)).exists():
-            with open(pattern.format(k=k - 1)) as fh:
-                state = json.load(fh)
-            names = [p["name"] for p in state["parameters"]]
-            out.append((pattern.format(k=k),
-                        [result_path("calibration", dict(zip(names, x)), refinement) for x in state["pending"]]))
+            out.append((pattern.format(k=k), pending_results(pattern.format(k=k - 1), refinement)))
             k += 1
     return out
 

@@ -2,9 +2,12 @@
 
 
 rule warm_numba:
-    # a cluster job, not a local rule: numba's cache is specific to the CPU model of the nodes
+    # a cluster job, not a local rule: numba's cache is specific to the CPU model of the nodes;
+    # first in the queue, since every FE run and optimiser step waits for it and the virtual
+    # experiments and image analysis do not
     output:
         touch(NUMBA_READY),
+    priority: 100
     threads: 1
     resources:
         runtime=10,
@@ -39,6 +42,7 @@ rule fe_run:
         mem_mb=config["fe"]["mem_mb"],
         cpus_per_task=1,
         fe_time_limit_s=config["fe"]["time_limit_s"],
+    priority: 10  # ahead of the verification part's image analysis, which waits for a free core
     log:
         f"{RUNS}/{{fekey}}/{{point}}/run.log",
     benchmark:

@@ -86,11 +86,12 @@ rule measure:
         args=measure_args,
         threshold=lambda wc: measurement(wc.role)["threshold"],
         order=lambda wc: measurement(wc.role)["order"],
-    threads: 2
+    # one core by default: on two, the calibration's map is then measured while numba compiles and the
+    # verification's in the gaps of the search; more for many photos: --set-threads measure=N
+    threads: 1
     resources:
         runtime=10,
         mem_mb=4000,
-        cpus_per_task=2,
     log:
         f"{OUT}/logs/{{role}}/measure.log",
     benchmark:

@@ -15,6 +15,7 @@ checkpoint calibration_step:
         fixed=FIXED,
         numba_cache=NUMBA_CACHE,
         compare=comparison_settings(),
+    priority: 20  # the search is the critical path: its steps first, then its FE runs
     log:
         f"{OUT}/logs/steps/step_{{k}}.log",
     benchmark:
@@ -39,6 +40,7 @@ checkpoint mesh_check_step:
         fixed=FIXED,
         numba_cache=NUMBA_CACHE,
         compare=comparison_settings(),
+    priority: 20  # as calibration_step
     log:
         f"{OUT}/logs/mesh_check/step_{{k}}.log",
     benchmark:
@@ -67,8 +69,11 @@ checkpoint calibration:
         precision=CAL["precision"],
         refinement=COARSENING,
         numba_cache=NUMBA_CACHE,
+    priority: 10
     log:
         f"{OUT}/logs/calibration.log",
+    benchmark:
+        f"{OUT}/benchmarks/calibration/calibration.tsv"
     conda:
         "../../envs/capfit.yaml"
     script:
