@@ -21,70 +21,78 @@ import dataclasses  # noqa: E402
 import statistics  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
+from typing import NamedTuple  # noqa: E402
 
 import numpy as np  # noqa: E402
-from scipy.sparse.linalg import splu  # noqa: E402
 
+from linear_spy import wrapped_linear_solver  # noqa: E402
 from solver.fe.case import load_case  # noqa: E402
 from solver.fe.discretisation import Axisymmetric  # noqa: E402
+from solver.fe.linear import ENV, SuperLU  # noqa: E402
 from solver.fe.mesh import build_mesh  # noqa: E402
 from solver.fe import solve as fe_solve  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def stiffness_of(case, mesh):
-    """The run's tangent after the first increment (CSR data read as CSC = K^T), constraints applied."""
-    captured = {}
-    orig = fe_solve.splu
-
-    def grab(KT, permc_spec):
-        captured.setdefault("K", KT.copy())
-        return orig(KT, permc_spec=permc_spec)
-    fe_solve.splu = grab
-    try:
-        small = dataclasses.replace(case, increments=dataclasses.replace(case.increments, max_increments=1))
-        fe_solve.solve(case=small, mesh=mesh)
-    finally:
-        fe_solve.splu = orig
-    return captured["K"]
+class Tangent(NamedTuple):
+    """A tangent as the driver hands it to its linear solver: CSR arrays of K and its size."""
+    indptr: np.ndarray
+    indices: np.ndarray
+    data: np.ndarray
+    n: int
 
 
-class _CountingSplu:
-    """Stands in for solve.splu: counts the factorisations and times factor + solve (the solve runs
-    inside the returned object's ``solve``), all of it SuperLU work on the run's own matrices."""
+class _CountingSolver:
+    """The run's own linear solver, counting its factor + solve pairs (the driver times them in
+    ``sol.timings['linear_solve']``); with ``keep_first``, keeping the first tangent it factorises
+    (not while timing: the copy would count as linear-solve time)."""
 
-    def __init__(self):
-        self.orig = fe_solve.splu
-        self.calls = 0
-        self.seconds = 0.0
+    def __init__(self, inner, keep_first=False):
+        self.inner, self.name, self.keep_first = inner, inner.name, keep_first
+        self.solves = 0
+        self.first_tangent = None
 
-    def __call__(self, KT, permc_spec):
-        t = time.perf_counter()
-        lu = self.orig(KT, permc_spec=permc_spec)
-        self.seconds += time.perf_counter() - t
-        self.calls += 1
-        return _TimedLU(lu, self)
+    def factor(self, indptr, indices, data, n):
+        if self.keep_first and self.first_tangent is None:
+            self.first_tangent = Tangent(indptr.copy(), indices.copy(), data.copy(), n)
+        self.inner.factor(indptr, indices, data, n)
 
-
-class _TimedLU:
-    def __init__(self, lu, counter):
-        self.lu, self.counter = lu, counter
-
-    def solve(self, b, trans="N"):
-        t = time.perf_counter()
-        x = self.lu.solve(b, trans=trans)
-        self.counter.seconds += time.perf_counter() - t
+    def solve(self, b):
+        x = self.inner.solve(b)
+        self.solves += 1
         return x
 
 
+def solve_counting(case, mesh, keep_first=False):
+    """``(Solution, _CountingSolver)`` of a run whose linear solver is counted."""
+    counters = []
+
+    def wrap(inner):
+        counters.append(_CountingSolver(inner, keep_first))
+        return counters[-1]
+    with wrapped_linear_solver(wrap):
+        sol = fe_solve.solve(case, mesh)
+    if not counters:
+        raise RuntimeError(f"the run ended before it chose its linear solver: {sol.message}")
+    return sol, counters[0]
+
+
+def stiffness_of(case, mesh):
+    """The run's first tangent (a :class:`Tangent`), constraints applied."""
+    small = dataclasses.replace(case, increments=dataclasses.replace(case.increments, max_increments=1))
+    return solve_counting(small, mesh, keep_first=True)[1].first_tangent
+
+
 def factor_solve_time(K, spec, repeat=7, stat=statistics.median):
-    b = np.ones(K.shape[0])
+    """Time of the driver's SuperLU (solver/fe/linear.py) factorising tangent ``K`` and solving once."""
+    b = np.ones(K.n)
     times = []
     for _ in range(repeat):
         t = time.perf_counter()
-        lu = splu(K, permc_spec=spec)
-        lu.solve(b, trans="T")
+        lu = SuperLU(spec)
+        lu.factor(*K)
+        lu.solve(b)
         times.append(time.perf_counter() - t)
     return stat(times)
 
@@ -105,12 +113,10 @@ def main():
     runs = []
     for _ in range(args.repeat):
         before = factor_solve_time(K, Axisymmetric.permc_spec, repeat=5, stat=min)
-        counter = _CountingSplu()
-        fe_solve.splu = counter
-        try:
-            sol = fe_solve.solve(case, mesh)
-        finally:
-            fe_solve.splu = counter.orig
+        sol, counter = solve_counting(case, mesh)
+        if counter.name != SuperLU.name:
+            raise SystemExit(f"the run solved with {counter.name}, this bench measures SuperLU: "
+                             f"unset the environment variable {ENV}")
         after = factor_solve_time(K, Axisymmetric.permc_spec, repeat=5, stat=min)
         runs.append((sol, 0.5 * (before + after), counter))
     sol, t_lu, counter = min(runs, key=lambda st: st[0].wall_time_s)
@@ -136,8 +142,8 @@ def main():
         print(f"  {spec:14s} {1000 * min(rounds[spec]):8.2f} / {1000 * statistics.median(rounds[spec]):8.2f} ms{mark}")
     print(f"yardstick ({Axisymmetric.permc_spec}, min of 5 before+after the best run) {1000 * t_lu:8.2f} ms")
     per_it = sol.wall_time_s / sol.n_newton_iterations
-    in_run = counter.seconds / max(counter.calls, 1)
-    print(f"factorisations in the run {counter.calls:8d}, mean SuperLU factor+solve there {1000 * in_run:8.2f} ms")
+    in_run = sol.timings["linear_solve"] / max(counter.solves, 1)
+    print(f"factorisations in the run {counter.solves:8d}, mean SuperLU factor+solve there {1000 * in_run:8.2f} ms")
     print(f"time per Newton iteration {1000 * per_it:8.2f} ms")
     print(f"ratio per iteration / factor+solve in the same run {per_it / in_run:6.2f}   (goal <= 2.5)")
     print(f"ratio per iteration / yardstick around the run      {per_it / t_lu:6.2f}")
