@@ -6,11 +6,11 @@
         [--mumps-python PY ...] [--timeout 300] [--json FILE]
 
 Real tangents of the verification part (config/cases/lug.yaml): a run of the shared Newton driver
-(solver.fe.solve) at each mesh size, with the driver's ``splu`` replaced by a spy that stores every
-tangent it is given (the CSR data of K, read by the driver as CSC = K^T) and the right-hand side of
-its solve (b = -R), for the whole of two increments: the first ("early": elastic-ish, the powder at
-fill density) and the first one starting at pressing fraction ``--late`` ("late": plastic, Coulomb
-friction slipping on the die and core rods) -- or the first to converge after
+(solver.fe.solve) at each mesh size, with the run's linear solver wrapped by a spy
+(bench/linear_spy.py) that stores every tangent it is given (the CSR data of K) and the right-hand
+side of its solve (b = -R), for the whole of two increments: the first ("early": elastic-ish, the
+powder at fill density) and the first one starting at pressing fraction ``--late`` ("late":
+plastic, Coulomb friction slipping on the die and core rods) -- or the first to converge after
 ``--capture-deadline`` seconds, or the last converged one if the run fails before.  The run stops
 after the late increment.  Cached under ``--cache`` (one folder per size and stage; ``--recapture``
 redoes them); the run's own linear solves: PARDISO (analysis reused) for an increment's first
@@ -426,6 +426,8 @@ def capture(size, late, out_root, max_increments=200, deadline=None):
     from solver.fe.case import load_case
     from solver.fe.mesh import build_mesh
 
+    from linear_spy import wrapped_linear_solver
+
     case = load_case(ROOT / "config" / "cases" / "lug.yaml")
     case = dataclasses.replace(case, mesh=dataclasses.replace(case.mesh, size=size),
                                increments=dataclasses.replace(case.increments, max_increments=max_increments))
@@ -441,40 +443,46 @@ def capture(size, late, out_root, max_increments=200, deadline=None):
     class _Stop(Exception):
         pass
 
-    def spy(KT, permc_spec):
-        entry = {"data": KT.data.copy()}
-        st["buf"].append(entry)
-        K = sp.csr_matrix((KT.data.copy(), KT.indices, KT.indptr), shape=KT.shape)
-        t = time.perf_counter()
-        # PARDISO: the increment's first tangent factorised, its later ones solved by GMRES with that
-        # factorisation as the preconditioner (refactorised if GMRES misses 1e-10 in 100 iterations)
-        first = len(st["buf"]) == 1
-        fac = None
-        if lu is None:
-            fac = S._orig_splu(KT, permc_spec=permc_spec)
-        elif first:
-            lu.factor(K)
-            st["n_factor"] += 1
-        st["t_solve"] += time.perf_counter() - t
+    class _Spy:
+        """Stands in for the run's linear solver (bench/linear_spy.py): stores every tangent and
+        right-hand side; the solves are the stand-in's, or the run's own solver's without PARDISO."""
 
-        class _LU:
-            def solve(self, b, trans="N"):
-                entry["b"] = np.array(b, copy=True)
-                t = time.perf_counter()
-                if fac is not None:
-                    x = fac.solve(b, trans=trans)
-                elif first:
+        def __init__(self, own):
+            self.own = own
+
+        def factor(self, indptr, indices, data, n):
+            self.entry = {"data": data.copy()}
+            st["buf"].append(self.entry)
+            self.K = K = sp.csr_matrix((data.copy(), indices, indptr), shape=(n, n))
+            t = time.perf_counter()
+            # PARDISO: the increment's first tangent factorised, its later ones solved by GMRES with
+            # that factorisation as the preconditioner (refactorised if GMRES misses 1e-10 in 100
+            # iterations)
+            self.first = len(st["buf"]) == 1
+            if lu is None:
+                self.own.factor(indptr, indices, data, n)
+            elif self.first:
+                lu.factor(K)
+                st["n_factor"] += 1
+            st["t_solve"] += time.perf_counter() - t
+
+        def solve(self, b):
+            K = self.K
+            self.entry["b"] = np.array(b, copy=True)
+            t = time.perf_counter()
+            if lu is None:
+                x = self.own.solve(b)
+            elif self.first:
+                x = lu.solve(b)
+            else:
+                x, _ = _krylov("gmres", K, b, LinearOperator(K.shape, matvec=lu.solve), 100)
+                if _relres(K, x, b) > 10 * KRYLOV_RTOL:
+                    lu.factor(K)
+                    st["n_factor"] += 1
                     x = lu.solve(b)
-                else:
-                    x, _ = _krylov("gmres", K, b, LinearOperator(K.shape, matvec=lu.solve), 100)
-                    if _relres(K, x, b) > 10 * KRYLOV_RTOL:
-                        lu.factor(K)
-                        st["n_factor"] += 1
-                        x = lu.solve(b)
-                st["t_solve"] += time.perf_counter() - t
-                st["n_solve"] += 1
-                return x
-        return _LU()
+            st["t_solve"] += time.perf_counter() - t
+            st["n_solve"] += 1
+            return x
 
     def save(stage, run, t0, t1, inc=None):
         d = Path(out_root) / stage
@@ -546,13 +554,13 @@ def capture(size, late, out_root, max_increments=200, deadline=None):
             raise _Stop("captured")
         return res
 
-    S._orig_splu = S.splu
-    S.splu, S._Run.increment = spy, increment
+    S._Run.increment = increment
     t = t_start = time.perf_counter()
     try:
-        sol = S.solve(case, mesh)
+        with wrapped_linear_solver(_Spy):
+            sol = S.solve(case, mesh)
     finally:
-        S.splu, S._Run.increment = S._orig_splu, orig_inc
+        S._Run.increment = orig_inc
     wall = time.perf_counter() - t
     ok = "captured" in sol.message
     if not ok and "early" in st["done"] and st.get("last"):
