@@ -8,6 +8,9 @@ analysis, averaging, order-4 fit, map.nc and map.png) on the same photos laid
 out as a 10 x 10 grid.  Goal (issue 4): <= 10 s for the 100 photos.
 
     python bench/bench_measure.py [--photos 100] [--workers 2]
+
+The stage's order-4 fit needs 5 rows of the grid: at least 50 photos (fewer: the stage fails, the
+analysis figures are still printed).
 """
 from __future__ import annotations
 
@@ -57,8 +60,8 @@ def main() -> None:
                 for k, p in enumerate(paths)]
         manifest.write_text("image,specimen,x,y,width,height\n" + "\n".join(rows) + "\n")
         t0 = time.perf_counter()
-        capfit_main(["measure", str(manifest), "--theoretical-density", "7.85", "-o", str(Path(folder) / "map.nc"),
-                     "--workers", str(args.workers)])
+        status = capfit_main(["measure", str(manifest), "--theoretical-density", "7.85", "-o",
+                              str(Path(folder) / "map.nc"), "--workers", str(args.workers)])
         stage = time.perf_counter() - t0
     err = np.array([f["solid_fraction"] for f in figures]) - np.array(truth)
     pores = np.array([f["pore_count"] for f in figures])
@@ -66,6 +69,8 @@ def main() -> None:
           f"({1000 * wall / args.photos:.0f} ms per photo; goal <= 10 s per 100)")
     print(f"pores per photo {pores.min()}-{pores.max()}; solid-fraction error vs rendered: "
           f"mean abs {np.abs(err).mean():.5f}, worst {np.abs(err).max():.5f}")
+    if status:
+        raise SystemExit(f"the measure stage failed (exit {status}, above): no stage time")
     print(f"whole measure stage (manifest -> map.nc + map.png) on the same photos: {stage:.2f} s")
 
 
