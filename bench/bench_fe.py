@@ -7,7 +7,8 @@ iterations, the split between assembly, return mapping, contact and linear
 solves, one SuperLU factor+solve of a same-size stiffness (each column
 ordering), and time per Newton iteration / one factor+solve -- measured in the
 same run (the mean over the run's own factorisations, so machine load affects
-both alike) and, as a cross-check, by a separate factor+solve of the run's
+both alike; counted by wrapping the run's linear solver, bench/linear_spy.py, and
+timed by the solver itself, sol.timings['linear_solve']) and, as a cross-check, by a separate factor+solve of the run's
 first tangent right before and after the run.
 Goals (issue 3): <= 5 s per run, ratio <= 2.5.
 """
