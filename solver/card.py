@@ -16,6 +16,8 @@ from typing import Any
 import numpy as np
 import yaml
 
+from .validation import Range, Validator
+
 #: Lower limit of the flow-stress ratio K (ABAQUS: 0.778 <= K <= 1 keeps the yield surface convex).
 K_MIN = 0.778
 
@@ -214,67 +216,34 @@ def load_material(card: str | Path | dict, source: str | None = None) -> Materia
     return _Validator(src).card(data)
 
 
-class _Validator:
+class _Validator(Validator):
+    """The material card's sections, on the shared checks of :mod:`solver.validation`."""
+
     def __init__(self, source: str):
-        self.src = source
+        super().__init__(source, CardError)
 
-    def fail(self, key: str, msg: str):
-        raise CardError(f"{self.src}: key '{key}': {msg}")
-
-    def number(self, key, value, lo=-math.inf, hi=math.inf, lo_open=False, hi_open=False, what="") -> float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            hint = " (YAML 1.1 reads 2e5 as text: write 2.0e+5)" if isinstance(value, str) else ""
-            self.fail(key, f"must be a number{what} (got {value!r}){hint}")
-        v = float(value)
-        if not math.isfinite(v):
-            self.fail(key, f"must be finite (got {value!r})")
-        lo_ok = v > lo if lo_open else v >= lo
-        hi_ok = v < hi if hi_open else v <= hi
-        if not (lo_ok and hi_ok):
-            rng = (f"{'(' if lo_open or lo == -math.inf else '['}{lo:g}, "
-                   f"{hi:g}{')' if hi_open or hi == math.inf else ']'}")
-            self.fail(key, f"must lie in {rng}{what} (got {v:g})")
-        return v
-
-    def sequence(self, key, value, min_len=1) -> list[float]:
-        if not isinstance(value, (list, tuple)) or len(value) < min_len:
-            self.fail(key, f"must be a list of at least {min_len} numbers (got {value!r})")
-        return [self.number(key, v) for v in value]
-
-    def increasing(self, key, values):
-        if any(b <= a for a, b in zip(values, values[1:])):
-            self.fail(key, f"must be strictly increasing (got {values})")
-
-    # ranges of the density-dependent parameters: (lo, hi, lo_open, hi_open, unit)
+    # allowed values of the density-dependent parameters
     RANGES = {
-        "d": (0.0, math.inf, False, True, " MPa"),
-        "beta": (0.0, 90.0, True, True, " degrees"),
-        "R": (0.0, math.inf, True, True, ""),
-        "E": (0.0, math.inf, True, True, " MPa"),
-        "nu": (-1.0, 0.5, True, True, ""),
+        "d": Range(0.0, math.inf, False, True, "MPa"),
+        "beta": Range(0.0, 90.0, True, True, "degrees"),
+        "R": Range(0.0, math.inf, True, True),
+        "E": Range(0.0, math.inf, True, True, "MPa"),
+        "nu": Range(-1.0, 0.5, True, True),
     }
 
     def parameter(self, key, value):
-        lo, hi, lo_open, hi_open, unit = self.RANGES[key]
+        rng = self.RANGES[key]
         if isinstance(value, dict):
             if key == "E" and set(value) == {"a", "b"}:
-                a = self.number("E.a", value["a"], 0.0, lo_open=True, what=" MPa")
-                b = self.number("E.b", value["b"], what=" cm3/g")
+                a = self.number("E.a", value["a"], 0.0, lo_open=True, unit="MPa")
+                b = self.number("E.b", value["b"], unit="cm3/g")
                 return ExponentialModulus(a, b)
             if set(value) != {"relative_density", "value"}:
                 allowed = "{relative_density, value}" + (" or {a, b}" if key == "E" else "")
                 self.fail(key, f"a table has exactly the keys {allowed} (got {sorted(value)})")
-            rel = self.sequence(f"{key}.relative_density", value["relative_density"])
-            val = self.sequence(f"{key}.value", value["value"])
-            if len(rel) != len(val):
-                self.fail(key, f"relative_density and value must have equal length ({len(rel)} != {len(val)})")
-            for x in rel:
-                self.number(f"{key}.relative_density", x, 0.0, 1.0, lo_open=True)
-            self.increasing(f"{key}.relative_density", rel)
-            for v in val:
-                self.number(f"{key}.value", v, lo, hi, lo_open, hi_open, unit)
-            return DensityTable(tuple(rel), tuple(val))
-        return Constant(self.number(key, value, lo, hi, lo_open, hi_open, unit))
+            rel, val = self.table(key, value, "relative_density", "value", Range(0.0, 1.0, lo_open=True), rng)
+            return DensityTable(rel, val)
+        return Constant(self.number(key, value, *rng))
 
     def hardening(self, value, ev_pl0, ev_pl_max):
         key = "hardening"
@@ -282,7 +251,7 @@ class _Validator:
             self.fail(key, "must be {pb: [...], ev_pl: [...]} or {W: ..., D: ...}")
         if set(value) == {"W", "D"}:
             W = self.number("hardening.W", value["W"], 0.0, lo_open=True)
-            D = self.number("hardening.D", value["D"], 0.0, lo_open=True, what=" 1/MPa")
+            D = self.number("hardening.D", value["D"], 0.0, lo_open=True, unit="1/MPa")
             if ev_pl0 >= W:
                 self.fail("ev_pl0", f"must be below hardening.W = {W:g} (got {ev_pl0:g})")
             if W > ev_pl_max * (1 + 1e-12):
@@ -291,36 +260,29 @@ class _Validator:
             return HardeningExponential(W, D)
         if set(value) != {"pb", "ev_pl"}:
             self.fail(key, f"must have exactly the keys {{pb, ev_pl}} or {{W, D}} (got {sorted(value)})")
-        pb = self.sequence("hardening.pb", value["pb"], 2)
-        ev = self.sequence("hardening.ev_pl", value["ev_pl"], 2)
-        if len(pb) != len(ev):
-            self.fail(key, f"pb and ev_pl must have equal length ({len(pb)} != {len(ev)})")
-        if pb[0] <= 0:
-            self.fail("hardening.pb", f"must start above 0 MPa (got {pb[0]:g})")
-        self.increasing("hardening.pb", pb)
+        pb, ev = self.table(key, value, "pb", "ev_pl", Range(0.0, math.inf, True, unit="MPa"), min_len=2)
         self.increasing("hardening.ev_pl", ev)
-        if not ev[0] <= ev_pl0 <= ev[-1]:
-            self.fail("ev_pl0", f"must lie on the hardening table, in [{ev[0]:g}, {ev[-1]:g}] (got {ev_pl0:g})")
-        return HardeningTable(tuple(ev), tuple(pb))
+        self.number("ev_pl0", ev_pl0, ev[0], ev[-1], note="(on the hardening table)")
+        return HardeningTable(ev, pb)
 
     def card(self, data: dict) -> MaterialCard:
-        unknown = sorted(set(data) - set(ALLOWED))
+        unknown = sorted(set(data) - set(ALLOWED), key=str)
         if unknown:
-            self.fail(unknown[0], f"unknown key; allowed keys are {', '.join(ALLOWED)}")
+            self.fail(str(unknown[0]), f"unknown key; allowed keys are {', '.join(ALLOWED)}")
         missing = [k for k in REQUIRED if k not in data]
         if missing:
             self.fail(missing[0], "is required")
         out = {k: self.parameter(k, data[k]) for k in DENSITY_DEPENDENT}
         out["K"] = self.number("K", data.get("K", OPTIONAL["K"]), K_MIN, 1.0)
         out["ev_pl0"] = self.number("ev_pl0", data.get("ev_pl0", OPTIONAL["ev_pl0"]), 0.0, 1.0, hi_open=True)
-        rho0 = self.number("fill_density", data["fill_density"], 0.0, lo_open=True, what=" g/cm3")
+        rho0 = self.number("fill_density", data["fill_density"], 0.0, lo_open=True, unit="g/cm3")
         rho_th = self.number("theoretical_density", data["theoretical_density"], rho0, lo_open=True,
-                             what=" g/cm3 (above fill_density)")
+                             unit="g/cm3", note="(above fill_density)")
         out["fill_density"], out["theoretical_density"] = rho0, rho_th
         beta_max = max(out["beta"].values())
         limit = alpha_limit(beta_max)
         out["alpha"] = self.number("alpha", data["alpha"], 0.0, limit, hi_open=True,
-                                   what=f" (cos(beta)/sin^2(beta) at beta = {beta_max:g} degrees)")
+                                   note=f"(cos(beta)/sin^2(beta) at beta = {beta_max:g} degrees)")
         ev_pl_max = ev_pl_at_full_density(out["ev_pl0"], rho0, rho_th)
         out["hardening"] = self.hardening(data["hardening"], out["ev_pl0"], ev_pl_max)
         return MaterialCard(source=self.src, **out)

@@ -45,7 +45,7 @@ INVALID = [
     # R <= 0
     (dict(R=0.0), "R", "(0, inf)"),
     (dict(R=-0.3), "R", "(0, inf)"),
-    (dict(R={"relative_density": [0.4, 0.9], "value": [0.5, 0.0]}), "R.value", "(0, inf)"),
+    (dict(R={"relative_density": [0.4, 0.9], "value": [0.5, 0.0]}), "R.value[1]", "(0, inf)"),
     # alpha < 0, at or above cos(beta)/sin^2(beta)
     (dict(alpha=-0.01), "alpha", f"[0, {LIMIT_77:g})"),
     (dict(alpha=LIMIT_77), "alpha", f"[0, {LIMIT_77:g})"),
@@ -62,14 +62,14 @@ INVALID = [
     (dict(beta=90.0, alpha=0.0), "beta", "(0, 90)"),
     (dict(beta=-10.0, alpha=0.0), "beta", "(0, 90)"),
     (dict(beta=120.0, alpha=0.0), "beta", "(0, 90)"),
-    (dict(beta={"relative_density": [0.4, 0.9], "value": [70.0, 90.0]}, alpha=0.0), "beta.value", "(0, 90)"),
+    (dict(beta={"relative_density": [0.4, 0.9], "value": [70.0, 90.0]}, alpha=0.0), "beta.value[1]", "(0, 90)"),
     # hardening not increasing or starting at pb <= 0
     (dict(hardening={"pb": [10.0, 5.0, 600.0], "ev_pl": [0.0, 0.3, 0.8]}), "hardening.pb", "strictly increasing"),
     (dict(hardening={"pb": [10.0, 10.0, 600.0], "ev_pl": [0.0, 0.3, 0.8]}), "hardening.pb", "strictly increasing"),
     (dict(hardening={"pb": [10.0, 100.0, 600.0], "ev_pl": [0.0, 0.3, 0.3]}), "hardening.ev_pl",
      "strictly increasing"),
-    (dict(hardening={"pb": [0.0, 100.0, 600.0], "ev_pl": [0.0, 0.3, 0.8]}), "hardening.pb", "start above 0 MPa"),
-    (dict(hardening={"pb": [-5.0, 100.0, 600.0], "ev_pl": [0.0, 0.3, 0.8]}), "hardening.pb", "start above 0 MPa"),
+    (dict(hardening={"pb": [0.0, 100.0, 600.0], "ev_pl": [0.0, 0.3, 0.8]}), "hardening.pb[0]", "(0, inf) MPa (got 0)"),
+    (dict(hardening={"pb": [-5.0, 100.0, 600.0], "ev_pl": [0.0, 0.3, 0.8]}), "hardening.pb[0]", "(0, inf) MPa (got -5)"),
     # tables of unequal length
     (dict(hardening={"pb": [10.0, 100.0, 600.0], "ev_pl": [0.0, 0.8]}), "hardening", "equal length (3 != 2)"),
     (dict(d={"relative_density": [0.4, 0.6, 0.9], "value": [1.0, 2.0]}), "d", "equal length (3 != 2)"),
@@ -85,7 +85,7 @@ INVALID = [
     (dict(d=-1.0), "d", "[0, inf)"),
     (dict(E=0.0), "E", "(0, inf)"),
     (dict(E={"a": -1.0, "b": 0.76}), "E.a", "(0, inf"),
-    (dict(d={"relative_density": [0.0, 0.9], "value": [1.0, 2.0]}), "d.relative_density", "(0, 1]"),
+    (dict(d={"relative_density": [0.0, 0.9], "value": [1.0, 2.0]}), "d.relative_density[0]", "(0, 1]"),
     (dict(d={"relative_density": [0.9, 0.4], "value": [1.0, 2.0]}), "d.relative_density", "strictly increasing"),
     (dict(theoretical_density=3.0), "theoretical_density", "(3.2, inf"),
     (dict(ev_pl0=0.9), "ev_pl0", "[0, 0.8]"),
@@ -94,8 +94,8 @@ INVALID = [
      f"at most ev_pl0 + ln(theoretical_density/fill_density) = {0.01 + math.log(7.85 / 3.2):.6g}"),
     (dict(hardening={"W": 0.5, "D": 0.0}), "hardening.D", "(0, inf"),
     (dict(hardening={"W": 0.005, "D": 0.003}), "ev_pl0", "below hardening.W = 0.005"),
-    (dict(d="26.2"), "d", "must be a number"),
-    (dict(K=True), "K", "must be a number"),
+    (dict(d="26.2"), "d", "must be a finite number in [0, inf) MPa (got '26.2', text"),
+    (dict(K=True), "K", "must be a finite number in [0.778, 1] (got True)"),
     (dict(alpha=None), "alpha", "is required"),
 ]
 
@@ -269,6 +269,6 @@ def test_cli_subprocess_exit_code(tmp_path, bad):
     proc = subprocess.run([sys.executable, "-m", "solver", *argv], capture_output=True, text=True, timeout=120)
     assert proc.returncode != 0 and proc.stdout == ""
     expected = f"{mat}: key 'K': must lie in [0.778, 1]" if bad == "card" else \
-        f"{pth}: segment 1: key 'steps': must be a positive integer"
+        f"{pth}: segment 1: key 'steps': must lie in [1, inf) (got 0)"
     assert expected in proc.stderr
     assert not out.parent.exists()
