@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from ..card import CardError, MaterialCard, load_material, read_yaml
+from ..validation import Range, Validator
 
 PROCESSES = ("single", "double", "tables")
 TOP_KEYS = ("geometry", "material", "columns", "core_rod", "friction", "mesh", "process", "unloading", "steps",
@@ -391,67 +392,13 @@ def load_case(case: str | Path | dict, source: str | None = None) -> Case:
     return _CaseValidator(src, base).case(data)
 
 
-class _CaseValidator:
+class _CaseValidator(Validator):
+    """The case file's sections, on the shared checks of :mod:`solver.validation`; ``base``: the
+    folder a material card path is relative to."""
+
     def __init__(self, source: str, base: Path):
-        self.src, self.base = source, base
-
-    def fail(self, key: str, msg: str):
-        raise CaseError(f"{self.src}: key '{key}': {msg}")
-
-    # ---- primitives -------------------------------------------------------
-    def number(self, key, value, lo=-math.inf, hi=math.inf, lo_open=False, hi_open=False, unit=""):
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            self.fail(key, f"must be a number{unit and ' in ' + unit} (got {value!r})")
-        v = float(value)
-        if not math.isfinite(v):
-            self.fail(key, f"must be finite (got {value!r})")
-        if not ((v > lo if lo_open else v >= lo) and (v < hi if hi_open else v <= hi)):
-            rng = f"{'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
-            self.fail(key, f"must lie in {rng}{unit and ' ' + unit} (got {v:g})")
-        return v
-
-    def integer(self, key, value, lo, hi):
-        if isinstance(value, bool) or not isinstance(value, int):
-            self.fail(key, f"must be an integer in [{lo}, {hi}] (got {value!r})")
-        if not lo <= value <= hi:
-            self.fail(key, f"must lie in [{lo}, {hi}] (got {value})")
-        return int(value)
-
-    def boolean(self, key, value):
-        if not isinstance(value, bool):
-            self.fail(key, f"must be true or false (got {value!r})")
-        return value
-
-    def mapping(self, key, value, allowed):
-        if not isinstance(value, dict):
-            self.fail(key, f"must be a mapping with keys {', '.join(allowed)} (got {value!r})")
-        unknown = sorted(set(value) - set(allowed), key=str)
-        if unknown:
-            self.fail(f"{key}.{unknown[0]}", f"unknown key; allowed keys are {', '.join(allowed)}")
-        return value
-
-    def pair(self, key, value, unit="mm"):
-        if not isinstance(value, (list, tuple)) or len(value) != 2:
-            self.fail(key, f"must be a pair [low, high] in {unit} (got {value!r})")
-        lo, hi = (self.number(key, v, unit=unit) for v in value)
-        if not hi > lo:
-            self.fail(key, f"needs high > low (got [{lo:g}, {hi:g}])")
-        return lo, hi
-
-    def table(self, key, value, xkey, ykey, xlo, xhi, ylo, yhi, xunit="", yunit=""):
-        value = self.mapping(key, value, (xkey, ykey))
-        for k in (xkey, ykey):
-            if k not in value:
-                self.fail(f"{key}.{k}", "is required")
-            if not isinstance(value[k], (list, tuple)) or len(value[k]) < 1:
-                self.fail(f"{key}.{k}", f"must be a non-empty list of numbers (got {value[k]!r})")
-        x = [self.number(f"{key}.{xkey}", v, xlo, xhi, unit=xunit) for v in value[xkey]]
-        y = [self.number(f"{key}.{ykey}", v, ylo, yhi, unit=yunit) for v in value[ykey]]
-        if len(x) != len(y):
-            self.fail(key, f"{xkey} and {ykey} must have equal length ({len(x)} != {len(y)})")
-        if any(b <= a for a, b in zip(x, x[1:])):
-            self.fail(f"{key}.{xkey}", f"must be strictly increasing (got {x})")
-        return tuple(x), tuple(y)
+        super().__init__(source, CaseError)
+        self.base = base
 
     # ---- sections ---------------------------------------------------------
     def material(self, value) -> MaterialCard:
@@ -469,7 +416,7 @@ class _CaseValidator:
 
     def friction_law(self, key, value):
         if isinstance(value, dict):
-            return FrictionTable(*self.table(key, value, "relative_density", "mu", 0.0, 1.0, 0.0, 1.0))
+            return FrictionTable(*self.table(key, value, "relative_density", "mu", Range(0.0, 1.0), Range(0.0, 1.0)))
         return self.number(key, value, 0.0, 1.0)
 
     def friction(self, value) -> Friction:
@@ -511,7 +458,7 @@ class _CaseValidator:
         initial = self.number("increments.initial", value.get("initial", d.initial), 0.0, 1.0, lo_open=True)
         maximum = self.number("increments.maximum", value.get("maximum", d.maximum), 0.0, 1.0, lo_open=True)
         minimum = self.number("increments.minimum", value.get("minimum", d.minimum), 0.0, initial,
-                              lo_open=True, unit="(at most increments.initial)")
+                              lo_open=True, note="(at most increments.initial)")
         if not minimum <= initial <= maximum:
             self.fail("increments", f"needs minimum <= initial <= maximum (got {minimum:g}, {initial:g}, "
                                     f"{maximum:g})")
@@ -527,8 +474,8 @@ class _CaseValidator:
         return Incrementation(initial, minimum, maximum, max_inc, max_newton, tolerances)
 
     def motion(self, key, value) -> Motion:
-        time, z = self.table(key, value, "time", "z", 0.0, 1.0, -math.inf, math.inf, yunit="mm")
-        if len(time) < 2 or time[0] != 0.0 or time[-1] != 1.0:
+        time, z = self.table(key, value, "time", "z", Range(0.0, 1.0), Range(unit="mm"), min_len=2)
+        if time[0] != 0.0 or time[-1] != 1.0:
             self.fail(f"{key}.time", f"must run from 0 (fill) to 1 (end of pressing) (got {list(time)})")
         return Motion(time, z)
 
@@ -542,7 +489,7 @@ class _CaseValidator:
         elif "r" not in value:
             self.fail(f"{key}.r", "is required ([inner, outer] radius, mm)")
         else:
-            r0, r1 = self.pair(f"{key}.r", value["r"])
+            r0, r1 = self.pair(f"{key}.r", value["r"], "mm", increasing=True)
             if r0 < 0:
                 self.fail(f"{key}.r", f"radii must be >= 0 mm (got {r0:g})")
         motions = {}
@@ -552,7 +499,7 @@ class _CaseValidator:
             m = self.mapping(f"{key}.motion", value["motion"], ("lower", "upper"))
             motions = {s: self.motion(f"{key}.motion.{s}", m[s]) for s in m}
         if "final" in value:
-            final = self.pair(f"{key}.final", value["final"])
+            final = self.pair(f"{key}.final", value["final"], "mm", increasing=True)
         elif {"lower", "upper"} <= set(motions):
             final = (motions["lower"].z[-1], motions["upper"].z[-1])
         else:
@@ -561,7 +508,7 @@ class _CaseValidator:
         if "fill" in value:
             if "compression_ratio" in value:
                 self.fail(f"{key}.compression_ratio", "give either fill or compression_ratio, not both")
-            fill = self.pair(f"{key}.fill", value["fill"])
+            fill = self.pair(f"{key}.fill", value["fill"], "mm", increasing=True)
         elif "compression_ratio" in value:
             cr = self.number(f"{key}.compression_ratio", value["compression_ratio"], 1.0, 10.0)
             h = cr * (final[1] - final[0])
@@ -681,9 +628,7 @@ class _CaseValidator:
         for k in ("material", "columns", "friction", "mesh"):
             if k not in data:
                 self.fail(k, "is required")
-        process = data.get("process", "double")
-        if process not in PROCESSES:
-            self.fail("process", f"must be one of {', '.join(PROCESSES)} (got {process!r})")
+        process = self.one_of("process", data.get("process", "double"), PROCESSES)
         core_rod = self.boolean("core_rod", data.get("core_rod", False))
         columns = self.columns(data["columns"], process, core_rod)
         if process == "tables" and not any(c.lower_motion or c.upper_motion for c in columns):

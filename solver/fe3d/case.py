@@ -88,9 +88,7 @@ def read_prism_case(v, data: dict) -> PrismCase:
     for k in ("material", "outline", "columns", "friction", "mesh"):
         if k not in data:
             v.fail(k, "is required")
-    process = data.get("process", "double")
-    if process not in PROCESSES:
-        v.fail("process", f"must be one of {', '.join(PROCESSES)} (got {process!r})")
+    process = v.one_of("process", data.get("process", "double"), PROCESSES)
     value = data["columns"]
     if not isinstance(value, (list, tuple)) or not value:
         v.fail("columns", "must be a non-empty list of columns {fill, final}, one per region")

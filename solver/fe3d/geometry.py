@@ -25,6 +25,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..validation import Validator
+
 #: two vertices of an arc lie at the same distance from its centre within this, relative
 RADIUS_TOL = 1.0e-9
 #: overlaps / gaps between regions, regions outside the outline: area tolerance relative to the outline's
@@ -365,35 +367,21 @@ def read_geometry(data: dict, n_columns: int, fail) -> PrismGeometry:
     return _Reader(fail).geometry(data, n_columns)
 
 
-class _Reader:
+class _Reader(Validator):
+    """The geometry keys, on the shared checks of :mod:`solver.validation`; failures go to ``fail``."""
+
     def __init__(self, fail):
+        super().__init__("<geometry>")
         self._fail_cb = fail
 
     def fail(self, key: str, msg: str):
         self._fail_cb(key, msg)
         raise ValueError(f"{key}: {msg}")         # fail must raise; never go on with bad input
 
-    # ---- primitives ---------------------------------------------------------
-    def number(self, key, value) -> float:
-        if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-            self.fail(key, f"must be a number in mm (got {value!r})")
-        v = float(value)
-        if not math.isfinite(v):
-            self.fail(key, f"must be a finite number in mm (got {value!r})")
-        return v
-
     def point(self, key, value) -> tuple[float, float]:
         if not isinstance(value, (list, tuple)) or len(value) != 2:
             self.fail(key, f"must be a point [x, y] in mm (got {value!r})")
-        return (self.number(f"{key}[0]", value[0]), self.number(f"{key}[1]", value[1]))
-
-    def mapping(self, key, value, allowed, what):
-        if not isinstance(value, dict):
-            self.fail(key, f"must be {what}: a mapping with keys {', '.join(allowed)} (got {value!r})")
-        unknown = sorted(set(value) - set(allowed), key=str)
-        if unknown:
-            self.fail(f"{key}.{unknown[0]}", f"unknown key; allowed keys are {', '.join(allowed)}")
-        return value
+        return (self.number(f"{key}[0]", value[0], unit="mm"), self.number(f"{key}[1]", value[1], unit="mm"))
 
     def listing(self, key, value, what):
         if not isinstance(value, (list, tuple)):
@@ -423,9 +411,7 @@ class _Reader:
             if k not in value:
                 self.fail(f"{key}.{k}", "is required")
         c = self.point(f"{key}.centre", value["centre"])
-        r = self.number(f"{key}.radius", value["radius"])
-        if not r > 0.0:
-            self.fail(f"{key}.radius", f"must be > 0 mm (got {r:g})")
+        r = self.number(f"{key}.radius", value["radius"], 0.0, lo_open=True, unit="mm")
         a, b = (c[0] + r, c[1]), (c[0] - r, c[1])
         if a == b or a == c:
             self.fail(f"{key}.radius", f"is too small against the centre's coordinates (got {r:g})")
@@ -468,8 +454,8 @@ class _Reader:
                     self.fail(f"{ik}.arc.centre", "is required (the arc's centre [x, y], mm)")
                 c = self.point(f"{ik}.arc.centre", arc["centre"])
                 ccw = arc.get("ccw")
-                if ccw is not None and not isinstance(ccw, bool):
-                    self.fail(f"{ik}.arc.ccw", f"must be true or false (got {ccw!r})")
+                if ccw is not None:
+                    self.boolean(f"{ik}.arc.ccw", ccw)
                 arcs[len(pts) - 1] = (i, c, ccw)
             else:
                 pts.append(self.point(f"{key}[{i}]", item))
