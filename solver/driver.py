@@ -32,6 +32,7 @@ import pandas as pd
 
 from .card import CardError, MaterialCard, load_material, read_yaml
 from .material import STATUS_NAMES, SURFACE_NAMES, Status, update
+from .validation import Validator
 
 #: Voigt order of the six components (tensor strains in the CSV).
 COMPONENTS = ("xx", "yy", "zz", "xy", "yz", "xz")
@@ -84,39 +85,29 @@ def load_path(path_or_list, source: str | None = None) -> list[Segment]:
 def _segment(src: str, index: int, seg) -> Segment:
     if isinstance(seg, Segment):
         seg = {"steps": seg.steps, "strain": dict(seg.strain), "stress": dict(seg.stress)}
-
-    def fail(key: str, msg: str):
-        raise PathError(f"{src}: segment {index}: key '{key}': {msg}")
-
     if not isinstance(seg, dict):
         raise PathError(f"{src}: segment {index}: must be a mapping of {', '.join(SEGMENT_KEYS)} (got {seg!r})")
+    v = Validator(f"{src}: segment {index}", PathError)
     for key in seg:
         if key not in SEGMENT_KEYS:
-            fail(key, f"unknown key; allowed keys are {', '.join(SEGMENT_KEYS)}")
+            v.fail(key, f"unknown key; allowed keys are {', '.join(SEGMENT_KEYS)}")
     if "steps" not in seg:
-        fail("steps", "is required (a positive integer)")
-    steps = seg["steps"]
-    if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
-        fail("steps", f"must be a positive integer, 1 or more (got {steps!r})")
+        v.fail("steps", "is required (a positive integer)")
+    steps = v.integer("steps", seg["steps"], 1)
     targets = {}
     for kind in ("strain", "stress"):
         block = seg.get(kind, {})
         if not isinstance(block, dict):
-            fail(kind, f"must be a mapping of components {', '.join(COMPONENTS)} to numbers (got {block!r})")
-        values = {}
-        for comp, value in block.items():
-            key = f"{kind}.{comp}"
+            v.fail(kind, f"must be a mapping of components {', '.join(COMPONENTS)} to numbers (got {block!r})")
+        for comp in block:
             if comp not in COMPONENTS:
-                fail(key, f"unknown component; allowed components are {', '.join(COMPONENTS)}")
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-                hint = " (YAML reads 2e5 or 2.0e5 as text: write 2.0e+5)" if isinstance(value, str) else ""
-                fail(key, f"must be a finite number{hint} (got {value!r})")
-            values[comp] = float(value)
-        targets[kind] = values
+                v.fail(f"{kind}.{comp}", f"unknown component; allowed components are {', '.join(COMPONENTS)}")
+        targets[kind] = {comp: v.number(f"{kind}.{comp}", value, unit="MPa" if kind == "stress" else "")
+                         for comp, value in block.items()}
     both = sorted(set(targets["strain"]) & set(targets["stress"]), key=COMPONENTS.index)
     if both:
-        fail(f"stress.{both[0]}", f"also named under strain; a component is strain- or stress-controlled "
-             f"in one segment, not both (named under both: {', '.join(both)})")
+        v.fail(f"stress.{both[0]}", f"also named under strain; a component is strain- or stress-controlled "
+               f"in one segment, not both (named under both: {', '.join(both)})")
     return Segment(steps, targets["strain"], targets["stress"])
 
 

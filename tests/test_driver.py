@@ -253,16 +253,17 @@ BAD_SEGMENTS = [
     ({"steps": 3, "strain": {"zx": -0.1}}, "strain.zx", "allowed components are xx, yy, zz, xy, yz, xz"),
     ({"steps": 3, "stress": {"rr": 1.0}}, "stress.rr", "allowed components"),
     ({"steps": 3, "strain": {"xx": 0.0, "zz": -0.1}, "stress": {"xx": -4.0}}, "stress.xx", "not both"),
-    ({"steps": 0, "strain": {"zz": -0.1}}, "steps", "positive integer"),
-    ({"steps": -2, "strain": {"zz": -0.1}}, "steps", "positive integer"),
-    ({"steps": 2.5, "strain": {"zz": -0.1}}, "steps", "positive integer"),
-    ({"steps": "10", "strain": {"zz": -0.1}}, "steps", "positive integer"),
-    ({"steps": True, "strain": {"zz": -0.1}}, "steps", "positive integer"),
+    ({"steps": 0, "strain": {"zz": -0.1}}, "steps", "must lie in [1, inf) (got 0)"),
+    ({"steps": -2, "strain": {"zz": -0.1}}, "steps", "must lie in [1, inf) (got -2)"),
+    ({"steps": 2.5, "strain": {"zz": -0.1}}, "steps", "must be an integer in [1, inf) (got 2.5)"),
+    ({"steps": "10", "strain": {"zz": -0.1}}, "steps", "must be an integer in [1, inf) (got '10', text"),
+    ({"steps": True, "strain": {"zz": -0.1}}, "steps", "must be an integer in [1, inf) (got True)"),
     ({"strain": {"zz": -0.1}}, "steps", "is required"),
     ({"steps": 3, "strian": {"zz": -0.1}}, "strian", "allowed keys are steps, strain, stress"),
     ({"steps": 3, "strain": [-0.1]}, "strain", "mapping of components"),
-    ({"steps": 3, "strain": {"zz": "1e-3"}}, "strain.zz", "finite number (YAML reads 2e5"),
-    ({"steps": 3, "stress": {"zz": float("nan")}}, "stress.zz", "finite number"),
+    ({"steps": 3, "strain": {"zz": "1e-3"}}, "strain.zz", "finite number (got '1e-3', text: write numbers unquoted; "
+                                                       "YAML 1.1 reads 2e5 as text"),
+    ({"steps": 3, "stress": {"zz": float("nan")}}, "stress.zz", "finite number in MPa (got nan)"),
 ]
 
 
