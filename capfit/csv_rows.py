@@ -9,6 +9,8 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+from solver.validation import in_interval, interval
+
 
 def read_rows(path, columns, what: str, error, units: str = "") -> list[tuple[int, dict]]:
     """[(line, {column: cell text})] of a CSV with exactly ``columns`` (any order); lines starting
@@ -45,7 +47,8 @@ def read_rows(path, columns, what: str, error, units: str = "") -> list[tuple[in
 def number(rec: dict, col: str, where: str, error, lo: float = 0.0, hi: float = math.inf,
            lo_open: bool = False, empty_ok: bool = False) -> float:
     """The cell ``col`` of row ``rec`` as a finite number in [lo, hi] ((lo, hi] with lo_open); an
-    empty cell is NaN when ``empty_ok``.  ``where``: 'FILE, line N' for the message."""
+    empty cell is NaN when ``empty_ok``.  ``where``: 'FILE, line N' for the message.  A CSV cell is
+    text, so it is parsed here; the range is written as in :mod:`solver.validation`."""
     s = rec[col]
     if s == "" and empty_ok:
         return math.nan
@@ -53,8 +56,6 @@ def number(rec: dict, col: str, where: str, error, lo: float = 0.0, hi: float = 
         v = float(s)
     except ValueError:
         raise error(f"{where}, column {col}: {s!r} is not a number") from None
-    if not math.isfinite(v) or v < lo or v > hi or (lo_open and v == lo):
-        if math.isinf(hi):
-            raise error(f"{where}, column {col}: {s} must be a finite number {'>' if lo_open else '>='} {lo:g}")
-        raise error(f"{where}, column {col}: {s} outside {'(' if lo_open else '['}{lo:g}, {hi:g}]")
+    if not math.isfinite(v) or not in_interval(v, lo, hi, lo_open):
+        raise error(f"{where}, column {col}: {s} outside {interval(lo, hi, lo_open)}")
     return v

@@ -34,6 +34,8 @@ import pandas as pd
 import yaml
 from scipy.spatial import cKDTree
 
+from .csv_rows import number as cell_number
+
 REQUIRED_COLUMNS = ("image", "specimen", "x", "y", "width", "height")
 BOUNDARIES = ("r_min", "r_max", "z_min", "z_max")
 
@@ -88,29 +90,10 @@ class Plan:
         return self.edges is not None and boundary not in self.symmetry
 
 
-def _fail(src, key, msg):
-    raise ManifestError(f"{src}: measurement.{key}: {msg}")
-
-
-def _number(src, key, value, lo=-math.inf, hi=math.inf, lo_open=False):
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        _fail(src, key, f"{value!r} is not a number")
-    if not math.isfinite(v) or v < lo or v > hi or (lo_open and v == lo):
-        _fail(src, key, f"{v} outside the allowed range {'(' if lo_open else '['}{lo}, {hi}]")
-    return v
-
-
-def _pair(src, key, value):
-    if not isinstance(value, (list, tuple)) or len(value) != 2:
-        _fail(src, key, f"{value!r}: a list of two numbers needed")
-    return tuple(_number(src, f"{key}[{i}]", v) for i, v in enumerate(value))
-
-
 def read_plan(case_path: str | Path) -> Plan:
     """The measurement plan of a case YAML (see module docstring)."""
     from solver.card import CardError, load_material
+    from solver.validation import Validator
 
     src = str(case_path)
     try:
@@ -119,60 +102,56 @@ def read_plan(case_path: str | Path) -> Plan:
         raise ManifestError(f"{src}: cannot read case file ({exc})") from None
     if not isinstance(data, dict) or not isinstance(data.get("measurement"), dict):
         raise ManifestError(f"{src}: no 'measurement:' mapping (see docs/micrographs.md)")
-    m = data["measurement"]
-    known = {"theoretical_density", "tolerance", "edges", "symmetry", "exclude", "axisymmetric", "specimens"}
-    for key in m:
-        if key not in known:
-            _fail(src, key, f"unknown key; allowed: {', '.join(sorted(known))}")
+    v = Validator(src, ManifestError)
+    known = ("theoretical_density", "tolerance", "edges", "symmetry", "exclude", "axisymmetric", "specimens")
+    m = v.mapping("measurement", data["measurement"], known)
     rho = m.get("theoretical_density")
     if rho is None:
         card = data.get("material")
         if card is None:
-            _fail(src, "theoretical_density", "missing, and the case gives no material card to take it from")
+            v.fail("measurement.theoretical_density", "is required when the case gives no material card to "
+                                                      "take it from")
         if isinstance(card, str):
             card = Path(case_path).parent / card
         try:
             rho = load_material(card).theoretical_density
         except CardError as exc:
             raise ManifestError(f"{src}: material: {exc}") from None
-    rho = _number(src, "theoretical_density", rho, 0.0, 30.0, lo_open=True)
-    tol = _number(src, "tolerance", m.get("tolerance", 0.05), 0.0, 10.0, lo_open=True)
+    rho = v.number("measurement.theoretical_density", rho, 0.0, 30.0, lo_open=True, unit="g/cm3")
+    tol = v.number("measurement.tolerance", m.get("tolerance", 0.05), 0.0, 10.0, lo_open=True, unit="mm")
     edges = None
     if "edges" in m:
-        e = m["edges"]
-        if not isinstance(e, dict) or set(e) != {"r", "z"}:
-            _fail(src, "edges", "a mapping {r: [lo, hi], z: [lo, hi]} needed")
-        edges = {k: _pair(src, f"edges.{k}", e[k]) for k in ("r", "z")}
-        for k, (lo, hi) in edges.items():
-            if not lo < hi:
-                _fail(src, f"edges.{k}", f"[{lo}, {hi}] must be increasing")
+        e = v.mapping("measurement.edges", m["edges"], ("r", "z"), "the measured region {r: [lo, hi], z: [lo, hi]}")
+        for k in ("r", "z"):
+            if k not in e:
+                v.fail(f"measurement.edges.{k}", "is required ([lo, hi], mm)")
+        edges = {k: v.pair(f"measurement.edges.{k}", e[k], "mm", increasing=True) for k in ("r", "z")}
     symmetry = m.get("symmetry", []) or []
     if not isinstance(symmetry, list) or any(s not in BOUNDARIES for s in symmetry):
-        _fail(src, "symmetry", f"{symmetry!r}: a list of {', '.join(BOUNDARIES)}")
-    exclude = m.get("exclude", {}) or {}
-    if not isinstance(exclude, dict) or set(exclude) - {"columns", "rows"}:
-        _fail(src, "exclude", "a mapping {columns: n, rows: n} needed")
-    n_col, n_row = (int(_number(src, f"exclude.{k}", exclude.get(k, 0), 0, 100)) for k in ("columns", "rows"))
+        v.fail("measurement.symmetry", f"must be a list of {', '.join(BOUNDARIES)} (got {symmetry!r})")
+    exclude = v.mapping("measurement.exclude", m.get("exclude", {}) or {}, ("columns", "rows"))
+    n_col, n_row = (v.integer(f"measurement.exclude.{k}", exclude.get(k, 0), 0, 100) for k in ("columns", "rows"))
     if (n_col or n_row) and edges is None:
-        _fail(src, "exclude", "edge exclusion needs measurement.edges")
+        v.fail("measurement.exclude", "edge exclusion needs measurement.edges")
     specs = m.get("specimens")
     if not isinstance(specs, dict) or not specs:
-        _fail(src, "specimens", "a mapping of specimen name -> {origin, axes} needed")
+        v.fail("measurement.specimens", f"must be a mapping of specimen name -> {{origin, axes}} (got {specs!r})")
     regs = {}
     for name, reg in specs.items():
-        key = f"specimens.{name}"
-        if not isinstance(reg, dict) or set(reg) - {"origin", "axes", "swap", "bulk_density"}:
-            _fail(src, key, "a mapping with origin, axes, optional swap and bulk_density needed")
+        key = f"measurement.specimens.{name}"
+        reg = v.mapping(key, reg, ("origin", "axes", "swap", "bulk_density"))
         axes = reg.get("axes", [1, 1])
-        if not isinstance(axes, list) or len(axes) != 2 or any(a not in (1, -1) for a in axes):
-            _fail(src, f"{key}.axes", f"{axes!r}: two entries, each 1 or -1")
+        if not isinstance(axes, list) or len(axes) != 2 or any(a not in (1, -1) or isinstance(a, bool) for a in axes):
+            v.fail(f"{key}.axes", f"must be two entries, each 1 or -1 (got {axes!r})")
         bulk = reg.get("bulk_density")
         regs[str(name)] = Registration(
-            origin=_pair(src, f"{key}.origin", reg.get("origin", [0.0, 0.0])), axes=tuple(axes),
-            swap=bool(reg.get("swap", False)),
-            bulk_density=None if bulk is None else _number(src, f"{key}.bulk_density", bulk, 0.0, rho, lo_open=True))
+            origin=v.pair(f"{key}.origin", reg.get("origin", [0.0, 0.0]), "mm", names=("r", "z")), axes=tuple(axes),
+            swap=v.boolean(f"{key}.swap", reg.get("swap", False)),
+            bulk_density=None if bulk is None else v.number(f"{key}.bulk_density", bulk, 0.0, rho, lo_open=True,
+                                                            unit="g/cm3", note="(at most theoretical_density)"))
     return Plan(theoretical_density=rho, tolerance=tol, edges=edges, symmetry=tuple(symmetry),
-                exclude_columns=n_col, exclude_rows=n_row, axisymmetric=bool(m.get("axisymmetric", False)),
+                exclude_columns=n_col, exclude_rows=n_row,
+                axisymmetric=v.boolean("measurement.axisymmetric", m.get("axisymmetric", False)),
                 specimens=regs, source=src)
 
 
@@ -205,14 +184,9 @@ def read_manifest(path: str | Path, plan: Plan) -> pd.DataFrame:
             text = text.strip()
             if text == "":
                 raise ManifestError(f"{src}: line {_line(i)}: missing {col}")
-            try:
-                v = float(text)
-            except ValueError:
-                raise ManifestError(f"{src}: line {_line(i)}: {col}={text!r} is not a number") from None
-            if not math.isfinite(v) or (col in ("width", "height") and v <= 0):
-                raise ManifestError(f"{src}: line {_line(i)}: {col}={text} outside the allowed range "
-                                    f"{'(0, inf)' if col in ('width', 'height') else 'finite'}")
-            values.append(v)
+            size = col in ("width", "height")
+            values.append(cell_number({col: text}, col, f"{src}: line {_line(i)}", ManifestError,
+                                      0.0 if size else -math.inf, lo_open=size))
         out[col] = values
     out["specimen"] = [s.strip() for s in df["specimen"]]
     images, masks = [], []

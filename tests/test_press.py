@@ -26,7 +26,7 @@ PLAN = PhotoPlan((7.35, 11.2), (15.5, 23.25), (0.77, 0.775))
                                                                   "lower_0, upper_0"]),
     (HEADER + "\n" + ROWS.replace("4.0", "1.5"), ["line 3", "column displacement_mm", "does not increase"]),
     (HEADER + "\n" + ROWS.replace("44.8", "nan"), ["line 3", "column force_kN"]),
-    (HEADER + "\n" + ROWS.replace("0.5", "-0.5"), ["line 2", "column sigma_kN", "> 0"]),
+    (HEADER + "\n" + ROWS.replace("0.5", "-0.5"), ["line 2", "column sigma_kN", "-0.5 outside (0, inf)"]),
     (HEADER + "\n" + ROWS.replace("20.1", "abc"), ["line 2", "column force_kN", "not a number"]),
     (HEADER + "\n" + ROWS.replace("20.1", ""), ["line 2", "column force_kN"]),
     (HEADER + "\n" + ROWS + ",9", ["line 3", "cells"]),
