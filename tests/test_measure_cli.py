@@ -239,7 +239,7 @@ def test_bad_case_key(work, capsys):
     case = yaml.safe_load((work / "case.yaml").read_text())
     case["measurement"]["specimens"]["B"]["axes"] = [1, 2]
     (work / "case.yaml").write_text(yaml.safe_dump(case))
-    _bad(work, capsys, "case.yaml: measurement.specimens.B.axes: [1, 2]: two entries, each 1 or -1")
+    _bad(work, capsys, "case.yaml: key 'measurement.specimens.B.axes': must be two entries, each 1 or -1 (got [1, 2])")
 
 
 def test_row_col_given_or_derived(work, capsys):
