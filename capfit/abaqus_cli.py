@@ -12,11 +12,11 @@ from __future__ import annotations
 
 import sys
 
+from solver.atomic_io import write_text_atomic
 from solver.card import load_material
 
 from .abaqus.datprint import LENGTH_UNITS, simulated_map, write_netcdf
 from .abaqus.export import HARDENING_POINTS, MODULUS_POINTS, export_text
-from .abaqus.files import write_text_atomic
 from .abaqus.import_ import import_card
 
 

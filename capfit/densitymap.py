@@ -16,7 +16,6 @@
 """
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
@@ -24,6 +23,8 @@ import xarray as xr
 from scipy.sparse.csgraph import connected_components
 from scipy.sparse import coo_matrix
 from scipy.spatial import cKDTree
+
+from solver.atomic_io import atomic_output
 
 from .manifest import ManifestError, Plan, cluster
 
@@ -148,14 +149,8 @@ def read_map(path) -> xr.Dataset:
 
 def write_dataset(ds: xr.Dataset, path: str | Path) -> None:
     """Write netCDF atomically: a temporary name in the same folder, then rename."""
-    path = Path(path)
-    tmp = path.with_name(f".tmp-{os.getpid()}-{path.name}")
-    try:
+    with atomic_output(path, suffix=".tmp") as tmp:
         ds.to_netcdf(tmp)
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
 
 
 def write_png(ds: xr.Dataset, path: str | Path) -> None:
@@ -186,7 +181,8 @@ def write_png(ds: xr.Dataset, path: str | Path) -> None:
     ax.set_ylabel("z (mm)")
     ax.set_title("measured density (hatched: edge-excluded)", fontsize=9)
     fig.colorbar(pc, ax=ax, label="density (g/cm3)")
-    tmp = path.with_name(f".tmp-{os.getpid()}-{path.name}")
-    fig.savefig(tmp, format="png", metadata={"Software": None})
-    plt.close(fig)
-    os.replace(tmp, path)
+    try:
+        with atomic_output(path) as tmp:
+            fig.savefig(tmp, format="png", metadata={"Software": None})
+    finally:
+        plt.close(fig)

@@ -544,9 +544,9 @@ def _cell(x: float) -> str:
 
 def write_lab_tests(tests, out) -> None:
     """Write tests as a sheet (unused columns and missing values empty; numbers exact)."""
-    from .workflow_io import write_atomic
+    from solver.atomic_io import write_text_atomic
 
     rows = [",".join(COLUMNS)]
     rows += [",".join([t.kind, _cell(t.preload), _cell(t.pressure), _cell(t.strain), t.quantity,
                        _cell(t.value), repr(t.sigma)]) for t in tests]
-    write_atomic(out, "\n".join(rows) + "\n")
+    write_text_atomic(out, "\n".join(rows) + "\n")

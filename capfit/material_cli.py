@@ -16,7 +16,8 @@ import sys
 
 import pandas as pd
 
-from .abaqus.files import write_text_atomic
+from solver.atomic_io import write_text_atomic
+
 from .reductions.build import build_card, reduce_bars, reduce_strength
 from .reductions.elastic import EDITION, fit_modulus, fit_poisson
 from .reductions.sheets import read_sheet

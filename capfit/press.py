@@ -139,7 +139,7 @@ def press_measurement(readings) -> dict:
 
 
 def write_press_record(readings, out) -> None:
-    from .workflow_io import write_atomic
+    from solver.atomic_io import write_text_atomic
 
     rows = [",".join(COLUMNS)] + [f"{r.punch},{r.displacement!r},{r.force!r},{r.sigma!r}" for r in readings]
-    write_atomic(out, "\n".join(rows) + "\n")
+    write_text_atomic(out, "\n".join(rows) + "\n")

@@ -18,7 +18,6 @@ optional colour tint (RGB).  Each photo has its own generator, seeded from
 from __future__ import annotations
 
 import csv
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
@@ -27,6 +26,8 @@ import numpy as np
 import yaml
 from scipy import ndimage
 from skimage import draw, io
+
+from solver.atomic_io import atomic_output, write_text_atomic
 
 
 @dataclass(frozen=True)
@@ -215,28 +216,20 @@ class VirtualExperiment:
         for number, photo in enumerate(rows):
             image, solid = self.render(number, photo)
             photo["solid_fraction"] = solid
-            tmp = outdir / f".tmp-{photo['image']}"
-            io.imsave(tmp, image, check_contrast=False, **({"quality": 95} if self.image_format == "jpg" else {}))
-            os.replace(tmp, outdir / photo["image"])
+            with atomic_output(outdir / photo["image"]) as tmp:
+                io.imsave(tmp, image, check_contrast=False,
+                          **({"quality": 95} if self.image_format == "jpg" else {}))
         manifest_cols = ["image", "specimen", "x", "y", "width", "height"]
         for photo in rows:
             photo["width"], photo["height"] = self.grid.width, self.grid.height
         _write_csv(outdir / "truth.csv", rows, manifest_cols + ["r", "z", "target_relative_density", "solid_fraction"])
-        _write_text(outdir / "case.yaml", yaml.safe_dump(self.case(), sort_keys=False))
+        write_text_atomic(outdir / "case.yaml", yaml.safe_dump(self.case(), sort_keys=False))
         _write_csv(outdir / "manifest.csv", rows, manifest_cols)
         return outdir / "manifest.csv"
 
 
-def _write_text(path: Path, text: str) -> None:
-    tmp = path.with_name(f".tmp-{path.name}")
-    tmp.write_text(text)
-    os.replace(tmp, path)
-
-
 def _write_csv(path: Path, rows: list[dict], columns: list[str]) -> None:
-    tmp = path.with_name(f".tmp-{path.name}")
-    with open(tmp, "w", newline="") as fh:
+    with atomic_output(path) as tmp, open(tmp, "w", newline="") as fh:
         writer = csv.DictWriter(fh, columns, extrasaction="ignore", lineterminator="\n")
         writer.writeheader()
         writer.writerows(rows)
-    os.replace(tmp, path)

@@ -21,7 +21,6 @@ Segments are numbered from 1 in error messages.
 from __future__ import annotations
 
 import math
-import os
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,6 +29,7 @@ from typing import Mapping
 import numpy as np
 import pandas as pd
 
+from .atomic_io import atomic_output
 from .card import CardError, MaterialCard, load_material, read_yaml
 from .material import STATUS_NAMES, SURFACE_NAMES, Status, update
 
@@ -282,14 +282,8 @@ def run_path(card: MaterialCard, segments) -> pd.DataFrame:
 
 def write_csv(frame: pd.DataFrame, out: str | Path) -> None:
     """Write frame to out through a temporary name and a rename (nothing half-written)."""
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.name}.tmp{os.getpid()}")
-    try:
+    with atomic_output(out) as tmp:
         frame.to_csv(tmp, index=False)
-        os.replace(tmp, out)
-    finally:
-        tmp.unlink(missing_ok=True)
 
 
 # ---------------------------------------------------------------------------

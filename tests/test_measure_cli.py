@@ -174,7 +174,7 @@ def _bad(work, capsys, pattern, *extra):
     assert code == 2
     assert pattern in err, err
     assert not out.exists() and not (work / "map.png").exists()
-    assert not list(work.glob(".tmp-*"))
+    assert not list(work.glob(".*"))              # no temporary file of an atomic write left
     return err
 
 

@@ -68,7 +68,7 @@ def test_gain_stays_within_its_range():
 def test_written_set_registers_back_onto_the_section(tmp_path):
     exp = _exp(optics=Optics(bit_depth=16, tint=(1.0, 0.9, 0.6)), image_format="tif")
     manifest = exp.write(tmp_path)
-    assert not list(tmp_path.glob(".tmp-*"))
+    assert not list(tmp_path.glob(".*"))          # no temporary file of an atomic write left
     truth = pd.read_csv(tmp_path / "truth.csv")
     table = read_manifest(manifest, read_plan(tmp_path / "case.yaml"))
     np.testing.assert_allclose(table["r"], truth["r"], atol=1e-9)

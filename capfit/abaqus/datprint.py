@@ -23,13 +23,13 @@ dilation shows) and, when the fill density is given,
 """
 from __future__ import annotations
 
-import os
 import re
-import tempfile
 from pathlib import Path
 
 import numpy as np
 import xarray as xr
+
+from solver.atomic_io import atomic_output
 
 from .parse import DeckError
 
@@ -136,12 +136,5 @@ def simulated_map(path, length_unit: str = "mm", fill_density: float | None = No
 
 def write_netcdf(ds: xr.Dataset, out) -> None:
     """Write to a temporary file beside ``out`` and rename (nothing half-written)."""
-    out = Path(out)
-    fd, tmp = tempfile.mkstemp(prefix=out.name + ".", suffix=".tmp", dir=out.parent or ".")
-    os.close(fd)
-    try:
+    with atomic_output(out, suffix=".tmp") as tmp:
         ds.to_netcdf(tmp)
-        os.replace(tmp, out)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise

@@ -509,18 +509,12 @@ def design_figure(out, path) -> None:
                  ", ".join(f"{k} = {v:.4g}" for k, v in out["estimate"].items()) +
                  " (sigma of the candidate tests: see design.yaml)", fontsize=9)
     fig.tight_layout(rect=(0, bottom, 1, 0.97))
-    import os
-    import tempfile
     from pathlib import Path
 
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    os.close(fd)
+    from solver.atomic_io import atomic_output
+
     try:
-        fig.savefig(tmp, dpi=130, format=path.suffix.lstrip(".") or "png")
-        os.replace(tmp, path)
+        with atomic_output(path) as tmp:
+            fig.savefig(tmp, dpi=130, format=Path(path).suffix.lstrip(".") or "png")
     finally:
         plt.close(fig)
-        if os.path.exists(tmp):
-            os.unlink(tmp)

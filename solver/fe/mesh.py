@@ -20,14 +20,12 @@ bandwidth), elements in the same order; both are deterministic.
 from __future__ import annotations
 
 import math
-import os
-import tempfile
-from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from ..atomic_io import atomic_output
 from .case import Case, divisions, fill_levels
 
 
@@ -208,24 +206,6 @@ def element_centre(nodes: np.ndarray, elements: np.ndarray) -> np.ndarray:
 # ---------------------------------------------------------------------------
 # output
 # ---------------------------------------------------------------------------
-@contextmanager
-def atomic_output(path, suffix=None):
-    """Yield a temporary file name next to ``path``; on success rename it to ``path``
-    (readable as any new file under the umask), on error delete it: never a half-written file."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=suffix or path.suffix)
-    os.close(fd)
-    try:
-        yield tmp
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def write_cells(points: np.ndarray, elements: np.ndarray, path, point_data=None, cell_data=None):
     """Write quads through meshio, format by extension (.vtu, .xdmf), atomically.
 

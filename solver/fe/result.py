@@ -36,9 +36,10 @@ import json
 import numpy as np
 import xarray as xr
 
+from ..atomic_io import atomic_output
 from ..material.codes import SURFACE_NAMES
 from .case import EJECTION_SPAN
-from .mesh import atomic_output, element_centre, element_volume, write_cells
+from .mesh import element_centre, element_volume, write_cells
 
 #: per-element variables: name -> (units, long name)
 ELEMENT_FIELDS = {

@@ -98,7 +98,7 @@ def draw(case, path, section=None) -> None:
     side.set_title("punch faces: fill (light) and end of pressing")
     side.grid(alpha=0.3, axis="y")
     fig.tight_layout()
-    from ..fe.mesh import atomic_output
+    from ..atomic_io import atomic_output
     with atomic_output(path) as tmp:
         fig.savefig(tmp, dpi=130, format="png")
     plt.close(fig)

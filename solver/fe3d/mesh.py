@@ -42,8 +42,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..atomic_io import atomic_output
 from ..fe.case import MAX_ELEMENTS, divisions, fill_levels
-from ..fe.mesh import atomic_output, graded
+from ..fe.mesh import graded
 from .geometry import NORMAL_TOL, PrismGeometry, Segment
 
 #: the kinds of wall entries, in the order WallNodes lists them at one node

@@ -76,7 +76,7 @@ def write_prism_result_vtu(ds: xr.Dataset, path) -> None:
     displacement since fill, for ParaView (VTU, written atomically)."""
     import meshio
 
-    from ..fe.mesh import atomic_output
+    from ..atomic_io import atomic_output
 
     points = np.stack([ds[f"node_{a}"].values for a in "xyz"], axis=1)
     cells = element_cells(ds)

@@ -10,7 +10,8 @@ import yaml
 from snakemake.utils import validate
 
 from capfit.config_check import ConfigError, check_config, schema_error
-from capfit.workflow_io import parse_point, point_string, write_atomic
+from capfit.workflow_io import parse_point, point_string
+from solver.atomic_io import write_text_atomic
 
 
 SCHEMA = str(Path(workflow.basedir) / "config" / "schema.yaml")
@@ -90,7 +91,7 @@ def write_if_changed(path, text):
     p = Path(path)
     if p.exists() and p.read_text() == text:
         return
-    write_atomic(p, text)
+    write_text_atomic(p, text)
 
 
 MATERIAL_TESTS = config.get("material_tests")
@@ -167,7 +168,7 @@ def _frozen_case(role, refinement, mesh_size, material):
                                        sort_keys=True).encode()).hexdigest()[:12]
     path = Path(RUNS) / digest / "case.yaml"
     if not path.exists():
-        write_atomic(path, yaml.safe_dump(case, sort_keys=False))
+        write_text_atomic(path, yaml.safe_dump(case, sort_keys=False))
     return digest, str(path)
 
 

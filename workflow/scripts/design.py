@@ -3,7 +3,7 @@ import yaml
 
 from capfit.estimate.design import design_csv, design_figure, design_table
 from capfit.estimate.loading import load_optimiser
-from capfit.workflow_io import write_atomic
+from solver.atomic_io import write_text_atomic
 from solver.fe.case import load_case, with_design_values
 
 sm = snakemake  # noqa: F821  (injected by Snakemake)
@@ -15,8 +15,8 @@ allowance = (cal.get("discretisation") or {}).get("half_width_95")
 case = load_case(sm.input.case)
 out = design_table(opt, lambda v: with_design_values(case, {**p.fixed, **v}).material,
                    precision=dict(p.precision), allowance=allowance)
-write_atomic(sm.output.summary, yaml.safe_dump(out, sort_keys=False))
-write_atomic(sm.output.table, design_csv(out))
+write_text_atomic(sm.output.summary, yaml.safe_dump(out, sort_keys=False))
+write_text_atomic(sm.output.table, design_csv(out))
 if "figure" in sm.output.keys():
     design_figure(out, sm.output.figure)
 with open(sm.log[0], "w") as log:

@@ -21,7 +21,7 @@ import yaml  # noqa: E402
 
 from capfit.compare import photo_footprints  # noqa: E402
 from capfit.densitymap import read_map  # noqa: E402
-from capfit.workflow_io import write_atomic  # noqa: E402
+from solver.atomic_io import write_text_atomic  # noqa: E402
 
 sm = snakemake  # noqa: F821  (injected by Snakemake)
 p = sm.params
@@ -76,7 +76,7 @@ ssr = np.array([runs[tuple(sorted(g.items()))].get("ssr", np.nan) for g in grid]
 rr = np.array([runs[tuple(sorted(g.items()))].get("r") or np.nan for g in grid]).reshape(ssr.shape)
 doc["grid_minimum_ssr"] = grid[int(np.nanargmin(ssr))]
 doc["grid_maximum_r"] = grid[int(np.nanargmax(rr))]
-write_atomic(sm.output.summary, yaml.safe_dump(doc, sort_keys=False))
+write_text_atomic(sm.output.summary, yaml.safe_dump(doc, sort_keys=False))
 fig, axes = plt.subplots(1, 2, figsize=(10, 4), constrained_layout=True)
 for ax, val, title in ((axes[0], np.log10(ssr), "log10 SSR (g²/cm⁶)"), (axes[1], rr, "Pearson r")):
     c = ax.contourf(p.grid["R"], p.grid["alpha"], val.T, 20)

@@ -11,7 +11,7 @@ import io
 
 import yaml
 
-from capfit.workflow_io import write_atomic
+from solver.atomic_io import write_text_atomic
 from solver.fe.result import read_result
 
 sm = snakemake  # noqa: F821  (injected by Snakemake)
@@ -31,7 +31,7 @@ buf = io.StringIO()
 w = csv.DictWriter(buf, fieldnames=list(rows[0]), lineterminator="\n")
 w.writeheader()
 w.writerows(rows)
-write_atomic(sm.output.table, buf.getvalue())
+write_text_atomic(sm.output.table, buf.getvalue())
 ss = sm.config["search_space"]
 summary = {"criteria": f"converged and smallest element jacobian ratio >= {p.min_jacobian_ratio}",
            "pemag_above_1": [{k: r[k] for k in ("R", "alpha", "pemag_max")} for r in rows if r["pemag_max"] > 1],
@@ -43,4 +43,4 @@ for name, other, at in (("R", "alpha", ss["alpha_at"]), ("alpha", "R", ss["R_at"
     summary[f"rejected_{name}"] = [{"value": r[name], "status": r["status"], "message": r["message"],
                                     "jacobian_ratio_min": r["jacobian_ratio_min"]}
                                    for r in sweep if not r["acceptable"]]
-write_atomic(sm.output.summary, yaml.safe_dump(summary, sort_keys=False))
+write_text_atomic(sm.output.summary, yaml.safe_dump(summary, sort_keys=False))

@@ -3,7 +3,7 @@ import json
 
 import yaml
 
-from capfit.workflow_io import write_atomic
+from solver.atomic_io import write_text_atomic
 
 sm = snakemake  # noqa: F821  (injected by Snakemake)
 with open(sm.input.compare) as fh:
@@ -18,4 +18,4 @@ if cmp["status"] == "ok":
 else:
     doc["reason"] = cmp.get("reason")
 doc["calibration"] = {k: cal["at_best"].get(k) for k in ("r", "ssr", "rmse")}
-write_atomic(sm.output[0], yaml.safe_dump(doc, sort_keys=False))
+write_text_atomic(sm.output[0], yaml.safe_dump(doc, sort_keys=False))
