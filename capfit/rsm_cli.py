@@ -20,8 +20,10 @@ import json
 
 import numpy as np
 
+from solver.atomic_io import write_text_atomic
+
 from .rsm.optimizer import DEFAULTS, Optimizer, point_key
-from .workflow_io import write_atomic
+from .workflow_io import to_builtins, write_json
 
 
 def _pairs(items, flag: str) -> dict[str, str]:
@@ -77,7 +79,7 @@ def _ask(args) -> int:
     w.writerow(["key"] + opt.names)
     for k, p in zip(opt.keys(), opt.ask()):
         w.writerow([k] + [repr(p[n]) for n in opt.names])
-    write_atomic(args.output, buf.getvalue())
+    write_text_atomic(args.output, buf.getvalue())
     print(f"done: {opt.stopping_reason}" if opt.done else f"wrote {args.output}: {len(opt.ask())} points")
     return 0
 
@@ -94,7 +96,7 @@ def _compare(args) -> int:
     except ValueError as exc:
         raise ValueError(f"{args.result} against {args.map}: {exc}") from None
     out = {"point": point, **out}
-    write_atomic(args.output, json.dumps(out, indent=1, sort_keys=True) + "\n")
+    write_text_atomic(args.output, json.dumps(out, indent=1, sort_keys=True) + "\n")
     print(f"wrote {args.output}: {out['status']}")
     return 0
 
@@ -135,22 +137,11 @@ def _status(args) -> int:
 def _region(args) -> int:
     opt = Optimizer.from_state(args.state)
     reg = opt.confidence_region(level=args.level, n_boot=args.n_boot, seed=args.seed)
-    write_atomic(args.output, json.dumps(_finite(reg), indent=1, sort_keys=True, allow_nan=False) + "\n")
+    write_json(args.output, to_builtins(reg, nonfinite_to_none=True))
     for w in reg["warnings"]:
         print("warning:", w)
     print(f"wrote {args.output}")
     return 0
-
-
-def _finite(obj):
-    """JSON-safe copy: non-finite floats (e.g. an undefined correlation) -> null."""
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, list):
-        return [_finite(v) for v in obj]
-    if isinstance(obj, float) and not np.isfinite(obj):
-        return None
-    return obj
 
 
 def add_parser(subparsers) -> None:

@@ -1,29 +1,49 @@
-"""Small I/O helpers shared by the workflow scripts: atomic writes, points and keys."""
+"""Small I/O helpers shared by the optimisers and the workflow scripts: JSON-plain data, strict
+JSON files, and the run keys of design points."""
 from __future__ import annotations
 
 import json
-import os
-import tempfile
-from pathlib import Path
+import math
+from collections.abc import Mapping
+
+import numpy as np
+
+from solver.atomic_io import write_text_atomic
 
 
-def write_atomic(path, text: str) -> None:
-    """Write text to path through a temporary file in the same folder, then rename."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", newline="") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+def to_builtins(obj, *, nonfinite_to_none: bool):
+    """A copy of ``obj`` made of Python's dict, list, str, int, float, bool and None only.
+
+    numpy scalars become Python numbers, arrays and tuples lists, mapping keys strings.
+    ``nonfinite_to_none`` is the NaN policy: True turns NaN and infinities into None (JSON null)
+    for files that must be strict JSON or YAML without .nan; False keeps them as floats, for
+    results that are computed with further.  Other types raise ValueError.
+    """
+    def convert(v):
+        if isinstance(v, Mapping):
+            return {str(k): convert(x) for k, x in v.items()}
+        if isinstance(v, np.ndarray):
+            return convert(v.tolist())
+        if isinstance(v, (list, tuple)):
+            return [convert(x) for x in v]
+        if v is None:
+            return None
+        if isinstance(v, (bool, np.bool_)):
+            return bool(v)
+        if isinstance(v, (int, np.integer)):
+            return int(v)
+        if isinstance(v, (float, np.floating)):
+            return None if nonfinite_to_none and not math.isfinite(v) else float(v)
+        if isinstance(v, str):
+            return str(v)
+        raise ValueError(f"value of type {type(v).__name__} cannot be stored (allowed: mappings, lists, "
+                         "tuples, numpy arrays, str, bool, int, float, None and numpy scalars)")
+    return convert(obj)
 
 
 def write_json(path, obj) -> None:
-    write_atomic(path, json.dumps(obj, indent=1, sort_keys=True, allow_nan=False) + "\n")
+    """Write ``obj`` (JSON-plain, finite) to ``path`` as strict JSON, atomically."""
+    write_text_atomic(path, json.dumps(obj, indent=1, sort_keys=True, allow_nan=False) + "\n")
 
 
 def point_string(values: dict) -> str:

@@ -42,7 +42,8 @@ from collections.abc import Mapping
 import numpy as np
 from scipy.optimize import lsq_linear
 
-from ..rsm.strategy import StateOptimiser, _plain, point_key
+from ..rsm.strategy import StateOptimiser, point_key
+from ..workflow_io import to_builtins
 from .observables import KnownNoiseObservable, MapObservable
 
 __all__ = ["GaussNewton", "DEFAULTS", "FORMAT", "default_max_evaluations"]
@@ -138,10 +139,6 @@ class GaussNewton(StateOptimiser):
         opt._start(opt._round(np.array(x0)))
         opt._normalise()
         return opt
-
-    def save(self, path) -> None:
-        from ..workflow_io import write_json
-        write_json(path, self.state)
 
     # ------------------------------------------------------------------ public interface
     @property
@@ -323,7 +320,7 @@ class GaussNewton(StateOptimiser):
         self.state["log"].append(f"[{self.n_evaluations}] {msg}")
 
     def _normalise(self) -> None:
-        self.state = json.loads(json.dumps(_plain(self.state), allow_nan=False))
+        self.state = json.loads(json.dumps(to_builtins(self.state, nonfinite_to_none=True), allow_nan=False))
         self._index = {e["key"]: e for e in self.state["evaluations"]}
 
     def _record(self, key, point, result, n_photo) -> dict:
@@ -341,7 +338,7 @@ class GaussNewton(StateOptimiser):
             ls = result.get(name)
             if ls is None or len(ls) != block.n or not np.all(np.isfinite(np.asarray(ls, float))):
                 raise ValueError(f"result for {key}: {name!r} must be {block.n} finite simulated values")
-        values = _plain(result)
+        values = to_builtins(result, nonfinite_to_none=True)
         obs = self.observable
         res = obs.residual(sim)
         values["wls"] = float(res @ res)

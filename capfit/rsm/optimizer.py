@@ -8,10 +8,7 @@ proposals are canonical and can key FE runs (:func:`point_key`).
 """
 from __future__ import annotations
 
-import json
 import math
-import os
-import tempfile
 from collections.abc import Mapping
 
 import numpy as np
@@ -107,20 +104,6 @@ class Optimizer(BoxWilson):
         opt._advance()
         opt._normalise()
         return opt
-
-    def save(self, path) -> None:
-        """Write the state to ``path`` atomically (temporary file, then rename)."""
-        d = os.path.dirname(os.path.abspath(path))
-        fd, tmp = tempfile.mkstemp(prefix=".rsm-", suffix=".json", dir=d)
-        try:
-            with os.fdopen(fd, "w") as fh:
-                json.dump(self.state, fh, indent=1, sort_keys=True, allow_nan=False)
-                fh.write("\n")
-            os.replace(tmp, path)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
 
     # ------------------------------------------------------------------ public interface
     @property

@@ -42,6 +42,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from ..workflow_io import to_builtins, write_json
 from .design import Region, ccd, first_order_design, place_region
 from .model import fit_polynomial
 from .surrogate import map_candidate, map_press_rms, on_region_face, surrogate_optimum
@@ -77,6 +78,10 @@ class StateOptimiser:
             return cls(state)
         except ValueError as exc:
             raise ValueError(f"{path}: {exc}") from None
+
+    def save(self, path) -> None:
+        """Write the state to ``path`` as strict JSON, atomically (temporary file, then rename)."""
+        write_json(path, self.state)
 
     @property
     def names(self) -> list[str]:
@@ -168,12 +173,12 @@ class BoxWilson(StateOptimiser):
         for name in needed:
             v = result.get(name)
             if v is None:
-                return {**rec, "status": "failed", "values": _plain(result),
+                return {**rec, "status": "failed", "values": to_builtins(result, nonfinite_to_none=True),
                         "reason": f"value {name!r} missing or undefined" + (f": {result.get('r_undefined')}"
                                                                             if result.get("r_undefined") else "")}
             if not isinstance(v, (int, float, np.floating, np.integer)) or not math.isfinite(float(v)):
                 raise ValueError(f"result for {key}: {name!r} must be a finite number, got {v!r}")
-        return {**rec, "status": "ok", "reason": "", "values": _plain(result)}
+        return {**rec, "status": "ok", "reason": "", "values": to_builtins(result, nonfinite_to_none=True)}
 
     def _score(self, e) -> tuple[int, float]:
         """(0, merit) for a feasible evaluation, (1, violation) for an infeasible one; lower is better."""
@@ -464,23 +469,6 @@ class BoxWilson(StateOptimiser):
             self._set_region(np.array(towards), half)
         self.state["phase"] = "first_order"
         self._log(f"{why}: region moved by {_fmt(shift)} half-widths towards {_fmt(towards)}")
-
-
-def _plain(obj):
-    """JSON-plain copy of a result (numpy -> Python; non-finite floats -> None)."""
-    if isinstance(obj, Mapping):
-        return {str(k): _plain(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple, np.ndarray)):
-        return [_plain(v) for v in obj]
-    if isinstance(obj, (bool, np.bool_)):
-        return bool(obj)
-    if isinstance(obj, (int, np.integer)):
-        return int(obj)
-    if isinstance(obj, (float, np.floating)):
-        return float(obj) if math.isfinite(obj) else None
-    if obj is None or isinstance(obj, str):
-        return obj
-    raise ValueError(f"result value of type {type(obj).__name__} cannot be stored")
 
 
 def _fmt(x) -> str:

@@ -31,6 +31,7 @@ from __future__ import annotations
 import numpy as np
 from scipy import stats
 
+from ..workflow_io import to_builtins
 from .design import Region
 from .model import fit_polynomial
 from .surrogate import FACE_TOL, fit_map, map_surrogate, surrogate_optimum
@@ -222,7 +223,8 @@ def confidence_region(opt, level: float = 0.95, n_boot: int = 1000, seed: int = 
     """Beale and bootstrap regions about ``opt.best()`` from the last second-order design.
 
     Returns {'parameters', 'best', 'beale' | None, 'bootstrap' | None, 'warnings': [str]}
-    with arrays as nested lists (JSON-ready), natural units.
+    as plain Python data (arrays as nested lists; NaN kept as a float, e.g. an undefined
+    correlation, for the caller to compute with), natural units.
     """
     st, names = opt.state, opt.names
     out = {"parameters": names, "level": level, "best": None, "beale": None, "bootstrap": None, "warnings": []}
@@ -241,7 +243,7 @@ def confidence_region(opt, level: float = 0.95, n_boot: int = 1000, seed: int = 
     lf = st["last_fit"]
     if lf is None:
         warn("no second-order model was fitted (the optimiser stopped earlier): no confidence region")
-        return _plain(out)
+        return to_builtins(out, nonfinite_to_none=False)
     region = Region(np.array(lf["centre"]), np.array(lf["half"]))
     if np.max(np.abs(region.to_coded(xb))) > 1 + 1e-9:
         warn("the best point lies outside the last second-order region (the optimiser stopped before "
@@ -297,16 +299,4 @@ def confidence_region(opt, level: float = 0.95, n_boot: int = 1000, seed: int = 
                  "the bootstrap region is truncated by the region and understates the uncertainty")
         boot.pop("samples")
         out["bootstrap"] = boot
-    return _plain(out)
-
-
-def _plain(obj):
-    if isinstance(obj, dict):
-        return {k: _plain(v) for k, v in obj.items()}
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, (list, tuple)):
-        return [_plain(v) for v in obj]
-    if isinstance(obj, np.floating):
-        return float(obj)
-    return obj
+    return to_builtins(out, nonfinite_to_none=False)

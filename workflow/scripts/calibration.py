@@ -2,7 +2,6 @@
 import csv
 import hashlib
 import io
-import math
 import os
 from importlib import metadata
 from pathlib import Path
@@ -13,7 +12,8 @@ import yaml
 from capfit.estimate.gauss_newton import GaussNewton
 from capfit.estimate.loading import load_optimiser
 from capfit.estimate.report import calibration_entries
-from capfit.workflow_io import point_string, write_atomic
+from capfit.workflow_io import point_string, to_builtins
+from solver.atomic_io import write_text_atomic
 
 sm = snakemake  # noqa: F821  (injected by Snakemake)
 p = sm.params
@@ -159,22 +159,7 @@ if GN:
     doc["precision"] = dict(p.precision)
     doc["at_best"]["wls"] = values.get("wls")
 
-
-def clean(obj):
-    if isinstance(obj, np.ndarray):
-        return clean(obj.tolist())
-    if isinstance(obj, dict):
-        return {k: clean(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [clean(v) for v in obj]
-    if isinstance(obj, (float, np.floating)):
-        return None if not math.isfinite(float(obj)) else float(obj)
-    if isinstance(obj, np.integer):
-        return int(obj)
-    return obj
-
-
-write_atomic(sm.output.calibration, yaml.safe_dump(clean(doc), sort_keys=False))
+write_text_atomic(sm.output.calibration, yaml.safe_dump(to_builtins(doc, nonfinite_to_none=True), sort_keys=False))
 buf = io.StringIO()
 w = csv.writer(buf, lineterminator="\n")
 w.writerow(["evaluation", "stage", "round", *names, "status", "r", "ssr", "rmse", "bias", "wls", "reason"])
@@ -187,4 +172,4 @@ for stage, o in stages:
         w.writerow([i, stage, e["round"], *[repr(x) for x in e["point"]], e["status"],
                     *[v.get(k, "") if v.get(k) is not None else "" for k in ("r", "ssr", "rmse", "bias", "wls")],
                     e["reason"]])
-write_atomic(sm.output.evaluations, buf.getvalue())
+write_text_atomic(sm.output.evaluations, buf.getvalue())

@@ -1,0 +1,119 @@
+"""The one atomic writer (solver.atomic_io) and the one JSON sanitiser (capfit.workflow_io.to_builtins)."""
+import json
+import math
+import os
+import stat
+
+import numpy as np
+import pytest
+
+from capfit.workflow_io import to_builtins, write_json
+from solver import atomic_io
+from solver.atomic_io import atomic_output, write_text_atomic
+
+
+@pytest.fixture
+def umask():
+    """Set the process umask for one test, restoring the old one afterwards."""
+    old = os.umask(0o022)
+    yield os.umask
+    os.umask(old)
+
+
+def mode(path) -> int:
+    return stat.S_IMODE(os.stat(path).st_mode)
+
+
+def test_text_written_exactly_into_a_new_folder(tmp_path):
+    out = tmp_path / "new" / "sub" / "a.csv"
+    write_text_atomic(out, "x,y\r\n1,2\n")
+    assert out.read_bytes() == b"x,y\r\n1,2\n"               # newlines as given, no translation
+    assert [p.name for p in out.parent.iterdir()] == ["a.csv"]
+
+
+def test_temporary_file_is_hidden_beside_the_target_and_renamed(tmp_path):
+    out = tmp_path / "mesh.vtu"
+    with atomic_output(out) as tmp:
+        assert os.path.dirname(tmp) == str(tmp_path)         # same folder: the rename is atomic
+        assert os.path.basename(tmp).startswith(".mesh.vtu.") and tmp.endswith(".vtu")
+        assert not out.exists()
+        with open(tmp, "w") as fh:
+            fh.write("data")
+        inode = os.stat(tmp).st_ino
+    assert os.stat(out).st_ino == inode                       # renamed, not copied
+    assert out.read_text() == "data" and [p.name for p in tmp_path.iterdir()] == ["mesh.vtu"]
+    with atomic_output(out, suffix=".tmp") as tmp:
+        assert tmp.endswith(".tmp")
+
+
+@pytest.mark.parametrize("existed", [True, False])
+def test_an_error_leaves_the_target_as_it_was_and_no_temporary(tmp_path, existed):
+    out = tmp_path / "result.nc"
+    if existed:
+        out.write_text("old")
+    with pytest.raises(RuntimeError, match="writer failed"):
+        with atomic_output(out) as tmp:
+            with open(tmp, "w") as fh:
+                fh.write("half")
+            raise RuntimeError("writer failed")
+    assert [p.name for p in tmp_path.iterdir()] == (["result.nc"] if existed else [])
+    if existed:
+        assert out.read_text() == "old"
+
+
+@pytest.mark.parametrize("mask", [0o022, 0o077, 0o002])
+def test_permissions_are_those_of_a_new_file_under_the_umask(tmp_path, umask, mask):
+    umask(mask)
+    with open(tmp_path / "plain.txt", "w"):
+        pass
+    write_text_atomic(tmp_path / "atomic.txt", "x")
+    with atomic_output(tmp_path / "filled.png"):
+        pass                                                  # a writer that leaves the file as created
+    assert mode(tmp_path / "atomic.txt") == mode(tmp_path / "plain.txt") == 0o666 & ~mask
+    assert mode(tmp_path / "filled.png") == 0o666 & ~mask
+
+
+def test_a_taken_temporary_name_is_never_reused(tmp_path, monkeypatch):
+    out = tmp_path / "a.txt"
+    taken = tmp_path / ".a.txt.0000.txt"
+    taken.write_text("someone else's")
+    names = iter(["0000", "0001"])
+    monkeypatch.setattr(atomic_io.secrets, "token_hex", lambda n: next(names))
+    with atomic_output(out) as tmp:
+        assert tmp == str(tmp_path / ".a.txt.0001.txt")
+    assert taken.read_text() == "someone else's"
+
+
+def test_to_builtins_makes_plain_python():
+    src = {"a": np.float32(0.5), 3: (np.int64(2), np.bool_(True)), "m": np.arange(4.0).reshape(2, 2),
+           "s": np.str_("x"), "n": None, "nested": [{"k": np.array([1, 2])}]}
+    out = to_builtins(src, nonfinite_to_none=True)
+    assert out == {"a": 0.5, "3": [2, True], "m": [[0.0, 1.0], [2.0, 3.0]], "s": "x", "n": None,
+                   "nested": [{"k": [1, 2]}]}
+    assert type(out["a"]) is float and type(out["3"][0]) is int and type(out["3"][1]) is bool
+    assert type(out["s"]) is str and type(out["nested"][0]["k"][0]) is int
+
+
+def test_nan_policy_is_explicit():
+    src = {"r": float("nan"), "v": np.array([1.0, np.inf, -np.inf]), "c": np.float64("nan")}
+    strict = to_builtins(src, nonfinite_to_none=True)
+    assert strict == {"r": None, "v": [1.0, None, None], "c": None}
+    json.dumps(strict, allow_nan=False)                       # strict JSON now
+    kept = to_builtins(src, nonfinite_to_none=False)
+    assert math.isnan(kept["r"]) and math.isnan(kept["c"]) and kept["v"][1:] == [math.inf, -math.inf]
+    with pytest.raises(TypeError):
+        to_builtins(src)                                      # no default policy
+
+
+def test_unsupported_values_are_refused_by_type():
+    with pytest.raises(ValueError, match="type set cannot be stored"):
+        to_builtins({"a": {1, 2}}, nonfinite_to_none=True)
+
+
+def test_write_json_refuses_nan_and_writes_nothing(tmp_path):
+    out = tmp_path / "state.json"
+    with pytest.raises(ValueError):
+        write_json(out, {"x": float("nan")})
+    assert list(tmp_path.iterdir()) == []
+    write_json(out, to_builtins({"x": np.float64("nan"), "y": np.int32(1)}, nonfinite_to_none=True))
+    assert json.loads(out.read_text()) == {"x": None, "y": 1}
