@@ -16,11 +16,12 @@
 """
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
 import xarray as xr
+
+from solver.atomic_io import atomic_output
 
 from .manifest import ManifestError, Plan, cluster
 
@@ -150,14 +151,8 @@ def read_map(path) -> xr.Dataset:
 
 def write_dataset(ds: xr.Dataset, path: str | Path) -> None:
     """Write netCDF atomically: a temporary name in the same folder, then rename."""
-    path = Path(path)
-    tmp = path.with_name(f".tmp-{os.getpid()}-{path.name}")
-    try:
+    with atomic_output(path, suffix=".tmp") as tmp:
         ds.to_netcdf(tmp)
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
 
 
 def write_png(ds: xr.Dataset, path: str | Path) -> None:
@@ -188,7 +183,8 @@ def write_png(ds: xr.Dataset, path: str | Path) -> None:
     ax.set_ylabel("z (mm)")
     ax.set_title("measured density (hatched: edge-excluded)", fontsize=9)
     fig.colorbar(pc, ax=ax, label="density (g/cm3)")
-    tmp = path.with_name(f".tmp-{os.getpid()}-{path.name}")
-    fig.savefig(tmp, format="png", metadata={"Software": None})
-    plt.close(fig)
-    os.replace(tmp, path)
+    try:
+        with atomic_output(path) as tmp:
+            fig.savefig(tmp, format="png", metadata={"Software": None})
+    finally:
+        plt.close(fig)
