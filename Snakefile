@@ -13,9 +13,6 @@ if not config:
     configfile: "config/config.yaml"
 
 
-report: "workflow/report/workflow.rst"
-
-
 include: "workflow/rules/common.smk"
 include: "workflow/rules/material.smk"
 include: "workflow/rules/measure.smk"
@@ -23,6 +20,11 @@ include: "workflow/rules/fe.smk"
 include: "workflow/rules/optimise.smk"
 include: "workflow/rules/report.smk"
 include: "workflow/rules/studies.smk"
+
+
+# the report's first page: the finished run's results (rule report_page), or before there are any
+# the plain description (an absolute path: the report directive's is taken from the Snakefile's folder)
+report: os.path.abspath(FIRST_PAGE) if os.path.exists(FIRST_PAGE) else "workflow/report/workflow.rst"
 
 
 localrules:
@@ -34,6 +36,7 @@ localrules:
     material_card,
     verification,
     plots,
+    report_page,
     identifiability,
     search_space,
     design,
@@ -52,5 +55,6 @@ rule all:
         f"{OUT}/evaluations.csv",
         f"{OUT}/verification.yaml",
         f"{OUT}/plots/maps.png",
+        FIRST_PAGE,
         RECOMPARE,
     default_target: True

@@ -26,17 +26,17 @@ the reason, which the pytest fixture turns into a skip.
 from __future__ import annotations
 
 import contextlib
-import importlib.util
 import os
 import secrets
 import shutil
 import signal
 import socket
 import subprocess
-import sys
 import tempfile
 import time
 from pathlib import Path
+
+from installs import apt_install, pip_install, run_captured
 
 DAEMONS = ("munged", "slurmctld", "slurmd")
 CLIENTS = ("sbatch", "squeue", "sinfo", "scancel", "scontrol", "srun")
@@ -88,51 +88,16 @@ class ClusterUnavailable(RuntimeError):
     """This machine cannot host the test cluster; the message says why."""
 
 
-def _run(cmd, timeout, env=None):
-    """subprocess.run with a timeout always, output captured as text."""
-    return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env)
-
-
-def _missing_binaries() -> list[str]:
-    return [b for b in DAEMONS + CLIENTS + ("munge",) if shutil.which(b) is None]
-
-
 def ensure_packages(install_timeout: float = 900.0) -> None:
-    """Make sure SLURM, munge and the executor plugin are installed.
-
-    Installs through the machine's ordinary package managers (apt-get, pip)
-    only when something is missing.  Raises ClusterUnavailable when not root,
-    when apt-get/pip are absent or fail.
-    """
+    """Make sure SLURM, munge and the executor plugin are installed (tests/installs.py: apt-get,
+    pip, only when something is missing).  Raises ClusterUnavailable when not root, when
+    apt-get/pip are absent or fail."""
     if os.geteuid() != 0:
         raise ClusterUnavailable("a test SLURM needs root (daemons run as SlurmUser=root)")
-    if _missing_binaries():
-        if shutil.which("apt-get") is None:
-            raise ClusterUnavailable(
-                f"SLURM binaries {_missing_binaries()} missing and no apt-get to install them")
-        env = dict(os.environ, DEBIAN_FRONTEND="noninteractive")
-        install = ["apt-get", "install", "-y", "-q", "slurm-wlm", "munge"]
-        try:
-            done = _run(install, install_timeout, env=env)
-            if done.returncode != 0:  # stale package lists: refresh once
-                _run(["apt-get", "update", "-q"], install_timeout, env=env)
-                done = _run(install, install_timeout, env=env)
-        except subprocess.TimeoutExpired:
-            raise ClusterUnavailable(f"apt-get install slurm-wlm munge: no answer in {install_timeout:.0f} s")
-        if done.returncode != 0 or _missing_binaries():
-            raise ClusterUnavailable(
-                "apt-get install slurm-wlm munge failed (no package access?): "
-                + (done.stderr.strip().splitlines() or ["?"])[-1])
-    if importlib.util.find_spec(PLUGIN_MODULE) is None:
-        try:
-            done = _run([sys.executable, "-m", "pip", "install", "-q", PLUGIN_PACKAGE], install_timeout)
-        except subprocess.TimeoutExpired:
-            raise ClusterUnavailable(f"pip install {PLUGIN_PACKAGE}: no answer in {install_timeout:.0f} s")
-        importlib.invalidate_caches()
-        if done.returncode != 0 or importlib.util.find_spec(PLUGIN_MODULE) is None:
-            raise ClusterUnavailable(
-                f"pip install {PLUGIN_PACKAGE} failed (no registry access?): "
-                + (done.stderr.strip().splitlines() or ["?"])[-1])
+    why = (apt_install(("slurm-wlm", "munge"), DAEMONS + CLIENTS + ("munge",), install_timeout)
+           or pip_install(PLUGIN_PACKAGE, PLUGIN_MODULE, install_timeout))
+    if why:
+        raise ClusterUnavailable(why)
     if not Path("/etc/munge/munge.key").is_file():
         raise ClusterUnavailable("/etc/munge/munge.key missing (the munge package creates it)")
 
@@ -272,7 +237,7 @@ class SlurmCluster:
     def _daemon(self, name: str, pidfile: Path, cmd: list[str]) -> None:
         """Start a self-daemonising daemon; wait for its pid file."""
         try:
-            done = _run(cmd, timeout=20, env=self.env)
+            done = run_captured(cmd, timeout=20, env=self.env)
         except subprocess.TimeoutExpired:
             raise ClusterUnavailable(f"{name} did not detach within 20 s; {self._log_tails()}")
         deadline = time.monotonic() + 10
@@ -334,7 +299,7 @@ class SlurmCluster:
     # -- client side ------------------------------------------------------
     def run(self, cmd: list[str], timeout: float = 30.0) -> subprocess.CompletedProcess:
         """Run a SLURM client command against this cluster."""
-        return _run(cmd, timeout, env=self.env)
+        return run_captured(cmd, timeout, env=self.env)
 
     def jobs(self) -> list[str]:
         """Ids of all jobs the controller still lists as pending/running/completing."""

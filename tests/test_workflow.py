@@ -7,6 +7,7 @@ checkpoint.  FE jobs executed are counted from Snakemake's log.
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -16,7 +17,8 @@ from pathlib import Path
 
 import pytest
 import yaml
-from workflow_helpers import CONFIG, executed, results, snakemake, snakemake_cmd, workdir
+from report_browser import BrowserUnavailable, ensure_browser, headless_chromium
+from workflow_helpers import CONFIG, ROOT, executed, results, snakemake, snakemake_cmd, workdir
 
 TRUE_R = 0.88
 
@@ -77,6 +79,92 @@ def test_second_invocation_runs_nothing(coarse):
     log = snakemake(wd)
     assert "Nothing to be done" in log
     assert executed(log, "fe_run") == []
+
+
+@pytest.fixture(scope="module")
+def browser():
+    t0 = time.perf_counter()
+    try:
+        ensure_browser()
+    except BrowserUnavailable as why:
+        pytest.skip(f"cannot check the report in a browser here: {why}")
+    print(f"browser ready in {time.perf_counter() - t0:.1f} s (installs included)")
+    with headless_chromium() as driver:
+        yield driver
+
+
+def declared_captions() -> list[tuple[re.Pattern, Path]]:
+    """(pattern of the output path, caption file) of every report() output of the workflow's rules."""
+    declared = re.findall(r'report\(\s*f"\{OUT\}/([^"]+)",\s*caption="\.\./report/([^"]+)"',
+                          "".join(p.read_text() for p in (ROOT / "workflow/rules").glob("*.smk")))
+    assert declared, "no report() outputs found in workflow/rules"
+    return [(re.compile(re.sub(r"\\\{\\\{\w+\\\}\\\}", "[^/]+", re.escape(path))),
+             ROOT / "workflow/report" / caption) for path, caption in declared]
+
+
+# the widths of the page's images (of those with the given src), once all of them have loaded or failed
+IMAGE_WIDTHS = ("const imgs = [...document.images].filter(i => !arguments[0] || i.src === arguments[0]);"
+                " return imgs.length && imgs.every(i => i.complete) ? imgs.map(i => i.naturalWidth) : null")
+
+
+def shows(text: str, value: float) -> bool:
+    """The page's number `text` is `value` rounded to the digits it shows (three at least)."""
+    digits = len(text.lstrip("+-").replace(".", "").lstrip("0"))
+    return digits >= 3 and float(text) == float(f"{value:.{digits}g}")
+
+
+def test_report_in_a_browser(coarse, browser):
+    """snakemake --report of the coarse run, opened in headless Chromium: no console error, the first
+    page shows every calibrated value, interval and identifiability from calibration.yaml, every
+    figure loads, and every result shows the caption its rule declares."""
+    from selenium.common.exceptions import TimeoutException
+    from selenium.webdriver.common.by import By
+    from selenium.webdriver.support.ui import WebDriverWait
+
+    wd = coarse[0]
+    t0 = time.perf_counter()
+    snakemake(wd, "--report", "report.html")
+    cal = yaml.safe_load((wd / "results/coarse/calibration.yaml").read_text())
+    browser.get((wd / "report.html").as_uri())
+    wait = WebDriverWait(browser, 30)
+    first_page = wait.until(lambda d: d.find_elements(By.CSS_SELECTOR, "#app .document"))[0]
+    assert "System Message" not in first_page.text, first_page.text
+    for name, p in cal["parameters"].items():
+        cells = [c.text for c in first_page.find_elements(By.XPATH, f".//table//tr[td[1]='{name}']/td")]
+        assert len(cells) >= 4, f"no row of {name} in the first page's table: {first_page.text[:2000]}"
+        lo, hi = cells[2].split(" to ")
+        assert shows(cells[1], p["value"]) and shows(lo, p["interval_95"][0]) and shows(hi, p["interval_95"][1]), cells
+        assert cells[3] == {True: "yes", False: "no"}.get(p["identifiable"], "not assessed"), cells
+    assert len(first_page.find_elements(By.TAG_NAME, "img")) >= 3     # maps, search path, verification
+    assert all(w > 0 for w in wait.until(lambda d: d.execute_script(IMAGE_WIDTHS, None))), \
+        "a figure of the first page did not load"
+
+    shown = browser.execute_script("return Object.keys(results)")
+    made = {str(p.relative_to(wd)) for p in (*wd.glob("results/coarse/plots/*.png"), *wd.glob("results/coarse/*/map.png"))}
+    assert made and made <= set(shown), f"results missing from the report: {made - set(shown)}"
+    captions = declared_captions()
+
+    def caption_shown(d):
+        items = d.find_elements(By.CSS_SELECTOR, "li.prose-invert")
+        return " ".join(items[0].text.split()) if items else None
+
+    for path in shown:
+        caption = next((c for pattern, c in captions if pattern.fullmatch(path.removeprefix("results/coarse/"))), None)
+        assert caption is not None, f"{path}: no report() declaration with a caption"
+        declared = " ".join(caption.read_text().replace("``", "").split())
+        # what the report's own links do; then the result's view button, as a user would
+        browser.execute_script("app.showResultInfo(arguments[0])", path)
+        try:
+            wait.until(lambda d: caption_shown(d) == declared)
+        except TimeoutException:
+            pytest.fail(f"{path}: caption {caption_shown(browser)!r}, declared in {caption.name}: {declared!r}")
+        if path.endswith(".png"):
+            browser.find_element(By.XPATH, "//li[contains(@class, 'prose-invert')]/ancestor::ul[1]//a[@type='button']").click()
+            uri = browser.execute_script("return results[arguments[0]].data_uri", path)
+            assert all(w > 0 for w in wait.until(lambda d: d.execute_script(IMAGE_WIDTHS, uri))), f"{path} did not load"
+    errors = [m for m in browser.get_log("browser") if m["level"] == "SEVERE"]
+    assert not errors, errors
+    print(f"report in the browser: {time.perf_counter() - t0:.1f} s, {len(shown)} results")
 
 
 def test_damaged_and_deleted_runs_are_recomputed_by_a_rerun(coarse, tmp_path):

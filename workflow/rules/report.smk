@@ -1,4 +1,6 @@
-# Verification on a second geometry, and the report's figures.
+# Verification on a second geometry, and the report's figures and first page.
+
+FIRST_PAGE = f"{OUT}/report/first_page.rst"
 
 
 rule verification:
@@ -41,3 +43,22 @@ rule plots:
         "../../envs/capfit.yaml"
     script:
         "../scripts/plots.py"
+
+
+rule report_page:
+    # the first page of `snakemake --report` (the Snakefile's report directive)
+    input:
+        template=workflow.source_path("../report/first_page.rst"),
+        calibration=f"{OUT}/calibration.yaml",
+        verification=f"{OUT}/verification.yaml",
+        maps=f"{OUT}/plots/maps.png",
+        surface=f"{OUT}/plots/surface.png",
+        verification_maps=f"{OUT}/plots/verification_maps.png",
+    output:
+        FIRST_PAGE,
+    log:
+        f"{OUT}/logs/report_page.log",
+    conda:
+        "../../envs/capfit.yaml"
+    script:
+        "../scripts/report_page.py"
