@@ -1,0 +1,52 @@
+"""The report's first page (capfit.report_page, workflow/report/first_page.rst) for results the
+coarse end-to-end run does not give (tests/test_workflow.py opens that one in a browser): the
+response-surface method, a parameter not identifiable, a failed verification, warnings.  Each page
+goes through what Snakemake does with it: Jinja2, then docutils."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import jinja2
+from docutils.core import publish_parts
+
+from capfit.report_page import render, significant
+
+ROOT = Path(__file__).resolve().parents[1]
+TEMPLATE = (ROOT / "workflow/report/first_page.rst").read_text()
+
+
+def published(calibration, verification, tmp_path) -> str:
+    figure = tmp_path / "figure.png"
+    figure.write_bytes(b"\x89PNG\r\n\x1a\n" + bytes(range(256)) * 200)   # long enough to need line breaks
+    page = render(TEMPLATE, calibration, verification, dict.fromkeys(("maps", "surface", "verification_maps"), figure),
+                  "results/x/calibration.yaml")
+    rst = jinja2.Environment().from_string(page).render()
+    # the result files the page links to, as Snakemake's report defines them
+    rst += "".join(f"\n.. _{name}.png: javascript:void(0)" for name in ("maps", "surface", "verification_maps"))
+    return publish_parts(rst, writer="html")["html_body"]
+
+
+def test_rsm_run_with_an_unidentifiable_parameter_and_a_failed_verification(tmp_path):
+    calibration = {
+        "case": "ring", "method": "rsm", "fixed": {}, "warnings": ["the search did not converge {R: 1}"],
+        "parameters": {
+            "R": {"value": 0.8123, "interval_95": [0.71, 0.93], "identifiable": True},
+            "alpha": {"value": None, "interval_95": None, "identifiable": False,
+                      "reason": "the map is (nearly) unchanged along a direction that moves it",
+                      "advice": "fix alpha (calibration.fixed: {alpha: VALUE}) and calibrate the others alone"},
+        },
+        "at_best": {"r": 0.98, "ssr": 0.1, "rmse": 0.02, "bias": None, "n": 40},
+        "fe_evaluations": 17, "fe_failed": 1, "mesh_check_evaluations": 0, "stopping_reason": "MAXDES",
+    }
+    verification = {"fe_case": "hub.yaml", "status": "failed", "reason": "maximum number of increments"}
+    html = published(calibration, verification, tmp_path)
+    assert "System Message" not in html, html
+    for text in ("0.812", "0.71 to 0.93", "not determined", "fix alpha (calibration.fixed: {alpha: VALUE})",
+                 "17 FE runs (1 failed)", "Stopped: MAXDES", "maximum number of increments",
+                 "the search did not converge {R: 1}", "results/x/calibration.yaml"):
+        assert text in html, text
+    assert html.count("<img") == 2        # no verification maps to show
+
+
+def test_significant_digits():
+    assert [significant(x) for x in (0.870772, 1.38711, 12345.0, None)] == ["0.871", "1.39", "1.23e+04", "n/a"]
