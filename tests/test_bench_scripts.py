@@ -1,4 +1,5 @@
-"""The scripts in bench/ still fit the code they measure (they run only by hand, so they rot silently).
+"""The scripts in bench/ still fit the code they measure (they run only by hand, so they rot silently),
+and the workflow's scripts the library they call (they run only inside Snakemake jobs).
 
 Each script is imported as a module (its ``main`` not run), and every import it makes -- also those
 inside functions -- and every attribute it reads off an imported module (``fe_solve.linear_solver``,
@@ -97,6 +98,19 @@ def _attribute_problems(tree: ast.AST, bound: dict) -> set[str]:
                 break
             obj, path = getattr(obj, attr), f"{path}.{attr}"
     return problems
+
+
+WORKFLOW_SCRIPTS = sorted((ROOT / "workflow" / "scripts").glob("*.py"))
+
+
+@pytest.mark.parametrize("script", WORKFLOW_SCRIPTS, ids=[s.stem for s in WORKFLOW_SCRIPTS])
+def test_workflow_script_imports_and_its_references_resolve(script, bench_path):
+    """Not run (they need Snakemake's ``snakemake`` object): their imports and the attributes they read
+    off imported modules resolve, so a name moved in the library fails here, not in a user's run."""
+    tree = ast.parse(script.read_text(), filename=str(script))
+    bound, problems = _module_bindings(tree, script)
+    problems += sorted(_attribute_problems(tree, bound))
+    assert not problems, f"{script.name}:\n  " + "\n  ".join(problems)
 
 
 @pytest.mark.parametrize("script", SCRIPTS, ids=[s.stem for s in SCRIPTS])
