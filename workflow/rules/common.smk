@@ -347,12 +347,18 @@ def final_step(wc, stage="search"):
                      "raise max_rounds or lower maxdes / max_evaluations")
 
 
-def final_states(wc):
-    """The search's final state and, with the mesh check, the refined search's; with lab tests, the
-    sheet and the case they are simulated on."""
+def search_states(wc):
+    """The final state of the search and, with the mesh check, of its repeat on the case's mesh."""
     out = {"state": final_step(wc)}
     if MESH_CHECK:
         out["fine_state"] = final_step(wc, "mesh_check")
+    return out
+
+
+def final_states(wc):
+    """The search's final state and, with the mesh check, the refined search's; with lab tests, the
+    sheet and the case they are simulated on."""
+    out = search_states(wc)
     if LAB_TESTS and METHOD == "gauss_newton":
         # the profile-likelihood intervals simulate the material tests (the frozen case's card)
         out.update(lab_tests=LAB_TESTS, case=frozen_case("calibration")[1], numba=ancient(NUMBA_READY))

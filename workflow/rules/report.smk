@@ -21,7 +21,7 @@ rule verification:
 
 rule plots:
     input:
-        state=final_step,
+        unpack(search_states),
         cal_map=f"{OUT}/calibration/map.nc",
         cal_compare=best_compare("calibration"),
         ver_map=f"{OUT}/verification/map.nc",
