@@ -223,3 +223,21 @@ def test_energy_balance_and_hourglass_share(closed_die):
     print(f"with friction 0.15: internal {fr.energy['internal']:.1f} N mm, punch {W:.1f}, hourglass share {share:.2e}")
     assert fr.energy["internal"] < W
     assert 0.0 < share < 0.01
+
+
+def test_lug_first_increment_converges_where_the_wall_slip_turns():
+    """The lug at (R, alpha) = (1.5, 0.22), a corner of the calibration's search box: the powder is
+    soft in shear there, so the slip of ~100 wall nodes turns within the first increment.  With the
+    slip direction re-set only between Newton solves, every re-solve turned it again (0.1 to 15
+    degrees) and the increment failed at any size; with the direction linearised in the Newton
+    (``Tooling3D.follow_slip``) the first increment converges at the run's initial size."""
+    from solver.fe.case import with_design_values
+
+    case = with_design_values(load_case(Path(__file__).resolve().parents[1] / "config" / "cases" / "lug.yaml"),
+                              {"R": 1.5, "alpha": 0.22})
+    inc = dataclasses.replace(case.increments, minimum=case.increments.initial, max_increments=1)
+    case = dataclasses.replace(case, mesh=dataclasses.replace(case.mesh, size=2.0), increments=inc)
+    sol = solve(case, build_mesh(case))
+    assert sol.n_increments == 1, sol.message
+    assert sol.time[0] == pytest.approx(case.increments.initial)
+    assert "maximum number of increments (1) reached" in sol.message

@@ -325,6 +325,11 @@ class Tooling:
                 out[j] = self.punch_z(w, t1) - self.punch_z(w, t0)
         return out
 
+    @staticmethod
+    def follow_slip(f, x_n, x_1, t0, t1, indptr, indices, data):
+        """Nothing to follow: the axisymmetric wall tangent is one-dimensional, the slip direction a
+        sign, whose reversal the active set handles (3-D: ``solver.fe3d.contact.Tooling3D``)."""
+
     def slip_rows(self):
         """(t_rows, n_rows, coef) of the slipping nodes for :func:`constrain`."""
         fr = self.fr

@@ -353,6 +353,7 @@ class _Run:
             R = f_c.copy()
             data = self.data.copy()
             tool.local_matrix(self.indptr, self.indices, data)
+            tool.follow_slip(f, self.x_n, x1, t0, t1, self.indptr, self.indices, data)
             t_rows, n_rows, coef = tool.slip_rows()
             constrain(self.indptr, data, self.diag, R, f_c, t_rows, n_rows, coef, dofs,
                       vals - x_c[dofs])

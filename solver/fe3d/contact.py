@@ -310,6 +310,37 @@ class Tooling3D:
             return np.zeros(0, np.int64), np.zeros(0)
         return np.concatenate(dofs).astype(np.int64), np.concatenate(vals)
 
+    def follow_slip(self, f, x_n, x_1, t0, t1, indptr, indices, data):
+        """Turn each slipping node's friction direction s to its slip at the iterate x_1 and add the
+        derivative of that direction to the tangent (local axes, in place): the residual
+        ``f_t - P s`` (P = sum w f_n = -mu N) gains ``-P (I - s s^T) / |slip|`` on the node's
+        tangential dofs.  A wall's tangent plane is two-dimensional, so the slip direction is an
+        unknown of the Newton, not a fixed active-set choice: re-set only after convergence, the
+        direction chased the slip without converging where the powder is soft in shear (the lug at
+        R = 1.5, alpha = 0.22 turned ~100 nodes by 0.1..15 degrees per re-solve until the increment
+        failed).  A slip that reverses (s . slip <= 0) keeps s, so the active set makes it stick."""
+        if not self.rec_node.size:
+            return
+        slip = self._tangential(self.local_vector(x_1.ravel())) - self._tangential(
+            self.local_vector(x_n.ravel()), self._wall_dz(t0, t1))
+        sn = np.sqrt((slip * slip).sum(axis=1))
+        turn = ~self.stick & ((slip * self.s).sum(axis=1) > 0.0)
+        if not turn.any():
+            return
+        s = slip[turn] / sn[turn, None]
+        self.s[turn] = s
+        F = self.local_vector(f)
+        P = (self.rec_w[turn] * F[self.rec_d[turn]]).sum(axis=1)
+        block = -(P / sn[turn])[:, None, None] * (np.eye(2)[None] - s[:, :, None] * s[:, None, :])
+        t = self.rec_t[turn]
+        valid = (t[:, :, None] >= 0) & (t[:, None, :] >= 0)
+        rows = np.broadcast_to(t[:, :, None], block.shape)[valid]
+        cols = np.broadcast_to(t[:, None, :], block.shape)[valid]
+        # the tangential dofs are one node's: its diagonal block, sorted columns in each CSR row
+        pos = indptr[rows] + np.array([np.searchsorted(indices[indptr[r]:indptr[r + 1]], c)
+                                       for r, c in zip(rows, cols)], dtype=np.int64)
+        np.add.at(data, pos, block[valid])
+
     def slip_rows(self):
         """(t_rows, n_rows, coef) of the slipping nodes for ``solver.fe.contact.constrain``."""
         sl = ~self.stick
