@@ -494,6 +494,18 @@ def test_max_elements_refused_before_meshing():
         build_prism_mesh(g, [col(0.0, 5.0), col(0.0, 5.0)], 0.5, 1000)
 
 
+
+def test_size_too_coarse_for_the_section_is_a_case_error():
+    """At 3 mm a face of the lug's section gets an odd number of boundary edges, which gmsh's
+    full-quad recombination cannot pair ("1D mesh cannot be divided by 2"): an error naming
+    mesh.size, not gmsh's bare Exception; 2 mm meshes."""
+    g = read_geometry(LUG, 3, fail)
+    assert build_prism_mesh(g, LUG_COLUMNS, 2.0, 100_000).n_elements > 0
+    with pytest.raises(ValueError, match=r"^mesh\.size = 3 mm: gmsh cannot mesh the section .*1D mesh cannot be "
+                                         r"divided by 2.*use a smaller mesh\.size"):
+        build_prism_mesh(g, LUG_COLUMNS, 3.0, 100_000)
+
+
 def test_grading_z():
     g = read_geometry(RECTANGLE, 1, fail)
     m = build_prism_mesh(g, [col(0.0, 5.0)], 1.0, 10_000, grading_z=3.0)

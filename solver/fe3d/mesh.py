@@ -411,7 +411,16 @@ def _plane_mesh_in_session(gmsh, geometry: PrismGeometry, size: float, structure
         gmsh.model.mesh.clear()
         if structured:
             _set_transfinite(gmsh, size)
-        gmsh.model.mesh.generate(2)
+        try:
+            gmsh.model.mesh.generate(2)
+        except Exception as exc:       # gmsh raises a bare Exception with its last error message
+            # the full-quad recombination needs an even number of boundary edges per face, which a
+            # size coarse against the part's curves can miss ("1D mesh cannot be divided by 2");
+            # the subdivision pass has no such condition
+            if subdivide:
+                raise ValueError(f"mesh.size = {size:g} mm: gmsh cannot mesh the section with it "
+                                 f"({exc}); use a smaller mesh.size (> 0 mm)") from None
+            continue
         if not any(t == 2 for s in surface_region for t in gmsh.model.mesh.getElements(2, s)[0]):
             break
     else:                                              # pragma: no cover - subdivision gives quads only
