@@ -130,3 +130,27 @@ def test_ejection_needs_a_die_top_that_holds_the_fill():
         load_case(base)
     with pytest.raises(Exception, match="key 'die_top': = 15 mm is below the top of the fill"):
         load_case({**base, "die_top": 15.0})
+
+
+def test_a_trial_state_past_theoretical_density_is_named_as_a_newton_trial():
+    """The ring at R 1.5, alpha 0.01 fails in unloading (a known failure of the steps at that corner
+    of the search box, recorded with its reason): a Newton iterate diverges and its trial strain
+    would pass theoretical density while the committed part stays far below it.  The message says
+    it was a trial state, beside the committed highest density, instead of blaming the part."""
+    from pathlib import Path
+
+    import yaml
+
+    from solver.fe.case import with_design_values
+
+    root = Path(__file__).resolve().parents[1]
+    data = yaml.safe_load((root / "config/cases/ring.yaml").read_text())
+    data["material"] = str((root / "config/cases" / data["material"]).resolve())
+    data.update(steps=["pressing", "unloading"], mesh={**data["mesh"], "size": 0.49})
+    data.pop("unloading", None)
+    case = with_design_values(load_case(data), {"R": 1.5, "alpha": 0.01})
+    sol = solve(case, build_mesh(case))
+    assert sol.status == "failed", sol.message
+    assert "theoretical density reached at Newton iterate" in sol.message and "(a trial state)" in sol.message
+    highest = float(sol.message.split("highest plastic density ")[1].split(" g/cm3")[0])
+    assert highest < 0.95 * case.material.theoretical_density, sol.message

@@ -330,7 +330,10 @@ class _Run:
                 e = bad[0]
                 why = {1: "return mapping did not converge", 2: "theoretical density reached",
                        3: "invalid (NaN) strain"}.get(int(res.status[e]), "material failure")
-                raise _IncrementFailed(f"{why} in {bad.size} element(s), first {e} at "
+                # past the first iterate the state is a Newton trial, not the committed one: a
+                # diverging Newton reports "theoretical density" where the part is far from it
+                when = f" at Newton iterate {n_iter} (a trial state)" if n_iter > 1 else ""
+                raise _IncrementFailed(f"{why}{when} in {bad.size} element(s), first {e} at "
                                        f"{self.disc.where(e, self.x_n)}")
             tc = _time.perf_counter()
             f = self.f
