@@ -46,9 +46,6 @@ COLUMNS = ("step", "exx", "eyy", "ezz", "exy", "eyz", "exz", "sxx", "syy", "szz"
 NEWTON_RTOL = 1.0e-10
 NEWTON_MAX_ITER = 50
 LINE_SEARCH_HALVINGS = 30
-#: the status code as a plain int: the loops below compare it thousands of times per path, and an
-#: enum member's lookup costs more than the comparison
-_OK = int(Status.OK)
 
 
 class PathError(CardError):
@@ -162,7 +159,7 @@ def _solve_mixed(point: _Point, de: np.ndarray, target: np.ndarray, u: np.ndarra
     keeps it from cycling across a surface switch.  Returns (de, result).
     """
     res = point.trial(de, density)
-    if res.status[0] != _OK:
+    if res.status[0] != Status.OK:
         de = de.copy()
         de[u] = 0.0                     # the extrapolated guess failed: restart from zero
         res = point.trial(de, density)
@@ -171,7 +168,7 @@ def _solve_mixed(point: _Point, de: np.ndarray, target: np.ndarray, u: np.ndarra
     rows_cols = np.ix_(u, u)
     engineering_u = ENGINEERING[u]
     for _ in range(NEWTON_MAX_ITER):
-        if res.status[0] != _OK:
+        if res.status[0] != Status.OK:
             return de, res
         r = res.stress[0, u] - target_u
         tol = NEWTON_RTOL * max(target_scale, float(np.abs(res.stress).max()))
@@ -190,7 +187,7 @@ def _solve_mixed(point: _Point, de: np.ndarray, target: np.ndarray, u: np.ndarra
             trial_de = de.copy()
             trial_de[u] += lam * delta
             trial = point.trial(trial_de, density)
-            if trial.status[0] == _OK and \
+            if trial.status[0] == Status.OK and \
                     float(np.abs(trial.stress[0, u] - target_u).max()) < (1.0 - 1e-4 * lam) * norm:
                 break
             lam *= 0.5
@@ -262,7 +259,7 @@ def run_path(card: MaterialCard, segments) -> pd.DataFrame:
                 else:
                     res = point.trial(de, density)
                 status = int(res.status[0])
-                if status != _OK:
+                if status != Status.OK:
                     raise MaterialPointError(f"{where}: material status {STATUS_NAMES.get(status, status)} "
                                              f"(ev_pl {float(res.ev_pl[0]):.6g}, density {density[0]:.6g} g/cm3)")
                 # strain-controlled totals land exactly on their targets (no drift from eps + (t - eps))

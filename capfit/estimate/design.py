@@ -46,6 +46,7 @@ import re
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import stats
 
 #: the grid of candidate lab tests: isostatic pre-compaction (MPa) x unloading pressure (MPa)
 CANDIDATE_PRELOADS = (200.0, 300.0, 400.0)
@@ -335,7 +336,6 @@ def design_table(opt, card_at, precision=None, allowance=None, lab_sigma: float 
     x = opt.centre_linearisation()[0]
     lo, hi = (np.array(b) for b in zip(*[(p["lower"], p["upper"]) for p in opt.state["parameters"]]))
     bounds = list(zip(lo, hi))
-    from scipy import stats  # here, not at the top: its import costs every optimiser step ~0.5 s
     tq = float(stats.t.ppf(0.5 + level / 2, opt._dof()))
     allow = np.array([float((allowance or {}).get(n, 0.0)) for n in names])
     precision = dict(precision or {})
