@@ -1,6 +1,7 @@
 """Coverage of the Gauss-Newton 95 % intervals over seeded virtual-lab replicates.
 
-    python bench/study_coverage.py [--replicates 40] [--joint] [--lab] [--press] [--mu] [--no-mesh-check] [--workers 2] [--skip I] [--stop J]
+    python bench/study_coverage.py [--replicates 40] [--joint] [--lab] [--press] [--mu] [--no-mesh-check]
+        [--wide-truths] [--random-starts] [--workers 2] [--skip I] [--stop J]
 
 Truth run on a finer mesh (--truth-mesh, 0.175 mm) than the calibration (the coarse ring,
 0.7 mm, with the mesh check at 0.35 mm unless --no-mesh-check);
@@ -10,8 +11,11 @@ Truths are drawn per replicate (seeded) from R 0.4-1.0 (alpha 0.03-0.13 with --j
 alpha fixed at its truth otherwise).  With --lab, the four constant-p shear tests of the
 bundled plan join the map, measured on each truth with their sigma (3 MPa); with --press, the
 press record of data/ring/press_plan.csv read off each truth run (sigma 2 %); with --mu, the wall
-friction mu is drawn per replicate from 0.08-0.2 and calibrated too (start 0.12).  Prints each
-replicate and the coverage with its binomial 95 % range.
+friction mu is drawn per replicate from 0.08-0.2 and calibrated too (start 0.12).  With
+--wide-truths, R is drawn from 0.4-1.3 and alpha from 0.02-0.15 (the whole range the calibration
+must handle); with --random-starts, each replicate's search starts from a point drawn uniformly
+from the inner 90 % of the parameter box instead of the config's start (0.3, 0.05, 0.12).
+Prints each replicate and the coverage with its binomial 95 % range.
 """
 from __future__ import annotations
 
@@ -43,6 +47,9 @@ def main() -> None:
                     help="add the lab tests of data/ring/lab_tests_plan.csv, measured on each truth (seeded)")
     ap.add_argument("--press", action="store_true", help="add the press record of data/ring/press_plan.csv")
     ap.add_argument("--mu", action="store_true", help="draw the wall friction per replicate and calibrate it")
+    ap.add_argument("--wide-truths", action="store_true", help="truths R 0.4-1.3, alpha 0.02-0.15")
+    ap.add_argument("--random-starts", action="store_true",
+                    help="start each search at a point drawn from the inner 90 %% of the box (seeded)")
     ap.add_argument("--workers", type=int, default=1, help="replicates run in parallel processes")
     ap.add_argument("--skip", type=int, default=0,
                     help="run only the replicates from this index on (the same draws; to extend a study)")
@@ -53,12 +60,17 @@ def main() -> None:
     names = (["R", "alpha"] if args.joint else ["R"]) + (["mu"] if args.mu else [])
     # the truths are drawn in order before any replicate runs: the same for any --workers (mu drawn
     # after the others, so that R and alpha are those of the runs without --mu)
-    truths = [{"R": round(float(rng.uniform(0.4, 1.0)), 3), "alpha": round(float(rng.uniform(0.03, 0.13)), 3)}
+    r_range, a_range = ((0.4, 1.3), (0.02, 0.15)) if args.wide_truths else ((0.4, 1.0), (0.03, 0.13))
+    truths = [{"R": round(float(rng.uniform(*r_range)), 3), "alpha": round(float(rng.uniform(*a_range)), 3)}
               for _ in range(args.replicates)]
     for t in truths:
         t["mu"] = round(float(rng.uniform(0.08, 0.2)), 3) if args.mu else 0.17
+    # the starts from a stream of their own: the truths stay those of the runs without --random-starts
+    start_rng = np.random.default_rng(2027)
+    starts = [{n: round(float(lo + (hi - lo) * start_rng.uniform(0.05, 0.95)), 3) for n, (lo, hi) in BOUNDS.items()}
+              if args.random_starts else dict(START) for _ in range(args.replicates)]
     t0 = time.perf_counter()
-    jobs = [(i, truths[i], names, args) for i in range(args.skip, min(args.stop or args.replicates, args.replicates))]
+    jobs = [(i, truths[i], starts[i], names, args) for i in range(args.skip, min(args.stop or args.replicates, args.replicates))]
     if args.workers > 1:
         from concurrent.futures import ProcessPoolExecutor
 
@@ -83,7 +95,7 @@ def main() -> None:
 
 def replicate(job) -> dict:
     """One seeded virtual lab and its calibration; prints its line when done."""
-    i, truth, names, args = job
+    i, truth, start, names, args = job
     truth_map = FEMap(CASE, PLAN, mesh_size=args.truth_mesh)
     ds = truth_map.run(truth)
     meas = noisy_map(truth_map.photo_map(ds), 3, 0.015, 0.005, 0.02, seed=1000 + i, porosity_error=0.03)
@@ -93,7 +105,7 @@ def replicate(job) -> dict:
                        seed=2000 + i) if args.lab else None
     press = synthesise_press(ds, read_press_record(PRESS_PLAN, punch_names=truth_map.case.punch_names,
                                                    require_values=False), seed=3000 + i) if args.press else None
-    out = calibrate(model, meas, {n: BOUNDS[n] for n in names}, {n: START[n] for n in names},
+    out = calibrate(model, meas, {n: BOUNDS[n] for n in names}, {n: start[n] for n in names},
                     fine_model=None if args.no_mesh_check else model.refined(2.0), lab_tests=tests,
                     press_record=press)
     res = {"hit": {}, "identifiable": {}, "evaluations": out["evaluations"],
@@ -107,7 +119,8 @@ def replicate(job) -> dict:
         row.append(f"{n} {truth[n]:.3f} -> {out['estimate'][n]:.4f} [{lo:.4f}, {hi:.4f}] "
                    f"{'covered' if hit else 'MISSED'}{'' if out['identifiable'][n] else ' (not identifiable)'}")
     why = sorted({out["reason"][n] for n in names if out.get("reason", {}).get(n)})
-    print(f"{i:3d}  " + "; ".join(row) + f"; {out['evaluations']} FE runs + {out['refined_evaluations']} refined"
+    print(f"{i:3d}  " + ("start " + ", ".join(f"{n} {start[n]:g}" for n in names) + "; " if start != START else "")
+          + "; ".join(row) + f"; {out['evaluations']} FE runs + {out['refined_evaluations']} refined"
           + "".join(f"\n       not identifiable: {w}" for w in why), flush=True)
     return res
 

@@ -236,6 +236,30 @@ def test_failure_distorted_element(monkeypatch):
     _failed(solve(case, build_mesh(case)), ["distorted", "jacobian ratio"])
 
 
+def test_failure_newton_budget_names_the_contact_set_changes():
+    """A Newton budget spent partly on contact/friction set changes says so: the old message,
+    "Newton did not converge in 1 iterations", hid that the budget had grown by one per change
+    (the 3-D lug's corner ran out of it while every solve between the changes converged)."""
+    case = ring_case(2.0)
+    case = dataclasses.replace(case, increments=dataclasses.replace(case.increments, max_newton=1))
+    sol = solve(case, build_mesh(case))
+    _failed(sol, ["Newton did not converge in ", "max_newton 1 plus one per contact/friction set change"])
+    iterations = int(sol.message.split("Newton did not converge in ")[1].split(" iterations")[0])
+    changes = int(sol.message.split("of which there were ")[1].split(")")[0])
+    assert changes >= 1 and iterations == 1 + changes, sol.message
+
+
+def test_newton_budget_message_when_the_set_did_not_settle():
+    from solver.fe.solve import _no_convergence
+
+    msg = _no_convergence(14, 12, 2, 2, 0.19)
+    assert msg.startswith("Newton did not converge in 14 iterations (residual 1.90e-01 of the force scale; ")
+    assert msg.endswith("2 time(s) the iterate converged and the contact/friction set then changed, so the set "
+                        "did not settle rather than the equilibrium")
+    assert _no_convergence(12, 12, 0, 0, 0.19) == "Newton did not converge in 12 iterations (residual 1.90e-01 of " \
+        "the force scale)"
+
+
 def test_unloading_spring_back():
     """Unloading: the upper punch retracts 3 % of the height; the compact springs back a little
     (elastically, so far less than the punch travel), the upper punch force falls to zero, and mass

@@ -133,6 +133,21 @@ class _RunFailed(Exception):
     """The run cannot go on; the message is for the user."""
 
 
+def _no_convergence(iterations, max_newton, set_changes, converged_changes, rnorm) -> str:
+    """The reason of an increment whose Newton budget (max_newton plus one per contact/friction set
+    change) ran out; it says when the budget went on set changes at converged iterates, where the
+    equilibrium was found each time and the contact, not Newton, did not settle."""
+    msg = f"Newton did not converge in {iterations} iterations (residual {rnorm:.2e} of the force scale"
+    if set_changes:
+        msg += (f"; the budget was max_newton {max_newton} plus one per contact/friction set change, "
+                f"of which there were {set_changes}")
+    msg += ")"
+    if converged_changes:
+        msg += (f": {converged_changes} time(s) the iterate converged and the contact/friction set then "
+                "changed, so the set did not settle rather than the equilibrium")
+    return msg
+
+
 def solve(case, mesh, progress=None, point_update=None) -> Solution:
     """Press ``case`` on ``mesh``; never raises (failures are recorded in the Solution).
 
@@ -313,6 +328,7 @@ class _Run:
         step = 1.0
         n_iter = 0
         set_changes = 0
+        converged_changes = 0   # set changes made at an iterate that had converged
         ls = 0
         reuse = False
         while True:
@@ -388,6 +404,7 @@ class _Run:
                     self.set_changes = set_changes
                     return n_iter, rnorm, res, x1
                 set_changes += 1
+                converged_changes += 1
                 if set_changes > MAX_SET_CHANGES:
                     raise _IncrementFailed("contact/friction active set does not settle")
                 r_prev = math.inf
@@ -395,8 +412,7 @@ class _Run:
                 reuse = True
                 continue
             if n_iter > max_newton + set_changes:
-                raise _IncrementFailed(f"Newton did not converge in {max_newton} iterations "
-                                       f"(residual {rnorm:.2e} of the force scale)")
+                raise _IncrementFailed(_no_convergence(n_iter - 1, max_newton, set_changes, converged_changes, rnorm))
             tl = _time.perf_counter()
             try:
                 self.linear.factor(self.indptr, self.indices, data, self.n_dof)
