@@ -8,8 +8,8 @@ an ``n_sub`` x ``n_sub`` grid of equal sub-cells and the samples averaged:
 
 * ``method='mesh'`` (default when the result carries ``node_r``, ``node_z``,
   ``connectivity``): each sample takes the value of the quad element containing
-  it (quads split into two triangles, located with matplotlib's trapezoid-map
-  finder), i.e. the field is piecewise constant per element as the FE gives it.
+  it (quads split into two triangles, located through a grid of buckets), i.e.
+  the field is piecewise constant per element as the FE gives it.
   Exact when element edges run along sub-cell edges; otherwise the error is at
   most the density jump across an edge times the area fraction of the sub-cells
   it cuts (O(1/n_sub) of the photo for one edge).
@@ -64,9 +64,13 @@ def sample_points(r, z, width, height, n_sub: int) -> np.ndarray:
 
 
 def _locate_in_quads(result: xr.Dataset, pts: np.ndarray) -> np.ndarray:
-    """Element index containing each point (m, 2), -1 outside the mesh."""
-    from matplotlib.tri import Triangulation
+    """Element index containing each point (m, 2), -1 outside the mesh.
 
+    Each quad is split into two triangles; a uniform grid of buckets over the mesh lists the
+    triangles whose bounding box meets each bucket, and a point is tested (edge functions, edges
+    included) against its bucket's triangles only; on an edge shared by two elements the lower
+    triangle index wins.  numpy only: matplotlib's triangle finder costs every optimiser step
+    about half a second of imports."""
     nr, nz = np.asarray(result["node_r"], float), np.asarray(result["node_z"], float)
     conn = np.asarray(result["connectivity"], dtype=np.int64)
     tri = np.concatenate([conn[:, [0, 1, 2]], conn[:, [0, 2, 3]]])
@@ -75,10 +79,42 @@ def _locate_in_quads(result: xr.Dataset, pts: np.ndarray) -> np.ndarray:
                   - (nr[tri[:, 2]] - nr[tri[:, 0]]) * (nz[tri[:, 1]] - nz[tri[:, 0]]))
     keep = np.abs(area) > 1e-14 * np.ptp(nr) * np.ptp(nz)        # degenerate (collapsed) triangles
     tri, owner, area = tri[keep], owner[keep], area[keep]
-    tri[area < 0] = tri[area < 0][:, [0, 2, 1]]                    # anticlockwise for the finder
-    finder = Triangulation(nr, nz, tri).get_trifinder()
-    t = finder(pts[:, 0], pts[:, 1])
-    return np.where(t >= 0, owner[np.maximum(t, 0)], -1)
+    tri[area < 0] = tri[area < 0][:, [0, 2, 1]]                    # anticlockwise
+    vr, vz = nr[tri], nz[tri]                                      # (T, 3) vertex coordinates
+    # buckets about the size of a triangle's bounding box
+    lo = np.array([vr.min(), vz.min()])
+    size = max(float(np.sqrt(np.mean((vr.max(1) - vr.min(1)) * (vz.max(1) - vz.min(1))))), 1e-12)
+    n_cell = np.maximum(np.ceil((np.array([vr.max(), vz.max()]) - lo) / size).astype(np.int64), 1)
+
+    def cell(x, axis):
+        return np.clip(((x - lo[axis]) / size).astype(np.int64), 0, n_cell[axis] - 1)
+
+    i0, i1, j0, j1 = cell(vr.min(1), 0), cell(vr.max(1), 0), cell(vz.min(1), 1), cell(vz.max(1), 1)
+    ni, nj = i1 - i0 + 1, j1 - j0 + 1
+    t_of = np.repeat(np.arange(len(tri)), ni * nj)
+    k = np.arange(t_of.size) - np.repeat(np.cumsum(ni * nj) - ni * nj, ni * nj)   # position within its box
+    bucket = (i0[t_of] + k // nj[t_of]) * n_cell[1] + j0[t_of] + k % nj[t_of]
+    order = np.lexsort((t_of, bucket))
+    bucket, t_of = bucket[order], t_of[order]
+    # each point against the triangles of its bucket
+    pr, pz = pts[:, 0], pts[:, 1]
+    inside_box = (pr >= lo[0]) & (pr <= vr.max()) & (pz >= lo[1]) & (pz <= vz.max())
+    pb = cell(pr, 0) * n_cell[1] + cell(pz, 1)
+    start, stop = np.searchsorted(bucket, pb, "left"), np.searchsorted(bucket, pb, "right")
+    count = np.where(inside_box, stop - start, 0)
+    p_of = np.repeat(np.arange(len(pts)), count)
+    cand = t_of[np.repeat(start, count) + np.arange(p_of.size) - np.repeat(np.cumsum(count) - count, count)]
+    qr, qz = pr[p_of], pz[p_of]
+    ar, az = vr[cand], vz[cand]
+    tol = -1e-12 * size * size
+    inside = np.ones(p_of.size, bool)
+    for a, b in ((0, 1), (1, 2), (2, 0)):
+        inside &= (ar[:, b] - ar[:, a]) * (qz - az[:, a]) - (az[:, b] - az[:, a]) * (qr - ar[:, a]) >= tol
+    out = np.full(len(pts), -1, dtype=np.int64)
+    hit_p, hit_t = p_of[inside], cand[inside]       # by point, then by triangle index
+    first = np.unique(hit_p, return_index=True)[1]
+    out[hit_p[first]] = owner[hit_t[first]]
+    return out
 
 
 def area_average(result: xr.Dataset, r, z, width, height, variable: str = "density",

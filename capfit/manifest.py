@@ -32,7 +32,6 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import yaml
-from scipy.spatial import cKDTree
 
 from .csv_rows import number as cell_number
 
@@ -239,6 +238,8 @@ def _section_positions(out: pd.DataFrame, plan: Plan, src: str) -> None:
                     f"{src}: line {out['line'][i]}: photo centre {k}={out[k][i]:.4f} mm lies outside the section "
                     f"({k} in [{lo}, {hi}] mm, tolerance {tol} mm, {plan.source})")
     # one specimen, one photo per position
+    from scipy.spatial import cKDTree   # here, not at the top: every optimiser step imports this module
+
     for name, sel in out.groupby("specimen", sort=True):
         pairs = cKDTree(np.c_[sel["r"], sel["z"]]).query_pairs(plan.tolerance, p=np.inf)
         if pairs:

@@ -131,6 +131,38 @@ def test_mesh_method_on_a_sheared_mesh():
     assert np.array_equal(got, np.arange(len(conn)))
 
 
+def test_point_location_matches_a_brute_force_search_on_a_distorted_mesh():
+    """The bucketed locator against testing every triangle: a randomly distorted mesh of mixed
+    element sizes, with points inside, outside and exactly on nodes and shared edges (where the
+    lower triangle index, i.e. the lower element, wins)."""
+    from capfit.compare import _locate_in_quads
+
+    rng = np.random.default_rng(3)
+    res = grid_result(lambda r, z: np.zeros_like(r), nr=14, nz=9)
+    nr = res["node_r"].values * (1 + 0.5 * res["node_r"].values / 3.5) + rng.uniform(-0.06, 0.06, res.sizes["node"])
+    nz = res["node_z"].values + rng.uniform(-0.06, 0.06, res.sizes["node"])
+    res["node_r"], res["node_z"] = ("node", nr), ("node", nz)
+    conn = res["connectivity"].values
+    nodes = np.c_[nr, nz]
+    pts = np.concatenate([np.c_[rng.uniform(-0.5, 6.5, 4000), rng.uniform(-0.5, 2.75, 4000)], nodes,
+                          0.5 * (nodes[conn[:, 0]] + nodes[conn[:, 1]]), 0.5 * (nodes[conn[:, 0]] + nodes[conn[:, 2]])])
+    tri = np.concatenate([conn[:, [0, 1, 2]], conn[:, [0, 2, 3]]])
+    owner = np.concatenate([np.arange(len(conn))] * 2)
+    a, b, c = nodes[tri[:, 0]], nodes[tri[:, 1]], nodes[tri[:, 2]]
+    sign = np.sign((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))
+
+    def edge(u, v, q):
+        return sign * ((v[:, 0] - u[:, 0]) * (q[1] - u[:, 1]) - (v[:, 1] - u[:, 1]) * (q[0] - u[:, 0]))
+
+    expected = []
+    for q in pts:
+        hit = np.flatnonzero((edge(a, b, q) >= -1e-13) & (edge(b, c, q) >= -1e-13) & (edge(c, a, q) >= -1e-13))
+        expected.append(owner[hit[0]] if hit.size else -1)
+    got = _locate_in_quads(res, pts)
+    assert np.array_equal(got, expected)
+    assert (got == -1).sum() > 100 and (got >= 0).sum() > 1000     # both kinds of point were tried
+
+
 def test_compare_against_the_polynomial_fit():
     res = grid_result(linear)
     r, z = np.array([1.0, 1.5, 2.0]), np.array([1.0, 1.2, 1.4])
