@@ -121,3 +121,27 @@ def test_random_increments(law):
     print(f"{law}: {counts}, worst F/scale = {worst:.2e}")
     assert counts["NOT_CONVERGED"] == 0 and counts["INVALID_INPUT"] == 0, counts
     assert all(refused), refused
+
+
+def test_invalid_input_returns_the_committed_state_of_that_point_only():
+    """A point with a NaN strain or state is refused (INVALID_INPUT) and hands back its committed
+    state untouched, tangent zero; its neighbours are updated as usual."""
+    from importlib import resources
+
+    from solver.material import pack
+
+    card = load_material(str(resources.files("solver") / "examples" / "ring-material.yaml"))
+    rng = np.random.default_rng(5)
+    n = 4
+    de = np.tile([-2e-3, -2e-3, -4e-3, 1e-4, 0.0, 0.0], (n, 1))
+    stress_n = -rng.uniform(10.0, 60.0, (n, 6)) * np.array([1, 1, 1, 0.1, 0.1, 0.1])
+    ev_n, eps_n, rho_n = np.full(n, 0.3), rng.uniform(-1e-3, 1e-3, (n, 6)), np.full(n, 5.5)
+    de[1, 2] = np.nan
+    ev_n[2] = np.nan
+    out = update(pack(card), de, stress_n, ev_n, eps_n, rho_n)
+    for i in (1, 2):
+        assert out.status[i] == Status.INVALID_INPUT
+        assert np.array_equal(out.stress[i], stress_n[i]) and np.array_equal(out.eps_pl[i], eps_n[i])
+        assert np.array_equal(out.ev_pl[i], ev_n[i], equal_nan=True) and not out.tangent[i].any()
+    for i in (0, 3):
+        assert out.status[i] == Status.OK and not np.array_equal(out.stress[i], stress_n[i])

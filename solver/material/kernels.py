@@ -357,9 +357,12 @@ def update_points(scalars, dens_x, dens_y, dens_n, hard_x, hard_y,
         for i in range(6):
             bad = bad or not (math.isfinite(strain_increment[ip, i]) and math.isfinite(stress_n[ip, i]))
         if bad:
-            stress[ip] = stress_n[ip]
+            # element-wise copies: a row assigned from an array makes numba compile its shape-mismatch
+            # error message (string formatting), seconds of every cold compile
+            for i in range(6):
+                stress[ip, i] = stress_n[ip, i]
+                eps_pl[ip, i] = eps_pl_n[ip, i]
             ev_pl[ip] = ev_pl_n[ip]
-            eps_pl[ip] = eps_pl_n[ip]
             tangent[ip] = 0.0
             surface[ip] = ELASTIC
             status[ip] = INVALID_INPUT
