@@ -92,6 +92,32 @@ def test_frictionless_press_and_eject_leaves_a_free_part():
     assert grow == pytest.approx(-(1 - NU) * sr / E, rel=1e-4)
 
 
+def test_the_ejected_map_is_the_elastic_density_change_in_the_pressed_frame():
+    """The map of the ejected part (capfit.compare.at_step, 'ejected') is read with its bottom face
+    lowered back to where pressing left it, and its density is the pressed one less the elastic
+    release of the whole pressed stress, rho exp(-p / K) (mass over current volume; within 1e-4, the
+    hypoelastic path-dependence at the die's edge, as the radial spring-back above: measured 3e-7 on
+    the mean, 6e-6 between photos)."""
+    from capfit.compare import area_average, at_step
+    from solver.fe.result import to_dataset
+
+    case, mesh, sol = cylinder(("pressing", "unloading", "ejection"))
+    ds = to_dataset(case, mesh, sol)
+    pressed, ejected = at_step(ds, "pressed"), at_step(ds, "ejected")
+    assert float(ejected["node_z"].min()) == pytest.approx(float(pressed["node_z"].min()), abs=1e-9)
+    assert float(ds["node_z"].min()) > case.die_top            # the result itself keeps the part out
+    r, z = np.meshgrid([1.0, 2.5, 4.0], [2.0, 5.0, 8.0], indexing="ij")
+    size = np.full(r.size, 1.0)
+    change = (area_average(ejected, r.ravel(), z.ravel(), size, size)
+              - area_average(pressed, r.ravel(), z.ravel(), size, size))
+    s = snap(sol, "pressed")["stress"]
+    p = -s[:, :3].sum(axis=1).mean() / 3
+    rho = snap(sol, "pressed")["density"].mean()
+    expected = rho * (math.exp(-p / (E / (3 * (1 - 2 * NU)))) - 1)
+    print(f"map change {change.mean():.9f} (spread {np.ptp(change):.2g}), closed form {expected:.9f} g/cm3")
+    assert np.allclose(change, expected, rtol=1e-4, atol=0)
+
+
 def test_ejection_force_is_friction_times_the_residual_wall_pressure():
     """The largest ejection force of a nearly uniform cylinder (mu 0.05) against mu times the mean
     radial stress of the unloaded part times the wall area (within 5 %; measured 5.0 % low on a
