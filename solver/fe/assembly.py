@@ -77,6 +77,8 @@ def kinematics_pass(x_n, x_1, elements, stress_n, eps_pl_n, de, stress_rot, eps_
     du = np.empty((4, 2))
     G = np.empty((2, 2))
     dR = np.empty((2, 2))
+    # runtime flags: literal True/False arguments would make numba compile rotate twice
+    tensor_shear, engineering_shear = np.bool_(False), np.bool_(True)
     for e in range(elements.shape[0]):
         for a in range(4):
             i = elements[e, a]
@@ -87,8 +89,8 @@ def kinematics_pass(x_n, x_1, elements, stress_n, eps_pl_n, de, stress_rot, eps_
         dth = midpoint_gradient(du, b_mid[e, 0], b_mid[e, 1], b_mid[e, 2], G)
         grad[e, 0], grad[e, 1], grad[e, 2], grad[e, 3], grad[e, 4] = G[0, 0], G[0, 1], G[1, 0], G[1, 1], dth
         strain_rotation(G, dth, de[e], dR)
-        rotate(dR, stress_n[e], False, stress_rot[e])
-        rotate(dR, eps_pl_n[e], True, eps_rot[e])
+        rotate(dR, stress_n[e], tensor_shear, stress_rot[e])
+        rotate(dR, eps_pl_n[e], engineering_shear, eps_rot[e])
         element_nodes(x_1, elements, e, xe)
         V_end[e], _ = gradients(xe, b_end[e, 0], b_end[e, 1], b_end[e, 2])
 

@@ -111,6 +111,8 @@ def kinematics_pass(x_n, x_1, elements, stress_n, eps_pl_n, de, stress_rot, eps_
     du = np.empty((8, 3))
     G = np.empty((3, 3))
     dR = np.empty((3, 3))
+    # runtime flags: literal True/False arguments would make numba compile rotate twice
+    tensor_shear, engineering_shear = np.bool_(False), np.bool_(True)
     for e in range(elements.shape[0]):
         for a in range(8):
             i = elements[e, a]
@@ -123,8 +125,8 @@ def kinematics_pass(x_n, x_1, elements, stress_n, eps_pl_n, de, stress_rot, eps_
             for j in range(3):
                 grad[e, 3 * i + j] = G[i, j]
         strain_rotation(G, de[e], dR)
-        rotate(dR, stress_n[e], False, stress_rot[e])
-        rotate(dR, eps_pl_n[e], True, eps_rot[e])
+        rotate(dR, stress_n[e], tensor_shear, stress_rot[e])
+        rotate(dR, eps_pl_n[e], engineering_shear, eps_rot[e])
         element_nodes(x_1, elements, e, xe)
         V_end[e], _ = gradients(xe, b_end[e])
 

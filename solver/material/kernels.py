@@ -146,8 +146,10 @@ def newton(regime, y, sig_tr, ev_n, D, Kb, d, tanb, cosb, R, alpha, K, scalars, 
     """Solve the regime's system from y (in: trial guess, out: solution); J is left LU-factored
     at the solution.  Returns True on convergence."""
     W = scalars[S_W] if scalars[S_HARD_KIND] == HARD_EXPONENTIAL else np.inf
+    # runtime flags: literal True/False arguments would make numba compile residual twice
+    with_jacobian, without_jacobian = np.bool_(True), np.bool_(False)
     merit = residual(regime, y, sig_tr, ev_n, D, Kb, d, tanb, cosb, R, alpha, K,
-                     scalars, hard_x, hard_y, r, J, True, ws)
+                     scalars, hard_x, hard_y, r, J, with_jacobian, ws)
     for it in range(MAX_NEWTON):
         if not math.isfinite(merit):
             return False
@@ -182,7 +184,7 @@ def newton(regime, y, sig_tr, ev_n, D, Kb, d, tanb, cosb, R, alpha, K, scalars, 
             for i in range(8):
                 ytry[i] = y[i] + step * dy[i]
             trial_merit = residual(regime, ytry, sig_tr, ev_n, D, Kb, d, tanb, cosb, R, alpha, K,
-                                   scalars, hard_x, hard_y, r, J, False, ws)
+                                   scalars, hard_x, hard_y, r, J, without_jacobian, ws)
             if trial_merit <= (1.0 - 1.0e-4 * step) * merit or trial_merit <= tol * tol:
                 accepted = True
                 break
@@ -192,7 +194,7 @@ def newton(regime, y, sig_tr, ev_n, D, Kb, d, tanb, cosb, R, alpha, K, scalars, 
         for i in range(8):
             y[i] = ytry[i]
         merit = residual(regime, y, sig_tr, ev_n, D, Kb, d, tanb, cosb, R, alpha, K,
-                         scalars, hard_x, hard_y, r, J, True, ws)
+                         scalars, hard_x, hard_y, r, J, with_jacobian, ws)
     return False
 
 
