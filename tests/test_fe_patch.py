@@ -183,3 +183,34 @@ def test_hourglass_energy_is_pure_bending_energy_and_follows_E(rho):
     E = 719.4 * math.exp(0.7641 * rho)
     exact = 2.0 / 3.0 * E / (1 - 0.29 ** 2) * a ** 2 * 2 * math.pi * (r0 + L / 2)
     assert abs(work / exact - 1) < 2e-3          # 2 pi r varies by L/r0 = 5e-4 over the element
+
+
+@pytest.mark.parametrize("E, nu", [({"a": 719.4, "b": 0.7641}, 0.29),
+                                   ({"relative_density": [0.4, 0.7, 0.95], "value": [2.0e3, 3.1e4, 1.6e5]},
+                                    {"relative_density": [0.4, 0.9], "value": [0.21, 0.33]})])
+def test_elastic_update_is_the_cards_hookean_response_and_the_kernels_elastic_step(E, nu):
+    """The stand-in's E(rho), nu(rho) are the card's, and its stiffness is the one the DPC kernel
+    returns for a purely elastic increment (one implementation of both)."""
+    from solver.material import update as dpc_update
+
+    card = load_material({**CARD, "E": E, "nu": nu})
+    rho = np.array([2.5, 3.2, 4.4, 5.9, 7.6, 7.85, 8.2])     # inside, between and outside the tables
+    n = rho.size
+    E_got, nu_got = elastic.young_poisson_many(*card.arrays[:4], rho)
+    np.testing.assert_allclose(E_got, [card.parameter("E", r) for r in rho], rtol=1e-14)
+    np.testing.assert_allclose(nu_got, [card.parameter("nu", r) for r in rho], rtol=1e-14)
+
+    de = np.tile([-2e-6, 1e-6, 0.5e-6, 3e-6, -1e-6, 2e-6], (n, 1))
+    stress_n = np.tile([-1.0, -2.0, -1.5, 0.1, 0.0, -0.2], (n, 1))    # well inside the elastic domain
+    got = elastic.update(card.arrays, de, stress_n, np.full(n, card.ev_pl0), np.zeros((n, 6)), rho)
+    lam = E_got * nu_got / ((1 + nu_got) * (1 - 2 * nu_got))
+    mu = E_got / (2 * (1 + nu_got))
+    tr = de[:, :3].sum(axis=1)
+    hooke = stress_n.copy()
+    hooke[:, :3] += lam[:, None] * tr[:, None] + 2 * mu[:, None] * de[:, :3]
+    hooke[:, 3:] += mu[:, None] * de[:, 3:]
+    np.testing.assert_allclose(got.stress, hooke, rtol=1e-12, atol=1e-12)
+    dpc = dpc_update(card.arrays, de, stress_n, np.full(n, card.ev_pl0), np.zeros((n, 6)), rho)
+    assert np.all(dpc.surface == 0) and np.all(dpc.status == 0)
+    np.testing.assert_array_equal(got.tangent, dpc.tangent)
+    np.testing.assert_array_equal(got.stress, dpc.stress)

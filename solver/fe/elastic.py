@@ -4,7 +4,8 @@
 substeps=0) -> PointUpdate`` exactly as :func:`solver.material.update`
 (Voigt xx, yy, zz, xy, yz, xz; engineering shear; MPa, tension positive), but
 the response is hypoelastic, ``stress = stress_n + D(rho_n) : de``, with E and
-nu read from the packed card at the start-of-increment density.  Used for
+nu read from the packed card at the start-of-increment density by the material
+kernel's own functions (:mod:`solver.material.surfaces`).  Used for
 patch tests and as a stand-in while no plastic kernel is wanted.
 """
 from __future__ import annotations
@@ -15,43 +16,17 @@ import numpy as np
 from numba import njit
 
 from ..material import PointUpdate
-from ..material.arrays import E_EXPONENTIAL, P_E, P_NU, S_E_A, S_E_B, S_E_KIND, S_RHO_TH
-
-
-@njit(cache=True)
-def _table(x, y, n, xq):
-    """Piecewise-linear interpolation held constant outside (n valid entries)."""
-    if n == 1 or xq <= x[0]:
-        return y[0]
-    if xq >= x[n - 1]:
-        return y[n - 1]
-    for i in range(1, n):
-        if xq <= x[i]:
-            w = (xq - x[i - 1]) / (x[i] - x[i - 1])
-            return y[i - 1] + w * (y[i] - y[i - 1])
-    return y[n - 1]
-
-
-@njit(cache=True)
-def young_poisson(scalars, dens_x, dens_y, dens_n, rho):
-    """(E MPa, nu) at density rho (g/cm3); exponential E is capped at theoretical density."""
-    rho_th = scalars[S_RHO_TH]
-    if scalars[S_E_KIND] == E_EXPONENTIAL:
-        E = scalars[S_E_A] * math.exp(scalars[S_E_B] * min(rho, rho_th))
-    else:
-        E = _table(dens_x[P_E], dens_y[P_E], dens_n[P_E], rho / rho_th)
-    nu = _table(dens_x[P_NU], dens_y[P_NU], dens_n[P_NU], rho / rho_th)
-    return E, nu
+from ..material.surfaces import elastic_parameters, elastic_stiffness
 
 
 @njit(cache=True)
 def young_poisson_many(scalars, dens_x, dens_y, dens_n, rho):
-    """Vectorised :func:`young_poisson`: rho (n,) -> E (n,), nu (n,)."""
+    """(E MPa, nu) of the material kernel at densities rho (n,) g/cm3 -> E (n,), nu (n,)."""
     n = rho.shape[0]
     E = np.empty(n)
     nu = np.empty(n)
     for i in range(n):
-        E[i], nu[i] = young_poisson(scalars, dens_x, dens_y, dens_n, rho[i])
+        E[i], nu[i] = elastic_parameters(scalars, dens_x, dens_y, dens_n, rho[i])
     return E, nu
 
 
@@ -59,15 +34,8 @@ def young_poisson_many(scalars, dens_x, dens_y, dens_n, rho):
 def _elastic_points(scalars, dens_x, dens_y, dens_n, de, stress_n, ev_pl_n, eps_pl_n, density_n,
                     stress, ev_pl, eps_pl, tangent, surface, status, substeps):
     for i in range(de.shape[0]):
-        E, nu = young_poisson(scalars, dens_x, dens_y, dens_n, density_n[i])
-        lam = E * nu / ((1.0 + nu) * (1.0 - 2.0 * nu))
-        mu = E / (2.0 * (1.0 + nu))
-        tangent[i, :, :] = 0.0
-        for a in range(3):
-            for b in range(3):
-                tangent[i, a, b] = lam
-            tangent[i, a, a] = lam + 2.0 * mu
-            tangent[i, a + 3, a + 3] = mu
+        E, nu = elastic_parameters(scalars, dens_x, dens_y, dens_n, density_n[i])
+        elastic_stiffness(E, nu, tangent[i])
         bad = False
         for a in range(6):
             s = stress_n[i, a]

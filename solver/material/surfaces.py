@@ -44,18 +44,27 @@ def table_value(x, xs, ys, n):
 
 
 @njit(cache=True)
-def point_parameters(scalars, dens_x, dens_y, dens_n, density):
-    """d (MPa), beta (rad), R, E (MPa), nu at density (g/cm3), tables clamped at their ends."""
+def elastic_parameters(scalars, dens_x, dens_y, dens_n, density):
+    """E (MPa), nu at density (g/cm3); tables clamped at their ends, exponential E capped at
+    theoretical density."""
     rho_th = scalars[S_RHO_TH]
     rel = min(density / rho_th, 1.0)
-    d = table_value(rel, dens_x[P_D], dens_y[P_D], dens_n[P_D])[0]
-    beta = table_value(rel, dens_x[P_BETA], dens_y[P_BETA], dens_n[P_BETA])[0]
-    R = table_value(rel, dens_x[P_R], dens_y[P_R], dens_n[P_R])[0]
     if scalars[S_E_KIND] == E_EXPONENTIAL:
         E = scalars[S_E_A] * math.exp(scalars[S_E_B] * min(density, rho_th))
     else:
         E = table_value(rel, dens_x[P_E], dens_y[P_E], dens_n[P_E])[0]
     nu = table_value(rel, dens_x[P_NU], dens_y[P_NU], dens_n[P_NU])[0]
+    return E, nu
+
+
+@njit(cache=True)
+def point_parameters(scalars, dens_x, dens_y, dens_n, density):
+    """d (MPa), beta (rad), R, E (MPa), nu at density (g/cm3), tables clamped at their ends."""
+    rel = min(density / scalars[S_RHO_TH], 1.0)
+    d = table_value(rel, dens_x[P_D], dens_y[P_D], dens_n[P_D])[0]
+    beta = table_value(rel, dens_x[P_BETA], dens_y[P_BETA], dens_n[P_BETA])[0]
+    R = table_value(rel, dens_x[P_R], dens_y[P_R], dens_n[P_R])[0]
+    E, nu = elastic_parameters(scalars, dens_x, dens_y, dens_n, density)
     return d, beta, R, E, nu
 
 
