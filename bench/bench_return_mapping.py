@@ -26,9 +26,9 @@ FIRST_CALL = """
 import time, numpy as np
 t0 = time.perf_counter()
 from solver.card import load_material
-from solver.material import update
+from solver.material import pack, update
 card = load_material('config/ring-material.yaml')
-update(card.arrays, np.full((1, 6), -1e-3), np.zeros((1, 6)), np.array([card.ev_pl0]), np.zeros((1, 6)),
+update(pack(card), np.full((1, 6), -1e-3), np.zeros((1, 6)), np.array([card.ev_pl0]), np.zeros((1, 6)),
        np.array([card.fill_density]))
 print(time.perf_counter() - t0)
 """
@@ -75,7 +75,7 @@ def main() -> None:
 
     import numpy as np
 
-    from solver.material import Surface, update
+    from solver.material import Surface, pack, update
 
     card, de, sig, ev, eps_pl, rho = cap_loading(args.points)
 
@@ -89,19 +89,19 @@ def main() -> None:
         times = np.array(times) * 1e6 / args.points
         return res, times
 
-    res, times = timed(card.arrays, de)
+    res, times = timed(pack(card), de)
     surfaces = np.bincount(res.surface, minlength=6)
     print(f"points: {args.points}, on the cap: {surfaces[Surface.CAP]}, status ok: {(res.status == 0).sum()},"
           f" substeps used: max {res.substeps.max()}")
     print(f"return mapping, cap loading, one core: {1e6 / times.min():,.0f} point updates/s"
           f" ({times.min():.2f} us per point; best of {args.repeats}, median {np.median(times):.2f} us)")
     # the same points unloading (elastic): the cost of everything but the return itself
-    res, times = timed(card.arrays, -1e-3 * de)
+    res, times = timed(pack(card), -1e-3 * de)
     assert (res.surface == Surface.ELASTIC).all()
     print(f"  of which the elastic part (same points, unloading): {times.min():.2f} us per point")
     # K < 1 takes the tensor-space Newton (8 unknowns) from the invariant-space root
     k_card = card.with_values(K=0.9)
-    res, times = timed(k_card.arrays, de)
+    res, times = timed(pack(k_card), de)
     print(f"same points with K = 0.9 (tensor-space return): {1e6 / times.min():,.0f} point updates/s"
           f" ({times.min():.2f} us per point), on the cap: {(res.surface == Surface.CAP).sum()}")
 

@@ -1,8 +1,8 @@
 """The material card: a YAML file with the DPC parameters in ABAQUS form.
 
 ``load_material`` reads and validates a card and returns a :class:`MaterialCard`;
-``MaterialCard.arrays`` packs it for the numba kernels (see
-:mod:`solver.material.arrays`).  Every validation error is a :class:`CardError`
+:func:`solver.material.pack` packs it for the numba kernels (the material package depends on the
+card, never the other way).  Every validation error is a :class:`CardError`
 whose message names the file, the key and the allowed range.
 """
 from __future__ import annotations
@@ -179,12 +179,6 @@ class MaterialCard:
 
     def to_yaml(self) -> str:
         return yaml.safe_dump(self.to_dict(), sort_keys=False)
-
-    @property
-    def arrays(self):
-        from .material.arrays import pack
-
-        return pack(self)
 
 
 # ---------------------------------------------------------------------------

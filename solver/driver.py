@@ -31,7 +31,7 @@ import pandas as pd
 
 from .atomic_io import atomic_output
 from .card import CardError, MaterialCard, load_material, read_yaml
-from .material import STATUS_NAMES, SURFACE_NAMES, Status, update
+from .material import STATUS_NAMES, SURFACE_NAMES, Status, pack, update
 from .validation import Validator
 
 #: Voigt order of the six components (tensor strains in the CSV).
@@ -127,7 +127,7 @@ class _Point:
     """The committed state of the material point and the increment call on it."""
 
     def __init__(self, card: MaterialCard):
-        self.arrays = card.arrays          # packed once, not per step
+        self.arrays = pack(card)          # packed once, not per step
         self.rho_fill = card.fill_density
         self.eps = np.zeros(6)             # total tensor strain
         self.stress = np.zeros((1, 6))

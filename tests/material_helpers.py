@@ -6,6 +6,7 @@ import math
 import numpy as np
 
 from solver.card import load_material
+from solver.material import pack
 
 RING = "config/ring-material.yaml"
 
@@ -21,7 +22,7 @@ def call(card, de, sig_n, ev_n, density=5.0, substeps=0):
     """One material update of a single point from (sig_n, ev_n) by de; returns the PointUpdate."""
     from solver.material import update
 
-    return update(card.arrays, np.atleast_2d(de), np.atleast_2d(sig_n), np.array([ev_n]),
+    return update(pack(card), np.atleast_2d(de), np.atleast_2d(sig_n), np.array([ev_n]),
                   np.zeros((1, 6)), np.array([density]), substeps=substeps)
 
 

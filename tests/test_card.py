@@ -272,3 +272,12 @@ def test_cli_subprocess_exit_code(tmp_path, bad):
         f"{pth}: segment 1: key 'steps': must lie in [1, inf) (got 0)"
     assert expected in proc.stderr
     assert not out.parent.exists()
+
+
+def test_card_does_not_import_the_material_kernels():
+    """The material package depends on the card, not the other way (no import cycle): loading a
+    card in a fresh interpreter imports neither solver.material nor numba."""
+    code = ("import sys; from solver.card import load_material; load_material({!r}); "
+            "print(sorted(m for m in sys.modules if m.startswith(('solver.material', 'numba'))))").format(BASE)
+    out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True)
+    assert out.stdout.strip() == "[]", out.stdout

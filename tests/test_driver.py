@@ -143,11 +143,9 @@ def test_density_and_committed_state_passed_to_material(card, monkeypatch):
 
 
 def test_card_is_packed_once(card, elastic, monkeypatch):
-    import solver.material.arrays as arrays_mod
-
     calls = []
-    original = arrays_mod.pack
-    monkeypatch.setattr(arrays_mod, "pack", lambda c: calls.append(1) or original(c))
+    original = driver.pack
+    monkeypatch.setattr(driver, "pack", lambda c: calls.append(1) or original(c))
     run_path(card, path({"steps": 50, "strain": {"zz": -0.1}}, {"steps": 10, "stress": {"xx": -1.0}}))
     assert len(calls) == 1
 

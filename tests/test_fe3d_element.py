@@ -8,6 +8,7 @@ import scipy.sparse as sp
 from scipy.sparse.linalg import spsolve
 
 from solver.card import load_material
+from solver.material import pack
 from solver.fe import elastic
 from solver.fe3d.assembly import assemble, kinematics_pass, pattern, rotate_blocks
 from solver.fe3d.element import ETA, XI, ZETA, geometric_stiffness, gradients, jacobians, volumes
@@ -63,7 +64,7 @@ class Static:
 
     def __init__(self, nodes, elements, card=None, point=None, density=None):
         card = load_material(CARD if card is None else card)
-        self.arr = card.arrays
+        self.arr = pack(card)
         self.nodes = nodes.copy()
         self.el = elements
         self.indptr, self.indices, self.pos, self.diag = pattern(elements, nodes.shape[0])

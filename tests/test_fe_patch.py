@@ -8,6 +8,7 @@ from solver.card import load_material
 from solver.fe import elastic
 from solver.fe.assembly import assemble, kinematics_pass, pattern
 from solver.fe.contact import constrain
+from solver.material import pack
 
 CARD = dict(d=26.2, beta=77.1, R=0.88, alpha=0.09, K=1.0, ev_pl0=0.01,
             hardening={"W": 0.9073, "D": 0.0031}, E={"a": 719.4, "b": 0.7641}, nu=0.29,
@@ -30,7 +31,7 @@ class Static:
     """A bare static problem on the library's element, kinematics and assembly (elastic material)."""
 
     def __init__(self, card, nodes, elements):
-        self.arr = load_material(card).arrays
+        self.arr = pack(load_material(card))
         self.nodes = nodes.copy()
         self.el = elements
         self.indptr, self.indices, self.pos, self.diag = pattern(elements, nodes.shape[0])
@@ -196,13 +197,13 @@ def test_elastic_update_is_the_cards_hookean_response_and_the_kernels_elastic_st
     card = load_material({**CARD, "E": E, "nu": nu})
     rho = np.array([2.5, 3.2, 4.4, 5.9, 7.6, 7.85, 8.2])     # inside, between and outside the tables
     n = rho.size
-    E_got, nu_got = elastic.young_poisson_many(*card.arrays[:4], rho)
+    E_got, nu_got = elastic.young_poisson_many(*pack(card)[:4], rho)
     np.testing.assert_allclose(E_got, [card.parameter("E", r) for r in rho], rtol=1e-14)
     np.testing.assert_allclose(nu_got, [card.parameter("nu", r) for r in rho], rtol=1e-14)
 
     de = np.tile([-2e-6, 1e-6, 0.5e-6, 3e-6, -1e-6, 2e-6], (n, 1))
     stress_n = np.tile([-1.0, -2.0, -1.5, 0.1, 0.0, -0.2], (n, 1))    # well inside the elastic domain
-    got = elastic.update(card.arrays, de, stress_n, np.full(n, card.ev_pl0), np.zeros((n, 6)), rho)
+    got = elastic.update(pack(card), de, stress_n, np.full(n, card.ev_pl0), np.zeros((n, 6)), rho)
     lam = E_got * nu_got / ((1 + nu_got) * (1 - 2 * nu_got))
     mu = E_got / (2 * (1 + nu_got))
     tr = de[:, :3].sum(axis=1)
@@ -210,7 +211,7 @@ def test_elastic_update_is_the_cards_hookean_response_and_the_kernels_elastic_st
     hooke[:, :3] += lam[:, None] * tr[:, None] + 2 * mu[:, None] * de[:, :3]
     hooke[:, 3:] += mu[:, None] * de[:, 3:]
     np.testing.assert_allclose(got.stress, hooke, rtol=1e-12, atol=1e-12)
-    dpc = dpc_update(card.arrays, de, stress_n, np.full(n, card.ev_pl0), np.zeros((n, 6)), rho)
+    dpc = dpc_update(pack(card), de, stress_n, np.full(n, card.ev_pl0), np.zeros((n, 6)), rho)
     assert np.all(dpc.surface == 0) and np.all(dpc.status == 0)
     np.testing.assert_array_equal(got.tangent, dpc.tangent)
     np.testing.assert_array_equal(got.stress, dpc.stress)

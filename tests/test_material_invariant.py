@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from solver.material import Surface
+from solver.material import Surface, pack
 from solver.material.invariant import ROOT_FOUND, chain_tangent, reduced_root
 from solver.material.kernels import REL_TOL
 from solver.material.surfaces import cap_position, elastic_stiffness, stress_invariants, surface_terms
@@ -53,11 +53,11 @@ def trial_states(card):
 
 def solve(card, s, regime, sig_tr):
     p_tr, q_tr, t_tr = stress_invariants(sig_tr, 1.0)
-    pb, pa, dpa = cap_position(EV, s["d"], s["tanb"], s["R"], card.arrays.scalars, card.arrays.hard_x,
-                               card.arrays.hard_y)
+    arrays = pack(card)
+    pb, pa, dpa = cap_position(EV, s["d"], s["tanb"], s["R"], arrays.scalars, arrays.hard_x, arrays.hard_y)
     scale = max(np.abs(sig_tr[:3]).sum() + q_tr, pb, s["d"], 1.0)
     out = reduced_root(regime, EV, pa, dpa, p_tr, t_tr, s["Kb"], s["G"], s["d"], s["tanb"], s["cosb"],
-                       s["R"], s["alpha"], card.arrays.scalars, card.arrays.hard_x, card.arrays.hard_y,
+                       s["R"], s["alpha"], arrays.scalars, arrays.hard_x, arrays.hard_y,
                        0.01 * REL_TOL * scale)
     return out, (p_tr, t_tr), scale
 

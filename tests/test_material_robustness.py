@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from solver.card import HardeningExponential, alpha_limit, load_material
-from solver.material import Status, update
+from solver.material import Status, pack, update
 from solver.material.kernels import yield_values
 
 N_CARDS = 100
@@ -48,7 +48,7 @@ def f_yield(card, sig, ev, rho):
     sig = np.atleast_2d(sig)
     ev = np.atleast_1d(np.asarray(ev, dtype=float))
     rho = np.atleast_1d(np.asarray(rho, dtype=float))
-    f = yield_values(*card.arrays, sig, ev, rho, np.empty(len(ev)))
+    f = yield_values(*pack(card), sig, ev, rho, np.empty(len(ev)))
     p = -sig[:, :3].mean(axis=1)
     pb = np.array([card.pb(e) for e in ev])
     d = np.array([card.parameter("d", r) for r in rho])
@@ -100,7 +100,7 @@ def test_random_increments(law):
         card = random_card(rng, law)
         sig_n, ev_n, rho_n = admissible_states(card, rng, N_POINTS)
         de = rng.uniform(-MAX_COMPONENT, MAX_COMPONENT, (N_POINTS, 6))
-        res = update(card.arrays, de, sig_n, ev_n, np.zeros((N_POINTS, 6)), rho_n)
+        res = update(pack(card), de, sig_n, ev_n, np.zeros((N_POINTS, 6)), rho_n)
         for code in res.status:
             counts[Status(code).name] += 1
         ok = res.status == Status.OK

@@ -56,6 +56,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..material import pack
 from .case import STEP_STATE
 from .contact import constrain
 from .linear import LinearSolverError, linear_solver
@@ -190,7 +191,7 @@ class _Run:
         self.update = point_update
         self.case, self.progress, self.t_wall = case, progress, t_wall
         self.card = case.material
-        self.arrays = self.card.arrays
+        self.arrays = pack(self.card)
         self.timings = {"assembly": 0.0, "return_mapping": 0.0, "contact": 0.0, "linear_solve": 0.0}
         self.disc, self.tooling = discretise(case, mesh, self.timings)
         disc = self.disc
