@@ -10,7 +10,7 @@ import math
 import numpy as np
 import pytest
 
-from solver.card import HardeningExponential, alpha_limit, load_material
+from solver.card import HardeningExponential, alpha_limit, ev_pl_at_full_density, load_material
 from solver.material import Status, pack, update
 from solver.material.kernels import yield_values
 
@@ -25,7 +25,7 @@ def random_card(rng, law):
     beta = rng.uniform(20.0, 78.0)
     rho0, rho_th = rng.uniform(2.5, 4.0), rng.uniform(6.5, 8.0)
     ev0 = rng.uniform(0.0, 0.1)
-    ev_max = ev0 + math.log(rho_th / rho0)
+    ev_max = ev_pl_at_full_density(ev0, rho0, rho_th)
     if law == "table":
         ev = np.linspace(0.0, ev_max, 9)
         pb = rng.uniform(1.0, 20.0) * np.exp(rng.uniform(3.0, 8.0) * ev / ev_max)
