@@ -31,7 +31,7 @@ import pandas as pd
 
 from .atomic_io import atomic_output
 from .card import CardError, MaterialCard, load_material, read_yaml
-from .material import STATUS_NAMES, SURFACE_NAMES, Status, pack, update
+from .material import STATUS_NAMES, SURFACE_NAMES, Status, pack, pressure_and_mises, update
 from .validation import Validator
 
 #: Voigt order of the six components (tensor strains in the CSV).
@@ -114,15 +114,6 @@ def _segment(src: str, index: int, seg) -> Segment:
 # ---------------------------------------------------------------------------
 # running a path
 # ---------------------------------------------------------------------------
-def stress_invariants(stress: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """p = -tr(s)/3 (compression positive) and von Mises q of Voigt stresses (..., 6), MPa."""
-    s = np.asarray(stress, dtype=float)
-    p = -(s[..., 0] + s[..., 1] + s[..., 2]) / 3.0
-    dev = s[..., :3] + p[..., None]
-    q = np.sqrt(1.5 * (np.sum(dev**2, axis=-1) + 2.0 * np.sum(s[..., 3:] ** 2, axis=-1)))
-    return p, q
-
-
 class _Point:
     """The committed state of the material point and the increment call on it."""
 
@@ -216,7 +207,7 @@ def _ramp(seg: Segment, point: _Point, stress_mode: np.ndarray, held: np.ndarray
 
 def _table(card: MaterialCard, strains, stresses, ev_pl, surface) -> pd.DataFrame:
     """The result rows (columns COLUMNS) from strains, stresses (m, 6), ev_pl (m,), surface codes (m,)."""
-    p, q = stress_invariants(stresses)
+    p, q = pressure_and_mises(stresses)
     table = {"step": np.arange(1, len(ev_pl) + 1)}
     table.update({f"e{c}": strains[:, i] for i, c in enumerate(COMPONENTS)})
     table.update({f"s{c}": stresses[:, i] for i, c in enumerate(COMPONENTS)})

@@ -39,11 +39,3 @@ def cap_geometry(card, ev, density=5.0):
 
 def hydrostatic(p):
     return np.array([-p, -p, -p, 0.0, 0.0, 0.0])
-
-
-def p_q(sig):
-    sig = np.asarray(sig)
-    p = -sig[:3].sum() / 3
-    s = sig[:3] + p
-    q = math.sqrt(1.5 * (s @ s + 2 * (sig[3:] @ sig[3:])))
-    return p, q

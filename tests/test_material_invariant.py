@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from solver.material import Surface, pack
+from solver.material import Surface, pack, pressure_and_mises
 from solver.material.invariant import ROOT_FOUND, chain_tangent, reduced_root
 from solver.material.kernels import REL_TOL
 from solver.material.surfaces import cap_position, elastic_stiffness, stress_invariants, surface_terms
@@ -128,3 +128,18 @@ def test_reduced_tangent_equals_4x4_solve_and_finite_differences(card):
         hydro = -np.r_[1.0, 1.0, 1.0, 0.0, 0.0, 0.0]     # d sigma_tr for a unit rise of p_tr
         assert -(dsig[:3] @ hydro).sum() / 3 == pytest.approx(Z[0, 0], rel=1e-5, abs=1e-9)
         assert dsig[6] @ hydro == pytest.approx(Z[3, 0], rel=1e-5, abs=1e-12)
+
+
+def test_array_p_q_agree_with_the_kernels_invariants():
+    """The result fields' p, q (numpy, over arrays) and the return mapping's (numba, per point) are
+    two implementations of one definition: they agree to round-off on general stresses."""
+    rng = np.random.default_rng(11)
+    stress = rng.normal(scale=50.0, size=(200, 6)) + hydrostatic(rng.uniform(-20.0, 300.0))
+    stress[:20, 3:] = 0.0                       # axisymmetric-like and nearly hydrostatic states too
+    stress[20:40] = hydrostatic(1.0)[None, :] * rng.uniform(1.0, 500.0, (20, 1)) + 1e-9 * stress[20:40]
+    p, q = pressure_and_mises(stress)
+    kernel = np.array([stress_invariants(s, 1.0)[:2] for s in stress])
+    scale = np.abs(stress).max(axis=1)
+    np.testing.assert_array_equal(p, kernel[:, 0])              # the same sum, the same bits
+    assert np.all(np.abs(q - kernel[:, 1]) <= 1e-15 * scale)     # J2 summed in another order
+    assert pressure_and_mises(stress[:3].reshape(3, 1, 6))[1].shape == (3, 1)

@@ -56,7 +56,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..material import pack
+from ..material import pack, pressure_and_mises
 from .case import STEP_STATE
 from .contact import constrain
 from .linear import LinearSolverError, linear_solver
@@ -461,9 +461,7 @@ class _Run:
         V = self.disc.volumes(self.x_n)
         density = card.fill_density * self.V0 / V
         s = self.stress_n
-        p = -(s[:, 0] + s[:, 1] + s[:, 2]) / 3.0
-        dev = s[:, :3] + p[:, None]
-        q = np.sqrt(1.5 * ((dev ** 2).sum(axis=1) + 2.0 * (s[:, 3:] ** 2).sum(axis=1)))
+        p, q = pressure_and_mises(s)
         e = self.eps_pl_n
         peq = np.sqrt(2.0 / 3.0 * ((e[:, :3] ** 2).sum(axis=1) + 0.5 * (e[:, 3:] ** 2).sum(axis=1)))
         pb = np.array([card.pb(v) for v in self.ev_pl_n])

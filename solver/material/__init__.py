@@ -18,6 +18,21 @@ from .arrays import MaterialArrays, pack  # noqa: F401
 from .codes import STATUS_NAMES, SURFACE_NAMES, Status, Surface  # noqa: F401
 
 
+def pressure_and_mises(stress) -> tuple[np.ndarray, np.ndarray]:
+    """p = -tr(sigma)/3 (compression positive) and von Mises q of Voigt stresses (..., 6), MPa.
+
+    The array form of the kernels' per-point ``surfaces.stress_invariants`` (which also gives t),
+    for result fields.  Two are kept because the kernel's runs inside numba loops without
+    allocating, and the two sum J2 in different orders: one in place of the other would move the
+    result datasets' q by round-off (tests/test_material_invariant.py checks they agree).
+    """
+    s = np.asarray(stress, dtype=float)
+    p = -(s[..., 0] + s[..., 1] + s[..., 2]) / 3.0
+    dev = s[..., :3] + p[..., None]
+    q = np.sqrt(1.5 * (np.sum(dev**2, axis=-1) + 2.0 * np.sum(s[..., 3:] ** 2, axis=-1)))
+    return p, q
+
+
 class PointUpdate(NamedTuple):
     stress: np.ndarray      # (n, 6) MPa, tension positive
     ev_pl: np.ndarray       # (n,) volumetric inelastic strain, compaction positive
