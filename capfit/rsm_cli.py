@@ -21,19 +21,10 @@ import json
 import numpy as np
 
 from solver.atomic_io import write_text_atomic
+from solver.validation import name_value_pairs
 
 from .rsm.optimizer import DEFAULTS, Optimizer, point_key
 from .workflow_io import to_builtins, write_json
-
-
-def _pairs(items, flag: str) -> dict[str, str]:
-    out = {}
-    for item in items or []:
-        name, sep, value = item.partition("=")
-        if not sep or not name:
-            raise ValueError(f"{flag} {item!r}: expected NAME=VALUE")
-        out[name] = value
-    return out
 
 
 def _float(text: str, what: str) -> float:
@@ -54,15 +45,15 @@ def _measurement(map_path):
 
 def _init(args) -> int:
     bounds = {}
-    for name, text in _pairs(args.param, "--param").items():
+    for name, text in name_value_pairs(args.param, "--param").items():
         lo, sep, hi = text.partition(":")
         if not sep:
             raise ValueError(f"--param {name}={text}: expected NAME=LOWER:UPPER")
         bounds[name] = (_float(lo, f"--param {name} lower"), _float(hi, f"--param {name} upper"))
-    start = {n: _float(v, f"--start {n}") for n, v in _pairs(args.start, "--start").items()}
+    start = {n: _float(v, f"--start {n}") for n, v in name_value_pairs(args.start, "--start").items()}
     settings = {k: getattr(args, k) for k in ("objective", "maxdes", "absobj", "dvconv", "region_half", "ccd")
                 if getattr(args, k) is not None}
-    con = _pairs(args.constraint, "--constraint")
+    con = name_value_pairs(args.constraint, "--constraint")
     if con:
         settings["constraint"] = {k: _float(v, f"--constraint {k}") for k, v in con.items()}
     meas = _measurement(args.map) if args.map else None
@@ -89,7 +80,7 @@ def _compare(args) -> int:
 
     from .compare import compare
     from .densitymap import read_map
-    point = {n: _float(v, f"--point {n}") for n, v in _pairs(args.point, "--point").items()}
+    point = {n: _float(v, f"--point {n}") for n, v in name_value_pairs(args.point, "--point").items()}
     res, mp = read_result(args.result), read_map(args.map)
     try:
         out = compare(res, mp, n_sub=args.n_sub, method=args.method, measured=args.measured, at=args.at)

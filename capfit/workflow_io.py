@@ -9,6 +9,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from solver.atomic_io import write_text_atomic
+from solver.validation import name_value_pairs
 
 
 def to_builtins(obj, *, nonfinite_to_none: bool):
@@ -56,10 +57,5 @@ def point_string(values: dict) -> str:
 
 def parse_point(text: str) -> dict:
     """Inverse of :func:`point_string`."""
-    out = {}
-    for item in text.split("@"):
-        name, sep, value = item.partition("=")
-        if not sep:
-            raise ValueError(f"design point {text!r}: expected name=value pairs joined by '@'")
-        out[name] = float(value)
-    return out
+    pairs = name_value_pairs(text.split("@"), f"design point {text!r} (name=value pairs joined by '@'):")
+    return {name: float(value) for name, value in pairs.items()}

@@ -68,6 +68,22 @@ def _got(value) -> str:
     return f"got {value!r}"
 
 
+def name_value_pairs(items, option: str, error: type[Exception] = ValueError,
+                     expected: str = "NAME=VALUE") -> dict[str, str]:
+    """``NAME=VALUE`` texts (command-line options such as ``--set R=0.88``) -> {NAME: VALUE text}.
+
+    The name is stripped of spaces; a later item replaces an earlier one of the same name.  An item
+    without '=' or without a name raises ``error`` naming ``option``, the item and the ``expected`` form.
+    """
+    out = {}
+    for item in items or ():
+        name, sep, value = item.partition("=")
+        if not sep or not name.strip():
+            raise error(f"{option} {item!r}: expected {expected}")
+        out[name.strip()] = value
+    return out
+
+
 class Validator:
     """Checks of one input file's values; each failure raises ``error`` naming the file and key."""
 

@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from solver.validation import Range, Validator, interval, key_path
+from solver.validation import Range, Validator, interval, key_path, name_value_pairs
 
 
 class Bad(ValueError):
@@ -214,3 +214,18 @@ def test_csv_cells_write_ranges_as_the_yaml_inputs_do():
         "f.csv, line 2, column c: 0 outside (0, inf)"
     assert message(number, {"c": "nan"}, "c", "f.csv, line 2", Bad, 0.0, 1.0) == \
         "f.csv, line 2, column c: nan outside [0, 1]"
+
+
+def test_name_value_pairs_of_the_command_line_and_the_run_keys():
+    from capfit.workflow_io import parse_point, point_string
+
+    assert name_value_pairs(["R=0.5", " alpha =1e-2", "R=0.75", "tag=a=b"], "--set") == {
+        "R": "0.75", "alpha": "1e-2", "tag": "a=b"}
+    assert name_value_pairs(None, "--set") == {}
+    for bad in ("R", "=0.5", " =1"):
+        with pytest.raises(ValueError, match=rf"--start {bad!r}: expected NAME=VALUE"):
+            name_value_pairs(["R=1", bad], "--start")
+    point = {"alpha": 0.09, "R": 0.88}
+    assert parse_point(point_string(point)) == point
+    with pytest.raises(ValueError, match="design point 'R=0.88@alpha'.*'alpha': expected NAME=VALUE"):
+        parse_point("R=0.88@alpha")

@@ -17,6 +17,7 @@ import sys
 from pathlib import Path
 
 from ..card import CardError
+from ..validation import name_value_pairs
 
 
 def add_parser(subparsers) -> None:
@@ -47,15 +48,13 @@ def add_parser(subparsers) -> None:
 
 def number_assignments(pairs) -> dict[str, float]:
     """--set NAME=NUMBER items -> {NAME: NUMBER} (raises CardError naming the item)."""
+    expected = "NAME=NUMBER, e.g. R=0.88"
     out = {}
-    for item in pairs:
-        name, sep, value = item.partition("=")
+    for name, value in name_value_pairs(pairs, "--set", CardError, expected).items():
         try:
-            if not sep:
-                raise ValueError
-            out[name.strip()] = float(value)
+            out[name] = float(value)
         except ValueError:
-            raise CardError(f"--set {item!r}: expected NAME=NUMBER, e.g. R=0.88") from None
+            raise CardError(f"--set '{name}={value}': expected {expected}") from None
     return out
 
 
