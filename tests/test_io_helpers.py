@@ -117,3 +117,21 @@ def test_write_json_refuses_nan_and_writes_nothing(tmp_path):
     assert list(tmp_path.iterdir()) == []
     write_json(out, to_builtins({"x": np.float64("nan"), "y": np.int32(1)}, nonfinite_to_none=True))
     assert json.loads(out.read_text()) == {"x": None, "y": 1}
+
+
+def test_sha256_of_files_and_of_one_file(tmp_path):
+    import hashlib
+
+    from capfit.workflow_io import sha256_of
+
+    digests = []
+    for where in ("one", "two"):
+        (tmp_path / where / "sub").mkdir(parents=True)
+        (tmp_path / where / "a.txt").write_bytes(b"first\n")
+        (tmp_path / where / "sub" / "b.bin").write_bytes(bytes(range(256)) * 5000)   # > one 1 MiB block
+        root = tmp_path / where
+        digests.append(sha256_of([root / "a.txt", root / "sub" / "b.bin"], root))
+    expected = hashlib.sha256(b"a.txt\0first\n" + b"sub/b.bin\0" + bytes(range(256)) * 5000).hexdigest()
+    assert digests == [expected, expected]          # names relative to root: the checkout's place is not hashed
+    one = tmp_path / "one" / "sub" / "b.bin"
+    assert sha256_of([one], names=False) == hashlib.sha256(one.read_bytes()).hexdigest()   # as sha256sum

@@ -10,7 +10,7 @@ import yaml
 from snakemake.utils import validate
 
 from capfit.config_check import ConfigError, check_config, schema_error
-from capfit.workflow_io import point_string
+from capfit.workflow_io import point_string, sha256_of
 from solver.atomic_io import write_text_atomic
 
 
@@ -59,18 +59,6 @@ VIRTUAL_PRESS_RECORD = f"{OUT}/calibration/virtual_lab/press_record.csv"
 LAB_TESTS = CAL.get("lab_tests") or (VIRTUAL_LAB_TESTS if "lab_test_plan" in DEMO else None)
 # punch forces fitted with the map (extracted by the compare jobs)
 PRESS_RECORD = CAL.get("press_record") or (VIRTUAL_PRESS_RECORD if "press_plan" in DEMO else None)
-
-
-def sha256_of(paths, root=None):
-    """SHA-256 of the files' contents and names (relative to root, if given: keys must not
-    depend on where the checkout lies)."""
-    h = hashlib.sha256()
-    for p in paths:
-        h.update(str(Path(p).relative_to(root) if root else p).encode() + b"\0")
-        with open(p, "rb") as fh:
-            for block in iter(lambda: fh.read(1 << 20), b""):
-                h.update(block)
-    return h.hexdigest()
 
 
 def solver_build():

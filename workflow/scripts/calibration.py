@@ -1,6 +1,5 @@
 """Snakemake script: the calibrated parameters with confidence intervals, and every evaluation."""
 import csv
-import hashlib
 import io
 import os
 from importlib import metadata
@@ -12,7 +11,7 @@ import yaml
 from capfit.estimate.gauss_newton import GaussNewton
 from capfit.estimate.loading import load_optimiser
 from capfit.estimate.report import calibration_entries
-from capfit.workflow_io import point_string, to_builtins
+from capfit.workflow_io import point_string, sha256_of, to_builtins
 from solver.atomic_io import write_text_atomic
 
 sm = snakemake  # noqa: F821  (injected by Snakemake)
@@ -22,14 +21,6 @@ best = opt.best()
 names = opt.names
 lo = {q["name"]: q["lower"] for q in opt.state["parameters"]}
 hi = {q["name"]: q["upper"] for q in opt.state["parameters"]}
-
-
-def sha256(path):
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 GN = isinstance(opt, GaussNewton)
@@ -130,7 +121,7 @@ else:
     entries = rsm_entries()
 values = best["values"] if best else {}
 rounds = int(Path(sm.input.state).stem.split("_")[-1])
-inputs = {str(f): sha256(f) for f in sm.input.checksums}
+inputs = {str(f): sha256_of([f], names=False) for f in sm.input.checksums}
 versions = {pkg: metadata.version(pkg) for pkg in ("dpc-capfit", "numpy", "scipy", "numba", "xarray", "snakemake")}
 doc = {
     "case": p.case,
