@@ -260,7 +260,7 @@ def test_mu_scale_keeps_the_shape_of_a_friction_table():
 
 
 @pytest.mark.parametrize("values, words", [
-    ({"hardening_scale": 0.0}, ["hardening_scale", "outside [0.1, 10]"]),
+    ({"hardening_scale": 0.0}, ["hardening_scale", "must lie in [0.1, 10]"]),
     ({"hardening_scale": float("nan")}, ["hardening_scale"]),
     ({"mu_scale": 6.0}, ["mu_scale", "above 1"]),
     ({"mu_scale": 0.5, "mu": 0.1}, ["mu and mu_scale exclude each other"]),
@@ -272,3 +272,30 @@ def test_bad_scale_values_are_named(values, words):
         with_design_values(load_case(RING), values)
     for w in words:
         assert w in str(err.value)
+
+
+@pytest.mark.parametrize("name, value, error, words", [
+    ("R", "0.5", CaseError, ["(design values): key 'R'", "must be a number", "'0.5' of type str"]),
+    ("R", " 1.5 ", CaseError, ["key 'R'", "must be a number"]),
+    ("mu", "nan", CaseError, ["key 'mu'", "must be a number"]),
+    ("hardening_scale", True, CaseError, ["key 'hardening_scale'", "must be a number", "bool"]),
+    ("R", float("nan"), CardError, ["key 'R'", "finite number in (0, inf)"]),
+    ("alpha", float("inf"), CardError, ["key 'alpha'", "finite number in [0, 0.23"]),
+    ("R", -0.5, CardError, ["key 'R'", "must lie in (0, inf)"]),
+    ("mu", float("nan"), CaseError, ["key 'mu'", "finite number in [0, 1]", "Coulomb friction"]),
+    ("mu", 1.5, CaseError, ["key 'mu'", "must lie in [0, 1]", "(got 1.5)"]),
+    ("mu_scale", float("inf"), CaseError, ["key 'mu_scale'", "finite number in [0.1, 10]"]),
+    ("hardening_scale", 1e3, CaseError, ["key 'hardening_scale'", "must lie in [0.1, 10]", "factor"]),
+])
+def test_design_values_are_finite_numbers_in_range(name, value, error, words):
+    """Design values follow the inputs' policy (solver.validation): numbers only, finite, in range;
+    the message names the value and its allowed range (a card value's is the card's)."""
+    from solver.fe.case import with_design_values
+
+    with pytest.raises(error) as err:
+        with_design_values(load_case(RING), {name: value})
+    assert type(err.value) is error
+    for w in words:
+        assert w in str(err.value), (w, str(err.value))
+    assert with_design_values(load_case(RING), {name: {"mu": 0.3, "mu_scale": 2.0, "hardening_scale": 2.0}.get(
+        name, 0.2)}).material is not None       # and a number in range passes

@@ -211,6 +211,9 @@ def test_cli_recorded_failure_exits_zero(tmp_path):
     (["run", "{case}", "-o", "{tmp}/r.nc", "--set", "R"], ["--set 'R'", "NAME=NUMBER"]),
     (["run", "{case}", "-o", "{tmp}/r.nc", "--set", "X=1"], ["--set X", "not a material parameter"]),
     (["run", "{case}", "-o", "{tmp}/r.nc", "--set", "alpha=0.3"], ["'alpha'", "0.234961"]),
+    (["run", "{case}", "-o", "{tmp}/r.nc", "--set", "R=nan"], ["'R'", "finite number in (0, inf)"]),
+    (["run", "{case}", "-o", "{tmp}/r.nc", "--set", "mu=1e999"], ["'mu'", "finite number in [0, 1]"]),
+    (["run", "{case}", "-o", "{tmp}/r.nc", "--set", "mu_scale=inf"], ["'mu_scale'", "in [0.1, 10]"]),
     (["run", "{tmp}/none.yaml", "-o", "{tmp}/r.nc"], ["none.yaml", "cannot read case file"]),
     (["mesh", "{case}", "-o", "{tmp}/m.txt"], ["-o", ".vtu or .xdmf"]),
 ])

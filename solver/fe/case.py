@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from ..card import CardError, MaterialCard, load_material, read_yaml
-from ..validation import Range, Validator
+from ..validation import Range, Validator, is_number
 
 PROCESSES = ("single", "double", "tables")
 TOP_KEYS = ("geometry", "material", "columns", "core_rod", "friction", "mesh", "process", "unloading", "steps",
@@ -313,14 +313,6 @@ def element_count(columns, size: float) -> int:
     return n
 
 
-def _scale(source, name: str, value) -> float:
-    f = float(value)
-    if not (math.isfinite(f) and SCALE_RANGE[0] <= f <= SCALE_RANGE[1]):
-        raise CaseError(f"{source}: design value {name} = {value!r} outside [{SCALE_RANGE[0]:g}, "
-                        f"{SCALE_RANGE[1]:g}] (a factor on the case's law)")
-    return f
-
-
 def scaled_friction(law, factor: float):
     """A wall's friction law times ``factor`` (a constant, or a table whose mu values are scaled)."""
     if isinstance(law, FrictionTable):
@@ -341,27 +333,34 @@ def scaled_hardening(law, factor: float):
 
 def with_design_values(case, values):
     """The case at design values: card values (R, alpha, ...) replaced in its material, ``mu`` or
-    ``mu_scale`` in its wall friction, ``hardening_scale`` in its hardening law; each re-validated
-    (a CaseError or CardError names the value)."""
+    ``mu_scale`` in its wall friction, ``hardening_scale`` in its hardening law; each re-validated.
+
+    Values are numbers (text such as ``"0.5"`` or ``"nan"``, and booleans, are refused: a command
+    line converts its text first); a CaseError names the design value and its allowed range, a
+    card value's range is the card's (a CardError naming the card and key).
+    """
     import dataclasses
 
+    check = Validator(f"{case.source} (design values)", CaseError)
     values = dict(values)
+    for name, value in values.items():
+        if not is_number(value):
+            check.fail(name, f"must be a number (got {value!r} of type {type(value).__name__})")
     if "mu" in values and "mu_scale" in values:
         raise CaseError(f"{case.source}: design values mu and mu_scale exclude each other (mu sets every "
                         "wall to one constant, mu_scale multiplies the case's laws)")
+    scale_note = "(a factor on the case's law)"
     mat = {k: float(v) for k, v in values.items() if k not in DESIGN_PARAMETERS}
     if "hardening_scale" in values:
-        mat["hardening"] = scaled_hardening(case.material.hardening,
-                                            _scale(case.source, "hardening_scale", values["hardening_scale"]))
+        f = check.number("hardening_scale", values["hardening_scale"], *SCALE_RANGE, note=scale_note)
+        mat["hardening"] = scaled_hardening(case.material.hardening, f)
     out = dataclasses.replace(case, material=case.material.with_values(**mat)) if mat else case
     walls = ("die", "core_rod", "side")
     if "mu" in values:
-        mu = float(values["mu"])
-        if not (math.isfinite(mu) and 0.0 <= mu <= 1.0):
-            raise CaseError(f"{case.source}: design value mu = {values['mu']!r} outside [0, 1] (Coulomb wall friction)")
+        mu = check.number("mu", values["mu"], 0.0, 1.0, note="(Coulomb friction of every wall)")
         out = dataclasses.replace(out, friction=dataclasses.replace(out.friction, **{w: mu for w in walls}))
     if "mu_scale" in values:
-        f = _scale(case.source, "mu_scale", values["mu_scale"])
+        f = check.number("mu_scale", values["mu_scale"], *SCALE_RANGE, note=scale_note)
         laws = {w: scaled_friction(getattr(out.friction, w), f) for w in walls}
         top = max(max(v.mu) if isinstance(v, FrictionTable) else v for v in laws.values())
         if top > 1.0:
