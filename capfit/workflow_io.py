@@ -1,14 +1,17 @@
 """Small I/O helpers shared by the optimisers and the workflow scripts: JSON-plain data, strict
-JSON files, and the run keys of design points."""
+JSON files, the run keys of design points and file checksums."""
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 from collections.abc import Mapping
+from pathlib import Path
 
 import numpy as np
 
 from solver.atomic_io import write_text_atomic
+from solver.validation import name_value_pairs
 
 
 def to_builtins(obj, *, nonfinite_to_none: bool):
@@ -41,6 +44,20 @@ def to_builtins(obj, *, nonfinite_to_none: bool):
     return convert(obj)
 
 
+def sha256_of(paths, root=None, names: bool = True) -> str:
+    """SHA-256 (hex) of the files' contents, in order, each preceded by its name (relative to
+    ``root`` if given, so that keys do not depend on where the checkout lies) unless ``names`` is
+    False; ``sha256_of([path], names=False)`` is what ``sha256sum path`` prints."""
+    h = hashlib.sha256()
+    for p in paths:
+        if names:
+            h.update(str(Path(p).relative_to(root) if root else p).encode() + b"\0")
+        with open(p, "rb") as fh:
+            for block in iter(lambda: fh.read(1 << 20), b""):
+                h.update(block)
+    return h.hexdigest()
+
+
 def write_json(path, obj) -> None:
     """Write ``obj`` (JSON-plain, finite) to ``path`` as strict JSON, atomically."""
     write_text_atomic(path, json.dumps(obj, indent=1, sort_keys=True, allow_nan=False) + "\n")
@@ -56,10 +73,5 @@ def point_string(values: dict) -> str:
 
 def parse_point(text: str) -> dict:
     """Inverse of :func:`point_string`."""
-    out = {}
-    for item in text.split("@"):
-        name, sep, value = item.partition("=")
-        if not sep:
-            raise ValueError(f"design point {text!r}: expected name=value pairs joined by '@'")
-        out[name] = float(value)
-    return out
+    pairs = name_value_pairs(text.split("@"), f"design point {text!r} (name=value pairs joined by '@'):")
+    return {name: float(value) for name, value in pairs.items()}

@@ -10,8 +10,8 @@ import math
 import numpy as np
 import pytest
 
-from solver.card import HardeningExponential, alpha_limit, load_material
-from solver.material import Status, update
+from solver.card import HardeningExponential, alpha_limit, ev_pl_at_full_density, load_material
+from solver.material import Status, pack, update
 from solver.material.kernels import yield_values
 
 N_CARDS = 100
@@ -25,7 +25,7 @@ def random_card(rng, law):
     beta = rng.uniform(20.0, 78.0)
     rho0, rho_th = rng.uniform(2.5, 4.0), rng.uniform(6.5, 8.0)
     ev0 = rng.uniform(0.0, 0.1)
-    ev_max = ev0 + math.log(rho_th / rho0)
+    ev_max = ev_pl_at_full_density(ev0, rho0, rho_th)
     if law == "table":
         ev = np.linspace(0.0, ev_max, 9)
         pb = rng.uniform(1.0, 20.0) * np.exp(rng.uniform(3.0, 8.0) * ev / ev_max)
@@ -48,7 +48,7 @@ def f_yield(card, sig, ev, rho):
     sig = np.atleast_2d(sig)
     ev = np.atleast_1d(np.asarray(ev, dtype=float))
     rho = np.atleast_1d(np.asarray(rho, dtype=float))
-    f = yield_values(*card.arrays, sig, ev, rho, np.empty(len(ev)))
+    f = yield_values(*pack(card), sig, ev, rho, np.empty(len(ev)))
     p = -sig[:, :3].mean(axis=1)
     pb = np.array([card.pb(e) for e in ev])
     d = np.array([card.parameter("d", r) for r in rho])
@@ -100,7 +100,7 @@ def test_random_increments(law):
         card = random_card(rng, law)
         sig_n, ev_n, rho_n = admissible_states(card, rng, N_POINTS)
         de = rng.uniform(-MAX_COMPONENT, MAX_COMPONENT, (N_POINTS, 6))
-        res = update(card.arrays, de, sig_n, ev_n, np.zeros((N_POINTS, 6)), rho_n)
+        res = update(pack(card), de, sig_n, ev_n, np.zeros((N_POINTS, 6)), rho_n)
         for code in res.status:
             counts[Status(code).name] += 1
         ok = res.status == Status.OK
