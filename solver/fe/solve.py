@@ -262,8 +262,10 @@ class _Run:
         while self.t < t_end - 1e-12:
             if self.begin_step():
                 dt_prev = None          # a new step: the predictor restarts from rest
-                # the free part moves no punch: its whole load is the release at its start, so one
-                # increment carries it (more would only repeat the converged state)
+                # the free part moves no punch: its whole load is the release of the supports' reactions
+                # at its start, taken in one increment.  Where the release is plastic the answer depends on
+                # that path: ramping the reactions to zero instead moved the ring's mean ejected density by
+                # about 20 % of its change (0.49 mm mesh, -0.172 against -0.145 g/cm3)
                 dt = 1.0 if self.tooling.free else min(inc.initial, inc.maximum)
             if self.n_inc >= inc.max_increments:
                 raise _RunFailed(f"maximum number of increments ({inc.max_increments}) reached at step time "
