@@ -1,14 +1,16 @@
 """Unloading and ejection of the ring (config/cases/ring.yaml at R 0.88, alpha 0.09): what the steps
 cost, what they change, and how that converges.
 
-    python bench/bench_steps.py [--sizes 0.49 0.245] [--maxima 0.1 0.05 0.025]
+    python bench/bench_steps.py [--sizes 0.49 0.245] [--maxima 0.1 0.05 0.025] [--frictionless]
 
 Prints, per mesh size: the solver wall time pressing only and with [pressing, unloading,
 ejection] (die top at the fill's top, 31 mm), the added fraction, the axial and radial
 spring-back, the largest ejection force, the elements at crack risk, and the difference of the
 simulated map (the default config's photo grid, 0.50 x 0.65 mm over r 7.35-11.2, z 15.5-23.25)
-pressed vs ejected (RMS, max); then the same on the default mesh for increasing increment
-maxima, with the observed order of the spring-back's increment convergence.
+pressed vs ejected (RMS, max), and the mean element density change of unloading and of ejection
+(the push out of the die and the free part after it); then the same on the default mesh for increasing
+increment maxima, with the observed order of the spring-back's increment convergence.
+--frictionless sets the die and core-rod friction to 0 (the release is then elastic).
 """
 from __future__ import annotations
 
@@ -31,8 +33,13 @@ REGION = {"r": (7.35, 11.2), "z": (15.5, 23.25)}
 PHOTO = (0.50, 0.65)
 
 
+FRICTIONLESS = False
+
+
 def ring(size=None, maximum=None, steps=("pressing",)):
     data = yaml.safe_load((ROOT / "config/cases/ring.yaml").read_text())
+    if FRICTIONLESS:
+        data["friction"] = {**data["friction"], "die": 0.0, "core_rod": 0.0}
     data["material"] = str((ROOT / "config/cases" / data["material"]).resolve())
     data.pop("unloading", None)
     data["steps"] = list(steps)
@@ -72,9 +79,12 @@ def summary(ds):
     ejected = area_average(at_step(ds, "ejected"), r, z, w, h)
     d = ejected - pressed
     a = ds.attrs
+    rho = {name: np.asarray(ds["step_density"].sel(step=name), float) for name in ("pressed", "unloaded", "ejected")}
+    steps = {"unload": rho["unloaded"] - rho["pressed"], "eject": rho["ejected"] - rho["unloaded"]}
     return {"axial": a["springback_axial_percent"], "radial": a["springback_radial_percent"],
             "eject": a["ejection_force_max_kN"], "crack": a["crack_risk_elements"], "n_el": ds.sizes["element"],
-            "rms": float(np.sqrt(np.mean(d ** 2))), "max": float(np.abs(d).max()), "mean": float(d.mean())}
+            "rms": float(np.sqrt(np.mean(d ** 2))), "max": float(np.abs(d).max()), "mean": float(d.mean()),
+            **{f"d_{k}": float(v.mean()) for k, v in steps.items()}}
 
 
 def order(a, b, c):
@@ -86,15 +96,19 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", type=float, nargs="+", default=[0.49, 0.245])
     ap.add_argument("--maxima", type=float, nargs="+", default=[0.1, 0.05, 0.025])
+    ap.add_argument("--frictionless", action="store_true", help="die and core-rod friction 0")
     args = ap.parse_args()
-    print("size_mm elements press_s steps_s added  axial_% radial_% eject_kN crack  map_d_rms map_d_max map_d_mean")
+    global FRICTIONLESS
+    FRICTIONLESS = args.frictionless
+    print("size_mm elements press_s steps_s added  axial_% radial_% eject_kN crack  map_d_rms map_d_max map_d_mean"
+          "  rho_d_unload rho_d_eject")
     for size in args.sizes:
         _, t_press = run(ring(size))
         ds, t_steps = run(ring(size, steps=("pressing", "unloading", "ejection")))
         s = summary(ds)
         print(f"{size:7.4f} {s['n_el']:8d} {t_press:7.2f} {t_steps:7.2f} {t_steps / t_press - 1:5.0%} "
               f"{s['axial']:8.4f} {s['radial']:8.4f} {s['eject']:8.3f} {s['crack']:5d}  "
-              f"{s['rms']:9.4f} {s['max']:9.4f} {s['mean']:+10.4f}")
+              f"{s['rms']:9.4f} {s['max']:9.4f} {s['mean']:+10.4f}  {s['d_unload']:+12.4f} {s['d_eject']:+11.4f}")
     print("\nincrement convergence on the default mesh")
     print("maximum  axial_%  radial_%  eject_kN  map_d_rms")
     rows = []
