@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from capfit.rsm import Optimizer
+from capfit.rsm.report import identifiability, rsm_entries
 from capfit.rsm.uncertainty import in_ellipsoid
 from scipy import stats
 
@@ -148,6 +149,36 @@ def test_non_identifiable_direction_is_warned():
     reg = optimise(a, G, m).confidence_region()
     assert reg["beale"]["identifiable"] is False
     assert any(w.startswith("not identifiable") for w in reg["warnings"])
+
+
+def test_calibration_entries_report_the_least_squares_region():
+    a, G = problem(1)
+    m = a + G @ THETA + np.random.default_rng(2).normal(0, 0.02, N_PHOTO)
+    opt = optimise(a, G, m, by_specimen=m[None])
+    beale = opt.confidence_region(n_boot=10)["beale"]
+    params = rsm_entries(opt, n_boot=10)["parameters"]
+    for i, name in enumerate(("R", "alpha")):
+        centre, half = beale["centre"][i], beale["half_width"][i]
+        assert params[name]["identifiable"] is True
+        assert params[name]["interval_95"] == params[name]["map_region_95"]
+        assert params[name]["map_region_95"] == pytest.approx([centre - half, centre + half])
+        assert params[name]["value"] == opt.best()["point"][name]
+
+
+def test_calibration_entries_name_the_flat_direction():
+    a, G = problem(8, collinear=True)
+    m = a + G @ THETA + np.random.default_rng(9).normal(0, 0.02, N_PHOTO)
+    params = rsm_entries(optimise(a, G, m, by_specimen=m[None]), n_boot=10)["parameters"]
+    for name in ("R", "alpha"):
+        assert params[name]["identifiable"] is False and params[name]["value"] is None
+        assert "direction that moves it" in params[name]["reason"]
+        assert params[name]["advice"].startswith(f"fix {name}")
+
+
+def test_an_interval_wider_than_half_the_bounds_is_unidentifiable():
+    out = identifiability({"identifiable": True, "half_width": [0.3, 0.2]}, ["a", "b"], {"a": 0, "b": 0},
+                          {"a": 1, "b": 1})
+    assert "more than half the bound range" in out["a"] and out["b"] is None
 
 
 def test_optimum_on_a_bound_is_warned():

@@ -1,0 +1,118 @@
+"""The record of a finished calibration: calibration.yaml (the parameters with their intervals,
+identifiability, fit and provenance) and evaluations.csv (every FE evaluation of the search and
+of the mesh check).  The workflow's calibration rule calls :func:`write_calibration`."""
+from __future__ import annotations
+
+import csv
+import hashlib
+import io
+import os
+from importlib import metadata
+from pathlib import Path
+
+import yaml
+
+from solver.atomic_io import write_text_atomic
+
+from .estimate.gauss_newton import GaussNewton
+from .estimate.loading import load_optimiser
+from .estimate.report import calibration_entries
+from .rsm.report import rsm_entries
+from .workflow_io import point_string, to_builtins
+
+#: the packages whose versions calibration.yaml records
+RECORDED_PACKAGES = ("dpc-capfit", "numpy", "scipy", "numba", "xarray", "snakemake")
+#: the values of an evaluation written to evaluations.csv and calibration.yaml's at_best
+VALUE_COLUMNS = ("r", "ssr", "rmse", "bias", "wls")
+
+
+def file_sha256(path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _lab_model(inputs, params):
+    """The material tests' simulator for the profile-likelihood intervals, None without lab tests."""
+    lab_tests = getattr(inputs, "lab_tests", None)
+    if lab_tests is None:
+        return None
+    # the intervals simulate the material tests exactly (capfit.estimate.profile): numba compiles
+    os.environ.setdefault("NUMBA_CACHE_DIR", os.path.abspath(params.numba_cache))
+    from solver.fe.case import load_case
+
+    from .labtests import case_simulator, read_lab_tests
+
+    return case_simulator(load_case(inputs.case), read_lab_tests(lab_tests), params.fixed)
+
+
+def calibration_document(opt, fine, params, rounds: int, checksums, lab_model=None) -> dict:
+    """calibration.yaml as data: the record of search ``opt``, with ``fine`` the
+    mesh check's search (Gauss-Newton) or None; ``params``: case, fixed, n_boot, precision,
+    refinement; ``checksums``: the input files whose SHA-256 the record keeps."""
+    gauss_newton = isinstance(opt, GaussNewton)
+    if gauss_newton:
+        entries = calibration_entries(opt, params.precision, fine=fine, refinement=params.refinement,
+                                      lab_model=lab_model)
+        best = entries["estimator"].best()     # the refined search's estimate when the mesh check ran
+    else:
+        entries, best = rsm_entries(opt, params.n_boot), opt.best()
+    values = best["values"] if best else {}
+    doc = {
+        "case": params.case,
+        "parameters": entries["parameters"],
+        "fixed": dict(params.fixed),
+        "correlation": {"names": opt.names, "matrix": entries["correlation"]},
+        "method": "gauss_newton" if gauss_newton else "rsm",
+        "objective": "wls" if gauss_newton else opt.state["settings"]["objective"],
+        "at_best": {k: values.get(k) for k in ("r", "ssr", "rmse", "bias", "n")},
+        "run_key": point_string({**(best["point"] if best else {}), **params.fixed}),
+        "fe_evaluations": opt.n_evaluations,
+        "fe_failed": sum(e["status"] != "ok" for e in opt.state["evaluations"]),
+        "mesh_check_evaluations": fine.n_evaluations if fine is not None else 0,
+        "rounds": rounds,
+        "stopping_reason": opt.stopping_reason,
+        "warnings": entries["warnings"],
+        "provenance": {"software": {pkg: metadata.version(pkg) for pkg in RECORDED_PACKAGES},
+                       "inputs_sha256": {str(f): file_sha256(f) for f in checksums}},
+    }
+    if gauss_newton:
+        doc["determined"] = entries["determined"]
+        doc["measurement_bias"] = entries["offset"]
+        for key in ("fit", "discretisation", "lab_tests", "press_record"):
+            doc[key] = entries[key]
+        doc["precision"] = dict(params.precision)
+        doc["at_best"]["wls"] = values.get("wls")
+    return doc
+
+
+def evaluations_csv(opt, fine) -> str:
+    """One row per FE evaluation: the search's, then the mesh check's."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["evaluation", "stage", "round", *opt.names, "status", *VALUE_COLUMNS, "reason"])
+    stages = [("search", opt)] + ([("mesh_check", fine)] if fine is not None else [])
+    number = 0
+    for stage, search in stages:
+        for e in search.state["evaluations"]:
+            number += 1
+            v = e["values"]
+            w.writerow([number, stage, e["round"], *[repr(x) for x in e["point"]], e["status"],
+                        *["" if v.get(k) is None else v[k] for k in VALUE_COLUMNS], e["reason"]])
+    return buf.getvalue()
+
+
+def write_calibration(inputs, outputs, params) -> None:
+    """The calibration rule: inputs state (the last step's optimiser state, named ``step_<k>``),
+    optional fine_state (the mesh check), lab_tests and case, checksums; outputs calibration,
+    evaluations."""
+    opt = load_optimiser(inputs.state)
+    fine_state = getattr(inputs, "fine_state", None)
+    fine = load_optimiser(fine_state) if fine_state is not None else None
+    lab_model = _lab_model(inputs, params) if isinstance(opt, GaussNewton) else None
+    rounds = int(Path(inputs.state).stem.split("_")[-1])
+    doc = calibration_document(opt, fine, params, rounds, inputs.checksums, lab_model)
+    write_text_atomic(outputs.calibration, yaml.safe_dump(to_builtins(doc, nonfinite_to_none=True), sort_keys=False))
+    write_text_atomic(outputs.evaluations, evaluations_csv(opt, fine))
