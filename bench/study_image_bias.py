@@ -19,7 +19,7 @@ import numpy as np
 import xarray as xr
 import yaml
 
-from capfit.compare import photo_footprints
+from capfit.compare import measurement_matrix, photo_footprints
 from capfit.estimate.gauss_newton import GaussNewton
 from capfit.estimate.virtual_lab import FEMap
 
@@ -60,7 +60,7 @@ def main() -> None:
         for seed in range(args.first, args.end):
             with xr.open_dataset(measured_map(Path(tmp) / f"s{seed}", seed)) as mp:
                 fp = photo_footprints(mp)
-                meas = np.asarray(mp.density_by_specimen, float)[:, fp["index"]]
+                meas = measurement_matrix(mp)
             model = FEMap("config/tests/ring-coarse.yaml", _Footprints(fp), fixed={"alpha": 0.09})
             opt = GaussNewton.create({"R": (0.01, 1.5)}, {"R": 0.5}, meas, scale=args.scale)
             while not opt.done:

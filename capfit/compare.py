@@ -54,6 +54,15 @@ def photo_footprints(map_ds: xr.Dataset) -> dict:
     return out
 
 
+def measurement_matrix(map_ds: xr.Dataset) -> np.ndarray:
+    """The measured map's (specimen, photo) densities at the photos used (not ``excluded``),
+    NaN where a specimen lacks a photo: what the optimisers fit."""
+    if "density_by_specimen" not in map_ds.variables:
+        raise ValueError("measured map lacks 'density_by_specimen' (the per-specimen densities, "
+                         "('specimen', 'photo'), that python -m capfit measure writes)")
+    return np.asarray(map_ds["density_by_specimen"], dtype=float)[:, photo_footprints(map_ds)["index"]]
+
+
 def sample_points(r, z, width, height, n_sub: int) -> np.ndarray:
     """Sub-cell midpoints of each rectangle: shape (n_photo, n_sub**2, 2), columns (r, z) mm."""
     u = (np.arange(n_sub) + 0.5) / n_sub - 0.5
@@ -222,7 +231,7 @@ def compare(result: xr.Dataset, map_ds: xr.Dataset, variable: str = "density", n
         raise ValueError(f"measured map: photo {i} is not excluded but its {measured!r} is not finite")
     out = {"status": "ok", **measures(sim, mean)}
     if "density_by_specimen" in map_ds:
-        per = [measures(sim, row) for row in np.asarray(map_ds["density_by_specimen"], float)[:, fp["index"]]]
+        per = [measures(sim, row) for row in measurement_matrix(map_ds)]
         out["by_specimen"] = {k: [p[k] for p in per] for k in ("r", "ssr", "rmse", "bias", "n")}
     out["sim"] = sim.tolist()
     out["photo"] = fp["index"].tolist()

@@ -18,8 +18,6 @@ import csv
 import io
 import json
 
-import numpy as np
-
 from solver.atomic_io import write_text_atomic
 
 from .rsm.optimizer import DEFAULTS, Optimizer, point_key
@@ -44,12 +42,10 @@ def _float(text: str, what: str) -> float:
 
 
 def _measurement(map_path):
-    from .compare import photo_footprints
+    from .compare import measurement_matrix
     from .densitymap import read_map
 
-    ds = read_map(map_path)
-    idx = photo_footprints(ds)["index"]
-    return np.asarray(ds["density_by_specimen"], dtype=float)[:, idx]
+    return measurement_matrix(read_map(map_path))
 
 
 def _init(args) -> int:

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from capfit.compare import area_average, compare, measures, sample_points
+from capfit.compare import area_average, compare, measurement_matrix, measures, sample_points
 
 H = 0.25  # element size, mm
 
@@ -86,6 +86,15 @@ def map_dataset(r, z, by_spec, excluded):
                        "excluded": ("photo", np.asarray(excluded, bool))},
                       coords={"r": ("photo", r), "z": ("photo", z), "width": ("photo", np.full(n, 0.5)),
                               "height": ("photo", np.full(n, 0.65))})
+
+
+def test_measurement_matrix_keeps_specimens_and_drops_excluded_photos():
+    by_spec = np.array([[6.1, 6.2, 6.3, 6.4], [6.0, np.nan, 6.5, 6.6]])
+    mp = map_dataset(np.arange(4.0), np.ones(4), by_spec, [False, True, False, False])
+    m = measurement_matrix(mp)
+    np.testing.assert_array_equal(m, by_spec[:, [0, 2, 3]])
+    with pytest.raises(ValueError, match="density_by_specimen"):
+        measurement_matrix(mp.drop_vars("density_by_specimen"))
 
 
 def test_compare_uses_non_excluded_photos_and_specimens():

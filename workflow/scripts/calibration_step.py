@@ -11,9 +11,8 @@ import os
 # the lab tests' material-point kernels come from the workflow's numba cache (rule warm_numba)
 os.environ.setdefault("NUMBA_CACHE_DIR", os.path.abspath(snakemake.params.numba_cache))  # noqa: F821
 
-import numpy as np  # noqa: E402
 
-from capfit.compare import DamagedResult, compare_result_file, photo_footprints
+from capfit.compare import DamagedResult, compare_result_file, measurement_matrix
 from capfit.densitymap import read_map
 from capfit.estimate.gauss_newton import GaussNewton
 from capfit.estimate.loading import load_optimiser
@@ -43,8 +42,7 @@ def with_lab(point, result):
 
 if k == 0:
     mp = read_map(sm.input.map)
-    idx = photo_footprints(mp)["index"]
-    measurement = np.asarray(mp["density_by_specimen"], float)[:, idx]
+    measurement = measurement_matrix(mp)
     cls = GaussNewton if p.method == "gauss_newton" else Optimizer
     extra = {"lab": lab_measurement(tests)} if tests else {}
     if "press_record" in sm.input.keys():

@@ -19,7 +19,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import yaml  # noqa: E402
 
-from capfit.compare import photo_footprints  # noqa: E402
+from capfit.compare import measurement_matrix  # noqa: E402
 from capfit.densitymap import read_map  # noqa: E402
 from solver.atomic_io import write_text_atomic  # noqa: E402
 
@@ -40,8 +40,7 @@ def sim_at(point):
 
 
 mp = read_map(sm.input.map)
-idx = photo_footprints(mp)["index"]
-by_spec = np.asarray(mp["density_by_specimen"], float)[:, idx]
+by_spec = measurement_matrix(mp)
 n_spec = np.isfinite(by_spec).sum(axis=0)
 resid = by_spec - np.nanmean(by_spec, axis=0)
 s2 = float(np.nansum(resid ** 2) / np.sum(np.maximum(n_spec - 1, 0)) / np.mean(n_spec))
