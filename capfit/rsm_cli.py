@@ -92,7 +92,13 @@ def _compare(args) -> int:
     except ValueError as exc:
         raise ValueError(f"{args.result} against {args.map}: {exc}") from None
     out = {"point": point, **out}
-    write_text_atomic(args.output, json.dumps(out, indent=1, sort_keys=True) + "\n")
+    # rsm tell would read a NaN as a value: refuse it, naming the quantities it reached
+    finite = to_builtins(out, nonfinite_to_none=True)
+    nonfinite = [k for k in sorted(out) if finite[k] != to_builtins(out[k], nonfinite_to_none=False)]
+    if nonfinite:
+        raise ValueError(f"{args.output} not written: the comparison of {args.result} against {args.map} "
+                         f"gave non-finite {', '.join(nonfinite)} (a NaN in the simulated density?)")
+    write_json(args.output, out)
     print(f"wrote {args.output}: {out['status']}")
     return 0
 

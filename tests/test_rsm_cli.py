@@ -75,15 +75,20 @@ def complete_result(res):
     return res.assign_attrs(message="", case="{}", parameters="{}")
 
 
-def test_cli_compare_writes_values_for_tell(tmp_path):
-    # one square element per mm on [0, 4] x [0, 3]; density linear in r
+def write_compare_inputs(tmp_path, nan_element=None):
+    """result.nc: one square element per mm on [0, 4] x [0, 3], density 6 + 0.1 r (NaN in element
+    nan_element); map.nc: three photos of two specimens, each photo exactly one element.
+    Returns the photos' r and the (specimen, photo) measurement."""
     n_r, n_z = 4, 3
     R, Z = np.meshgrid(np.arange(n_r + 1.0), np.arange(n_z + 1.0), indexing="ij")
     node = lambda i, j: i * (n_z + 1) + j
     conn = np.array([[node(i, j), node(i + 1, j), node(i + 1, j + 1), node(i, j + 1)]
                      for i in range(n_r) for j in range(n_z)])
     rc, zc = R.ravel()[conn].mean(1), Z.ravel()[conn].mean(1)
-    res = xr.Dataset({"density": ("element", 6.0 + 0.1 * rc), "density_pl": ("element", 6.0 + 0.1 * rc),
+    density = 6.0 + 0.1 * rc
+    if nan_element is not None:
+        density[nan_element] = np.nan
+    res = xr.Dataset({"density": ("element", density), "density_pl": ("element", 6.0 + 0.1 * rc),
                       "node_r": ("node", R.ravel()), "node_z": ("node", Z.ravel()),
                       "connectivity": (("element", "corner"), conn)},
                      coords={"r": ("element", rc), "z": ("element", zc)}, attrs={"status": "converged"})
@@ -95,6 +100,11 @@ def test_cli_compare_writes_values_for_tell(tmp_path):
                     coords={"r": ("photo", pr), "z": ("photo", pz), "width": ("photo", [1.0] * 3),
                             "height": ("photo", [1.0] * 3)})
     mp.to_netcdf(tmp_path / "map.nc")
+    return pr, meas
+
+
+def test_cli_compare_writes_values_for_tell(tmp_path):
+    pr, meas = write_compare_inputs(tmp_path)
     out = tmp_path / "values.json"
     assert main(["rsm", "compare", str(tmp_path / "result.nc"), str(tmp_path / "map.nc"),
                  "--point", "R=0.3", "-o", str(out)]) == 0
@@ -103,3 +113,13 @@ def test_cli_compare_writes_values_for_tell(tmp_path):
     assert np.allclose(v["sim"], 6.0 + 0.1 * pr)
     d = 6.0 + 0.1 * pr - meas.mean(0)
     assert v["ssr"] == pytest.approx(d @ d) and v["point"] == {"R": 0.3}
+
+
+def test_cli_compare_refuses_a_nan_instead_of_writing_invalid_json(tmp_path, capsys):
+    write_compare_inputs(tmp_path, nan_element=1)      # element 1 (r 0.5, z 1.5) holds photo 0
+    out = tmp_path / "values.json"
+    assert main(["rsm", "compare", str(tmp_path / "result.nc"), str(tmp_path / "map.nc"),
+                 "--point", "R=0.3", "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert f"{out} not written" in err and "non-finite" in err and "ssr" in err and "sim" in err
+    assert not out.exists()
