@@ -153,6 +153,15 @@ class Specimen:
     relative_offset: float = 0.0
 
 
+def specimens_with_scatter(names, scatter: float, seed: int) -> tuple[Specimen, ...]:
+    """Specimens staged 0.1 mm (x) and 0.05 mm (y) apart, each with a relative-density offset of
+    standard deviation ``scatter`` drawn from ``seed``."""
+    rng = np.random.default_rng([seed, 2**31])  # a stream apart from the photos'
+    return tuple(Specimen(str(name), stage_offset=(round(0.1 * k, 3), round(0.05 * k, 3)),
+                          relative_offset=float(scatter * rng.standard_normal()))
+                 for k, name in enumerate(names))
+
+
 @dataclass
 class VirtualExperiment:
     """Synthetic micrographs of `density(r, z)` (vectorised, g/cm3, r and z in mm)."""
@@ -167,6 +176,7 @@ class VirtualExperiment:
     image_format: str = "png"
     edges: dict | None = None  # section edges for the case file; default: the grid's region
     symmetry: tuple[str, ...] = ()
+    exclude: dict = field(default_factory=lambda: {"columns": 0, "rows": 0})  # the case file's edge exclusion
 
     def photos(self) -> list[dict]:
         """One dict per photo: specimen, image name, x, y (photo frame, mm), r, z, target."""
@@ -198,7 +208,7 @@ class VirtualExperiment:
             "tolerance": 0.05,
             "edges": {k: [float(v) for v in edges[k]] for k in ("r", "z")},
             "symmetry": list(self.symmetry),
-            "exclude": {"columns": 0, "rows": 0},
+            "exclude": dict(self.exclude),
             "specimens": {s.name: {"origin": [round(self.grid.r[0] - s.stage_offset[0], 9),
                                               round(self.grid.z[1] + s.stage_offset[1], 9)],
                                    "axes": [1, -1]} for s in self.specimens},
@@ -233,3 +243,24 @@ def _write_csv(path: Path, rows: list[dict], columns: list[str]) -> None:
         writer = csv.DictWriter(fh, columns, extrasaction="ignore", lineterminator="\n")
         writer.writeheader()
         writer.writerows(rows)
+
+
+def field_from_netcdf(path: str, variable: str):
+    """rho(r, z) interpolated linearly (nearest outside the hull) from a dataset's variable and its r, z."""
+    import xarray as xr
+    from scipy.interpolate import LinearNDInterpolator, NearestNDInterpolator
+
+    with xr.open_dataset(path) as ds:
+        for name in (variable, "r", "z"):
+            if name not in ds.variables:
+                raise ValueError(f"{path}: no variable {name!r} (need {variable}, r, z)")
+        v, r, z = xr.broadcast(ds[variable], ds["r"], ds["z"])
+        pts = np.c_[r.values.ravel(), z.values.ravel()]
+        vals = v.values.ravel().astype(float)
+    ok = np.isfinite(vals)
+    lin, near = LinearNDInterpolator(pts[ok], vals[ok]), NearestNDInterpolator(pts[ok], vals[ok])
+
+    def density(rq, zq):
+        out = lin(rq, zq)
+        return np.where(np.isfinite(out), out, near(rq, zq))
+    return density

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .synth import Grid, Optics, PoreModel, Specimen, VirtualExperiment
+from .synth import Grid, Optics, PoreModel, VirtualExperiment, field_from_netcdf, specimens_with_scatter
 
 #: Names an --field expression may use besides r and z (mm).
 FIELD_NAMES = {name: getattr(np, name) for name in
@@ -21,27 +21,6 @@ def field_from_expression(text: str):
     def density(r, z):
         value = eval(code, {"__builtins__": {}}, {**FIELD_NAMES, "r": r, "z": z})
         return np.broadcast_to(np.asarray(value, float), np.shape(r))
-    return density
-
-
-def field_from_netcdf(path: str, variable: str):
-    """rho(r, z) interpolated linearly (nearest outside the hull) from a dataset's variable and its r, z."""
-    import xarray as xr
-    from scipy.interpolate import LinearNDInterpolator, NearestNDInterpolator
-
-    with xr.open_dataset(path) as ds:
-        for name in (variable, "r", "z"):
-            if name not in ds.variables:
-                raise ValueError(f"{path}: no variable {name!r} (need {variable}, r, z)")
-        v, r, z = xr.broadcast(ds[variable], ds["r"], ds["z"])
-        pts = np.c_[r.values.ravel(), z.values.ravel()]
-        vals = v.values.ravel().astype(float)
-    ok = np.isfinite(vals)
-    lin, near = LinearNDInterpolator(pts[ok], vals[ok]), NearestNDInterpolator(pts[ok], vals[ok])
-
-    def density(rq, zq):
-        out = lin(rq, zq)
-        return np.where(np.isfinite(out), out, near(rq, zq))
     return density
 
 
@@ -93,10 +72,7 @@ def _check_options(args) -> None:
 def run(args) -> int:
     _check_options(args)
     density = field_from_expression(args.field) if args.field else field_from_netcdf(args.field_nc, args.variable)
-    rng = np.random.default_rng([args.seed, 2**31])  # specimen offsets: a stream apart from the photos'
-    specimens = tuple(Specimen(name, stage_offset=(round(0.1 * k, 3), round(0.05 * k, 3)),
-                               relative_offset=float(args.specimen_scatter * rng.standard_normal()))
-                      for k, name in enumerate(args.specimens))
+    specimens = specimens_with_scatter(args.specimens, args.specimen_scatter, args.seed)
     optics = Optics(illumination=args.illumination, gain=args.gain, contrast_jitter=args.contrast_jitter,
                     blur=args.blur, noise=args.noise, bit_depth=args.bit_depth,
                     tint=(1.0, 0.93, 0.62) if args.rgb else None)

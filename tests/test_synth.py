@@ -9,8 +9,9 @@ import xarray as xr
 from capfit import imaging
 from capfit.cli import main
 from capfit.manifest import read_manifest, read_plan
-from capfit.synth import Grid, Optics, PoreModel, Specimen, VirtualExperiment, render_photo, render_pores
-from capfit.synth_cli import field_from_expression, field_from_netcdf
+from capfit.synth import (Grid, Optics, PoreModel, Specimen, VirtualExperiment, field_from_netcdf, render_photo,
+                          render_pores, specimens_with_scatter)
+from capfit.synth_cli import field_from_expression
 
 
 def _exp(**kw):
@@ -78,6 +79,22 @@ def test_written_set_registers_back_onto_the_section(tmp_path):
     # the target follows the field at the photo centre
     np.testing.assert_allclose(truth["target_relative_density"], (6.2 + 0.1 * truth["z"]) / 7.85)
     assert (truth["solid_fraction"] - truth["target_relative_density"]).abs().max() < 0.03
+
+
+def test_the_plan_carries_the_edge_exclusion(tmp_path):
+    _exp(exclude={"columns": 1, "rows": 2}).write(tmp_path)
+    plan = read_plan(tmp_path / "case.yaml")
+    assert (plan.exclude_columns, plan.exclude_rows) == (1, 2)
+    _exp().write(tmp_path / "none")
+    assert read_plan(tmp_path / "none" / "case.yaml").exclude_rows == 0
+
+
+def test_specimen_scatter_is_seeded_and_staged():
+    first, again = (specimens_with_scatter(["A", "B", "C"], 0.01, seed=5) for _ in range(2))
+    assert first == again
+    assert [s.stage_offset for s in first] == [(0.0, 0.0), (0.1, 0.05), (0.2, 0.1)]
+    assert len({s.relative_offset for s in first}) == 3
+    assert all(s.relative_offset == 0.0 for s in specimens_with_scatter(["A", "B"], 0.0, seed=5))
 
 
 def test_field_expression():

@@ -1,16 +1,15 @@
 """Snakemake script: a virtual experiment (synthetic micrographs) of a truth field: a committed
 file or the workflow's own truth run (demo.truth_parameters).
 
-Calls ``python -m capfit synth`` with the config's settings, then writes the
-measurement plan (the generated registration with the config's edge exclusion).
+The photos, manifest and measurement plan (the registration with the config's edge exclusion)
+of capfit.synth, as ``python -m capfit synth`` writes them.
 """
 from pathlib import Path
 
 import xarray as xr
-import yaml
 
-from capfit.cli import main as capfit_main
 from capfit.run_store import quarantine
+from capfit.synth import Grid, PoreModel, VirtualExperiment, field_from_netcdf, specimens_with_scatter
 from solver.fe.case import load_case
 
 sm = snakemake  # noqa: F821  (injected by Snakemake)
@@ -40,19 +39,14 @@ if sm.params.section is not None:
     out.mkdir(parents=True, exist_ok=True)
     field = str(out / "truth_section.nc")
     write_result(on_section(read_result(sm.input.truth), sm.params.section), field)
-argv = ["synth", str(out), "--field-nc", field, "--theoretical-density", repr(rho_th),
-        "--r", *map(repr, demo["region"]["r"]), "--z", *map(repr, demo["region"]["z"]),
-        "--photo", *map(repr, demo["photo"]), "--pixels", *map(str, demo["pixels"]),
-        "--specimens", *demo["specimens"], "--seed", str(demo["seed"]),
-        "--pore-radius", repr(demo["pore_radius"]), "--specimen-scatter", repr(demo["specimen_scatter"])]
-if demo["symmetry"]:
-    argv += ["--symmetry", *demo["symmetry"]]
+r_range, z_range = (tuple(float(v) for v in demo["region"][k]) for k in ("r", "z"))
+experiment = VirtualExperiment(
+    density=field_from_netcdf(field, "density"), theoretical_density=float(rho_th),
+    grid=Grid(r_range, z_range, float(demo["photo"][0]), float(demo["photo"][1]), tuple(int(n) for n in demo["pixels"])),
+    specimens=specimens_with_scatter(demo["specimens"], float(demo["specimen_scatter"]), int(demo["seed"])),
+    pores=PoreModel(median_radius=float(demo["pore_radius"])), seed=int(demo["seed"]),
+    symmetry=tuple(demo["symmetry"] or ()), exclude=dict(sm.params.exclude))
+manifest = experiment.write(out)
 with open(sm.log[0], "w") as log:
-    log.write("python -m capfit " + " ".join(argv) + "\n")
-code = capfit_main(argv)
-if code:
-    raise SystemExit(f"capfit synth failed with exit code {code}; see {sm.log[0]}")
-plan_path = out / "case.yaml"
-plan = yaml.safe_load(plan_path.read_text())
-plan["measurement"]["exclude"] = dict(sm.params.exclude)
-plan_path.write_text(yaml.safe_dump(plan, sort_keys=False))
+    log.write(f"{manifest}: {len(experiment.photos())} photos of {field}; truth in {manifest.with_name('truth.csv')}, "
+              f"measurement plan in {manifest.with_name('case.yaml')}\n")
