@@ -9,7 +9,7 @@ import pytest
 
 from capfit.workflow_io import to_builtins, write_json
 from solver import atomic_io
-from solver.atomic_io import atomic_output, write_text_atomic
+from solver.atomic_io import atomic_output, save_figure, write_text_atomic
 
 
 @pytest.fixture
@@ -82,6 +82,22 @@ def test_a_taken_temporary_name_is_never_reused(tmp_path, monkeypatch):
     with atomic_output(out) as tmp:
         assert tmp == str(tmp_path / ".a.txt.0001.txt")
     assert taken.read_text() == "someone else's"
+
+
+def test_a_figure_is_saved_in_its_extension_s_format_or_not_at_all(tmp_path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots()
+    ax.plot([0, 1], [1, 0])
+    save_figure(fig, tmp_path / "line.png", dpi=50)
+    assert (tmp_path / "line.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    with pytest.raises(TypeError):
+        save_figure(fig, tmp_path / "broken.png", dpi=50, no_such_option=1)
+    plt.close(fig)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["line.png"]
 
 
 def test_to_builtins_makes_plain_python():

@@ -21,7 +21,7 @@ import yaml  # noqa: E402
 
 from capfit.compare import measurement_matrix  # noqa: E402
 from capfit.densitymap import read_map  # noqa: E402
-from solver.atomic_io import write_text_atomic  # noqa: E402
+from solver.atomic_io import save_figure, write_text_atomic  # noqa: E402
 
 sm = snakemake  # noqa: F821  (injected by Snakemake)
 p = sm.params
@@ -85,7 +85,7 @@ for ax, val, title in ((axes[0], np.log10(ssr), "log10 SSR (g²/cm⁶)"), (axes[
     ax.set_ylabel("alpha")
     ax.set_title(title)
     ax.legend()
-fig.savefig(sm.output.plot, dpi=110)
+save_figure(fig, sm.output.plot, dpi=110)
 plt.close(fig)
 with open(sm.log[0], "w") as log:
     log.write(yaml.safe_dump(doc, sort_keys=False))

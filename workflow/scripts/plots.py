@@ -16,6 +16,7 @@ from matplotlib.patches import Rectangle  # noqa: E402
 
 from capfit.densitymap import read_map  # noqa: E402
 from capfit.estimate.loading import load_optimiser  # noqa: E402
+from solver.atomic_io import save_figure  # noqa: E402
 
 sm = snakemake  # noqa: F821  (injected by Snakemake)
 
@@ -54,7 +55,7 @@ def map_panels(map_path, compare_path, out, title, axis="radius"):
         fig.colorbar(sm_, ax=axes, label="density (g/cm³)", shrink=0.8)
         r_text = "undefined" if cmp.get("r") is None else f"{cmp['r']:.3f}"
         fig.suptitle(f"{title}: r = {r_text}, RMSE = {cmp['rmse']:.4f} g/cm³, bias = {cmp['bias']:+.4f} g/cm³")
-    fig.savefig(out, dpi=110)
+    save_figure(fig, out, dpi=110)
     plt.close(fig)
 
 
@@ -103,7 +104,7 @@ def search_plots(searches, surface_out, objective_out):
     fig.colorbar(s, ax=ax, label=f"{obj} ({label_r})")
     ax.legend(loc="best", fontsize=8)
     ax.set_title("design points and search path")
-    fig.savefig(surface_out, dpi=110)
+    save_figure(fig, surface_out, dpi=110)
     plt.close(fig)
     fig, ax = plt.subplots(figsize=(6, 3.5), constrained_layout=True)
     first = 1
@@ -119,7 +120,7 @@ def search_plots(searches, surface_out, objective_out):
     ax.set_xlabel("FE evaluation")
     ax.set_ylabel(f"{obj} (dashed: best so far)")
     ax.legend(fontsize=8)
-    fig.savefig(objective_out, dpi=110)
+    save_figure(fig, objective_out, dpi=110)
     plt.close(fig)
 
 map_panels(sm.input.cal_map, sm.input.cal_compare, sm.output.maps, "calibration at the optimum", sm.params.cal_axis)
