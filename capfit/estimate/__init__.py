@@ -5,7 +5,11 @@ finite-difference and secant FE sensitivities, and linearised confidence interva
 :mod:`.gauss_newton`    the search behind an ask/tell interface with a JSON state;
 :mod:`.inference`       covariance, 95 % intervals, identifiability, determined combinations;
 :mod:`.discretisation`  the mesh check: the search on two meshes and the GCI allowance;
+:mod:`.profile`         profile-likelihood intervals;
+:mod:`.prefit`          the start moved onto the material tests (no FE run);
 :mod:`.design`          predicted intervals of candidate data sets at the estimate;
+:mod:`.report`          the calibration.yaml entries of an estimate;
+:mod:`.loading`         either optimiser's saved state, by its format tag;
 :mod:`.virtual_lab`     in-process FE maps and noise for recovery and coverage studies.
 
 See ``docs/estimation.md``.

@@ -3,7 +3,10 @@
 - :mod:`.elastic`   E, G, nu from resonant frequencies (ASTM E1876-15), fits of E(rho), nu(rho);
 - :mod:`.strength`  d and beta from uniaxial compression + Brazilian disc (seed Equations 21-23);
 - :mod:`.hardening` pb(ev_pl) from isostatic or closed-die compaction, fits of Equation 12 and
-  pb = A exp(B ev).
+  pb = A exp(B ev);
+- :mod:`.sheets`    reading the test sheets (CSV);
+- :mod:`.fits`      the least-squares fits they share, with goodness of fit;
+- :mod:`.build`     a material card assembled from the reduced sheets.
 
 Each reduction refuses physically impossible results with :class:`ReductionError`.
 """

@@ -2,8 +2,11 @@
 
 :mod:`.design`  coded/natural transforms, factorial and central composite designs;
 :mod:`.model`   least-squares polynomial fits, PRESS, canonical and ridge analysis;
-:mod:`.optimizer` the sequential strategy behind an ask/tell interface (JSON state);
-:mod:`.uncertainty` Beale-type and bootstrap confidence regions, identifiability.
+:mod:`.strategy` the sequential strategy's phase decisions on the optimiser's state;
+:mod:`.surrogate` the next candidate from fitted second-order surfaces;
+:mod:`.optimizer` the strategy behind an ask/tell interface (JSON state);
+:mod:`.uncertainty` Beale-type and bootstrap confidence regions, identifiability;
+:mod:`.report`  the calibration.yaml entries of a response-surface search.
 
 See ``docs/optimiser.md`` for the strategy, the stopping rules and the state file.
 """
