@@ -30,9 +30,19 @@ def snakemake_cmd(*args, config=CONFIG):
     return [sys.executable, "-m", "snakemake", "--cores", "2", *args, "--configfile", config]
 
 
-def snakemake(wd: Path, *args, config=CONFIG, timeout=420) -> str:
-    proc = subprocess.run(snakemake_cmd(*args, config=config), cwd=wd, capture_output=True, text=True,
-                          timeout=timeout)
+#: seconds a workflow run in a test may take: the coarse run took nearly 10 minutes at nice 19 on
+#: 2 cores shared with other work (420 s was not enough); a hang still fails, with the log so far
+RUN_TIMEOUT = 1200
+
+
+def snakemake(wd: Path, *args, config=CONFIG, timeout=RUN_TIMEOUT) -> str:
+    try:
+        proc = subprocess.run(snakemake_cmd(*args, config=config), cwd=wd, capture_output=True, text=True,
+                              timeout=timeout)
+    except subprocess.TimeoutExpired as exc:
+        so_far = "".join(s.decode() if isinstance(s, bytes) else s for s in (exc.stdout, exc.stderr) if s)
+        raise AssertionError(f"snakemake {' '.join(args)} in {wd} still running after {timeout} s "
+                             f"(a hang?); its log so far:\n{so_far[-4000:]}") from None
     out = proc.stdout + proc.stderr
     assert proc.returncode == 0, out[-4000:]
     return out
