@@ -134,16 +134,20 @@ def frozen_case(role, refinement=1.0, mesh_size=None, material=None):
     ``refinement``: the mesh's element size divided by it (the mesh check's case); ``mesh_size``:
     the element size itself; ``material``: card values replaced (a virtual experiment's truth).
     """
-    return _frozen_case(role, float(refinement), mesh_size, tuple(sorted((material or {}).items())))
+    case_file = config[role]["fe_case"]
+    # keyed on the file's mtime too: a case file edited while Snakemake runs is read again
+    return _frozen_case(role, case_file, os.stat(case_file).st_mtime_ns, float(refinement), mesh_size,
+                        tuple(sorted((material or {}).items())))
 
 
 @functools.lru_cache(maxsize=None)
-def _frozen_case(role, refinement, mesh_size, material):
-    """frozen_case, read and validated once per (role, refinement, mesh_size, material items)."""
+def _frozen_case(role, case_file, case_mtime_ns, refinement, mesh_size, material):
+    """frozen_case, read and validated once per (role, case file and its mtime, refinement,
+    mesh_size, material items)."""
     material = dict(material)
     from solver.fe.case import load_case
 
-    case = load_case(config[role]["fe_case"]).to_dict()
+    case = load_case(case_file).to_dict()
     if mesh_size is None:
         mesh_size = config[role].get("mesh_size")      # the config's element size over the case file's
     if mesh_size is not None:
