@@ -1,5 +1,5 @@
 """Small I/O helpers shared by the optimisers and the workflow scripts: JSON-plain data, strict
-JSON files, and the run keys of design points."""
+JSON files, figures written atomically, and the run keys of design points."""
 from __future__ import annotations
 
 import json
@@ -8,7 +8,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from solver.atomic_io import write_text_atomic
+from solver.atomic_io import atomic_output, write_text_atomic
 
 
 def to_builtins(obj, *, nonfinite_to_none: bool):
@@ -44,6 +44,13 @@ def to_builtins(obj, *, nonfinite_to_none: bool):
 def write_json(path, obj) -> None:
     """Write ``obj`` (JSON-plain, finite) to ``path`` as strict JSON, atomically."""
     write_text_atomic(path, json.dumps(obj, indent=1, sort_keys=True, allow_nan=False) + "\n")
+
+
+def save_figure(fig, path, **options) -> None:
+    """``fig.savefig(path, **options)`` (a matplotlib figure) atomically: the format follows
+    ``path``'s extension, as the temporary file has it too."""
+    with atomic_output(path) as tmp:
+        fig.savefig(tmp, **options)
 
 
 def point_string(values: dict) -> str:

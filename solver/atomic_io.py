@@ -48,10 +48,3 @@ def write_text_atomic(path, text: str) -> None:
     """Write ``text`` to ``path`` atomically, newlines as given (no translation)."""
     with atomic_output(path) as tmp, open(tmp, "w", newline="") as fh:
         fh.write(text)
-
-
-def save_figure(fig, path, **options) -> None:
-    """``fig.savefig(path, **options)`` (a matplotlib figure) atomically: the format follows
-    ``path``'s extension, as the temporary file has it too."""
-    with atomic_output(path) as tmp:
-        fig.savefig(tmp, **options)
