@@ -24,8 +24,8 @@ import numpy as np
 from skimage import io
 
 from capfit.cli import main as capfit_main
-from capfit.imaging import Segmentation
-from capfit.imaging_batch import analyse_set
+from capfit.measure.imaging import Segmentation
+from capfit.measure.imaging_batch import analyse_set
 from capfit.synth import PoreModel, Optics, render_photo, render_pores
 
 SHAPE = (1224, 1632)  # rows, columns: 2.0 megapixels, 4:3 like the 0.65 x 0.50 mm photos

@@ -1,9 +1,7 @@
 """capfit: calibration of the DPC model against measured density maps.
 
-Measurement: :mod:`.imaging` (one micrograph), :mod:`.imaging_batch` (a set of photos),
-:mod:`.manifest` (photo manifest and registration), :mod:`.densitymap_measure`,
-:mod:`.densitymap` and :mod:`.densitymap_poly` (the measured map), :mod:`.synth` (virtual
-experiments).  Comparison and calibration: :mod:`.compare` (simulated against measured map),
+Measurement: :mod:`.measure` (micrographs to the measured map: manifest, image analysis,
+density map), :mod:`.synth` (virtual experiments).  Comparison and calibration: :mod:`.compare` (simulated against measured map),
 :mod:`.estimate` (Gauss-Newton search and intervals), :mod:`.rsm` (Box-Wilson response
 surfaces), :mod:`.labtests` and :mod:`.press` (material tests and press records as
 observables), :mod:`.calibration_record` (calibration.yaml and evaluations.csv).  Material

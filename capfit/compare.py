@@ -252,7 +252,7 @@ def compare_result_file(result_path, map_ds: xr.Dataset, *, variable: str = "den
     and raises DamagedResult naming both paths."""
     from solver.fe.result import ResultFileError, read_result
 
-    from .densitymap_poly import fit as poly_fit
+    from .measure.densitymap_poly import fit as poly_fit
     from .press import read_press_record, simulate_press
     from .run_store import quarantine
 

@@ -219,7 +219,7 @@ def _inside(region, case, key, plane=None):
 
 def _plan_inside(path, key, case, plane=None):
     """The plan's measured region (its edges) inside the part's section."""
-    from capfit.manifest import ManifestError, read_plan
+    from capfit.measure.manifest import ManifestError, read_plan
 
     try:
         plan = read_plan(path)

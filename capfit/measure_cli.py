@@ -4,8 +4,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from .imaging import Segmentation
-from .manifest import Plan, read_plan
+from .measure.imaging import Segmentation
+from .measure.manifest import Plan, read_plan
 
 
 def segmentation_from(text: str, min_pore_area: int, background_order: int) -> Segmentation:
@@ -50,8 +50,8 @@ def add_parser(subparsers) -> None:
 
 
 def run(args) -> int:
-    from .densitymap import write_dataset, write_png
-    from .densitymap_measure import Settings, measure
+    from .measure.densitymap import write_dataset, write_png
+    from .measure.densitymap_measure import Settings, measure
 
     if args.case:
         plan = read_plan(args.case)

@@ -43,7 +43,7 @@ def _float(text: str, what: str) -> float:
 
 def _measurement(map_path):
     from .compare import measurement_matrix
-    from .densitymap import read_map
+    from .measure.densitymap import read_map
 
     return measurement_matrix(read_map(map_path))
 
@@ -84,7 +84,7 @@ def _compare(args) -> int:
     from solver.fe.result import read_result
 
     from .compare import compare
-    from .densitymap import read_map
+    from .measure.densitymap import read_map
     point = {n: _float(v, f"--point {n}") for n, v in _pairs(args.point, "--point").items()}
     res, mp = read_result(args.result), read_map(args.map)
     try:

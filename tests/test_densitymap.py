@@ -4,9 +4,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from capfit import densitymap as dm
-from capfit import densitymap_poly as poly
-from capfit.manifest import Plan
+from capfit.measure import densitymap as dm
+from capfit.measure import densitymap_poly as poly
+from capfit.measure.manifest import Plan
 
 
 def _grid(n_r, n_z, r0=7.35, dr=0.65, z0=7.75, dz=0.5):

@@ -6,8 +6,8 @@ import pytest
 from scipy import ndimage
 from skimage import io
 
-from capfit import imaging
-from capfit.imaging import Image, ImageError, Segmentation
+from capfit.measure import imaging
+from capfit.measure.imaging import Image, ImageError, Segmentation
 from capfit.synth import Optics, PoreModel, render_photo, render_pores
 
 SHAPE = (300, 400)  # rows, columns

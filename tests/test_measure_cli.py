@@ -243,7 +243,7 @@ def test_bad_case_key(work, capsys):
 
 
 def test_row_col_given_or_derived(work, capsys):
-    from capfit.manifest import read_manifest, read_plan
+    from capfit.measure.manifest import read_manifest, read_plan
     plan = read_plan(work / "case.yaml")
     derived = read_manifest(work / "manifest.csv", plan)
     a = derived[derived["specimen"] == "A"]

@@ -6,9 +6,9 @@ import pandas as pd
 import pytest
 import xarray as xr
 
-from capfit import imaging
+from capfit.measure import imaging
 from capfit.cli import main
-from capfit.manifest import read_manifest, read_plan
+from capfit.measure.manifest import read_manifest, read_plan
 from capfit.synth import (Grid, Optics, PoreModel, Specimen, VirtualExperiment, field_from_netcdf, render_photo,
                           render_pores, specimens_with_scatter)
 from capfit.synth_cli import field_from_expression

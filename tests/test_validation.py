@@ -176,7 +176,7 @@ def _plan(tmp_path, **measurement):
 
 def test_manifest_plan_refuses_text_like_the_card(tmp_path):
     """The plan read '1.5' as 1.5 (float(value)); the card refused it.  Both refuse it now."""
-    from capfit.manifest import ManifestError, read_plan
+    from capfit.measure.manifest import ManifestError, read_plan
 
     assert read_plan(_plan(tmp_path, tolerance=0.5)).tolerance == 0.5
     f = _plan(tmp_path, tolerance="1.5")
@@ -197,7 +197,7 @@ def test_manifest_plan_refuses_text_like_the_card(tmp_path):
     ({"edges": {"r": [2, 1], "z": [0, 1]}}, "key 'measurement.edges.r': needs high > low (got [2, 1])"),
 ])
 def test_manifest_plan_follows_the_shared_policy(tmp_path, measurement, expected):
-    from capfit.manifest import ManifestError, read_plan
+    from capfit.measure.manifest import ManifestError, read_plan
 
     f = _plan(tmp_path, **measurement)
     with pytest.raises(ManifestError) as err:

@@ -13,7 +13,7 @@ os.environ.setdefault("NUMBA_CACHE_DIR", os.path.abspath(snakemake.params.numba_
 
 
 from capfit.compare import DamagedResult, compare_result_file, measurement_matrix
-from capfit.densitymap import read_map
+from capfit.measure.densitymap import read_map
 from capfit.estimate.gauss_newton import GaussNewton
 from capfit.estimate.loading import load_optimiser
 from capfit.labtests import LabTestError, case_simulator, lab_measurement, read_lab_tests

@@ -1,6 +1,6 @@
 """Snakemake script: density extraction and comparison of one FE result with a measured map."""
 from capfit.compare import DamagedResult, compare_result_file
-from capfit.densitymap import read_map
+from capfit.measure.densitymap import read_map
 from capfit.workflow_io import parse_point, write_json
 
 sm = snakemake  # noqa: F821  (injected by Snakemake)

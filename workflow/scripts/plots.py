@@ -14,7 +14,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.patches import Rectangle  # noqa: E402
 
-from capfit.densitymap import read_map  # noqa: E402
+from capfit.measure.densitymap import read_map  # noqa: E402
 from capfit.estimate.loading import load_optimiser  # noqa: E402
 from capfit.workflow_io import save_figure  # noqa: E402
 

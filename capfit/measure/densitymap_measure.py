@@ -1,10 +1,10 @@
 """The measurement stage: manifest + plan -> the measured map as an xarray Dataset.
 
-Steps: validate the manifest against the plan (manifest.py), analyse the photos
-(imaging_batch.py), warn on photos whose contrast or threshold departs from the
+Steps: validate the manifest against the plan (.manifest), analyse the photos
+(.imaging_batch), warn on photos whose contrast or threshold departs from the
 set's median by more than a margin, match positions across specimens, flag
 outliers, average, exclude edge photos, fit the polynomial map
-(densitymap_poly.py), compare with the specimens' bulk densities.
+(.densitymap_poly), compare with the specimens' bulk densities.
 """
 from __future__ import annotations
 

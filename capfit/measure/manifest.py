@@ -34,7 +34,7 @@ import pandas as pd
 import yaml
 from scipy.spatial import cKDTree
 
-from .csv_rows import number as cell_number
+from ..csv_rows import number as cell_number
 
 REQUIRED_COLUMNS = ("image", "specimen", "x", "y", "width", "height")
 BOUNDARIES = ("r_min", "r_max", "z_min", "z_max")
