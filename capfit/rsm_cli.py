@@ -18,8 +18,6 @@ import csv
 import io
 import json
 
-import numpy as np
-
 from solver.atomic_io import write_text_atomic
 from solver.validation import name_value_pairs
 
@@ -35,12 +33,10 @@ def _float(text: str, what: str) -> float:
 
 
 def _measurement(map_path):
-    from .compare import photo_footprints
-    from .densitymap import read_map
+    from .compare import measurement_matrix
+    from .measure.densitymap import read_map
 
-    ds = read_map(map_path)
-    idx = photo_footprints(ds)["index"]
-    return np.asarray(ds["density_by_specimen"], dtype=float)[:, idx]
+    return measurement_matrix(read_map(map_path))
 
 
 def _init(args) -> int:
@@ -79,7 +75,7 @@ def _compare(args) -> int:
     from solver.fe.result import read_result
 
     from .compare import compare
-    from .densitymap import read_map
+    from .measure.densitymap import read_map
     point = {n: _float(v, f"--point {n}") for n, v in name_value_pairs(args.point, "--point").items()}
     res, mp = read_result(args.result), read_map(args.map)
     try:
@@ -87,7 +83,13 @@ def _compare(args) -> int:
     except ValueError as exc:
         raise ValueError(f"{args.result} against {args.map}: {exc}") from None
     out = {"point": point, **out}
-    write_text_atomic(args.output, json.dumps(out, indent=1, sort_keys=True) + "\n")
+    # rsm tell would read a NaN as a value: refuse it, naming the quantities it reached
+    finite = to_builtins(out, nonfinite_to_none=True)
+    nonfinite = [k for k in sorted(out) if finite[k] != to_builtins(out[k], nonfinite_to_none=False)]
+    if nonfinite:
+        raise ValueError(f"{args.output} not written: the comparison of {args.result} against {args.map} "
+                         f"gave non-finite {', '.join(nonfinite)} (a NaN in the simulated density?)")
+    write_json(args.output, out)
     print(f"wrote {args.output}: {out['status']}")
     return 0
 
