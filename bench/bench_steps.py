@@ -33,12 +33,9 @@ REGION = {"r": (7.35, 11.2), "z": (15.5, 23.25)}
 PHOTO = (0.50, 0.65)
 
 
-FRICTIONLESS = False
-
-
-def ring(size=None, maximum=None, steps=("pressing",)):
+def ring(size=None, maximum=None, steps=("pressing",), frictionless=False):
     data = yaml.safe_load((ROOT / "config/cases/ring.yaml").read_text())
-    if FRICTIONLESS:
+    if frictionless:
         data["friction"] = {**data["friction"], "die": 0.0, "core_rod": 0.0}
     data["material"] = str((ROOT / "config/cases" / data["material"]).resolve())
     data.pop("unloading", None)
@@ -98,13 +95,12 @@ def main():
     ap.add_argument("--maxima", type=float, nargs="+", default=[0.1, 0.05, 0.025])
     ap.add_argument("--frictionless", action="store_true", help="die and core-rod friction 0")
     args = ap.parse_args()
-    global FRICTIONLESS
-    FRICTIONLESS = args.frictionless
+    walls = {"frictionless": args.frictionless}
     print("size_mm elements press_s steps_s added  axial_% radial_% eject_kN crack  map_d_rms map_d_max map_d_mean"
           "  rho_d_unload rho_d_eject")
     for size in args.sizes:
-        _, t_press = run(ring(size))
-        ds, t_steps = run(ring(size, steps=("pressing", "unloading", "ejection")))
+        _, t_press = run(ring(size, **walls))
+        ds, t_steps = run(ring(size, steps=("pressing", "unloading", "ejection"), **walls))
         s = summary(ds)
         print(f"{size:7.4f} {s['n_el']:8d} {t_press:7.2f} {t_steps:7.2f} {t_steps / t_press - 1:5.0%} "
               f"{s['axial']:8.4f} {s['radial']:8.4f} {s['eject']:8.3f} {s['crack']:5d}  "
@@ -113,7 +109,7 @@ def main():
     print("maximum  axial_%  radial_%  eject_kN  map_d_rms")
     rows = []
     for m in args.maxima:
-        ds, _ = run(ring(maximum=m, steps=("pressing", "unloading", "ejection")))
+        ds, _ = run(ring(maximum=m, steps=("pressing", "unloading", "ejection"), **walls))
         rows.append(summary(ds))
         print(f"{m:7.4f} {rows[-1]['axial']:8.4f} {rows[-1]['radial']:9.4f} {rows[-1]['eject']:9.3f} {rows[-1]['rms']:10.4f}")
     if len(rows) >= 3:

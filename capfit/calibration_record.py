@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import csv
 import io
-import os
 from importlib import metadata
 from pathlib import Path
 
@@ -30,8 +29,6 @@ def _lab_model(inputs, params):
     lab_tests = getattr(inputs, "lab_tests", None)
     if lab_tests is None:
         return None
-    # the intervals simulate the material tests exactly (capfit.estimate.profile): numba compiles
-    os.environ.setdefault("NUMBA_CACHE_DIR", os.path.abspath(params.numba_cache))
     from solver.fe.case import load_case
 
     from .labtests import case_simulator, read_lab_tests

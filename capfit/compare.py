@@ -72,6 +72,11 @@ def sample_points(r, z, width, height, n_sub: int) -> np.ndarray:
     return np.stack([pr, pz], axis=-1)
 
 
+def _within(counts: np.ndarray) -> np.ndarray:
+    """0, 1, ..., c - 1 for each count c in turn, concatenated (the position inside each group)."""
+    return np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)
+
+
 def _locate_in_quads(result: xr.Dataset, pts: np.ndarray) -> np.ndarray:
     """Element index containing each point (m, 2), -1 outside the mesh.
 
@@ -101,7 +106,7 @@ def _locate_in_quads(result: xr.Dataset, pts: np.ndarray) -> np.ndarray:
     i0, i1, j0, j1 = cell(vr.min(1), 0), cell(vr.max(1), 0), cell(vz.min(1), 1), cell(vz.max(1), 1)
     ni, nj = i1 - i0 + 1, j1 - j0 + 1
     t_of = np.repeat(np.arange(len(tri)), ni * nj)
-    k = np.arange(t_of.size) - np.repeat(np.cumsum(ni * nj) - ni * nj, ni * nj)   # position within its box
+    k = _within(ni * nj)                                           # position in the triangle's box
     bucket = (i0[t_of] + k // nj[t_of]) * n_cell[1] + j0[t_of] + k % nj[t_of]
     order = np.lexsort((t_of, bucket))
     bucket, t_of = bucket[order], t_of[order]
@@ -112,7 +117,7 @@ def _locate_in_quads(result: xr.Dataset, pts: np.ndarray) -> np.ndarray:
     start, stop = np.searchsorted(bucket, pb, "left"), np.searchsorted(bucket, pb, "right")
     count = np.where(inside_box, stop - start, 0)
     p_of = np.repeat(np.arange(len(pts)), count)
-    cand = t_of[np.repeat(start, count) + np.arange(p_of.size) - np.repeat(np.cumsum(count) - count, count)]
+    cand = t_of[np.repeat(start, count) + _within(count)]
     qr, qz = pr[p_of], pz[p_of]
     ar, az = vr[cand], vz[cand]
     tol = -1e-12 * size * size

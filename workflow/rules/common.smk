@@ -61,6 +61,12 @@ LAB_TESTS = CAL.get("lab_tests") or (VIRTUAL_LAB_TESTS if "lab_test_plan" in DEM
 PRESS_RECORD = CAL.get("press_record") or (VIRTUAL_PRESS_RECORD if "press_plan" in DEMO else None)
 
 
+def photos_priority(wc):
+    """The calibration's virtual experiment and image analysis ahead of the verification's: its first
+    optimiser step waits for them, the verification's are only needed at the end."""
+    return 30 if wc.role == "calibration" else 0
+
+
 def solver_build():
     """Version and source hash of the solver package: part of every run key and of the numba cache path."""
     import solver

@@ -7,9 +7,7 @@ rule virtual_experiment:
         case=lambda wc: config[wc.role]["fe_case"],
     output:
         directory(f"{OUT}/{{role}}/micrographs"),
-    # the calibration's photos first: its first optimiser step waits for them, the verification's
-    # are only needed at the end
-    priority: lambda wc: 30 if wc.role == "calibration" else 0
+    priority: photos_priority
     resources:
         runtime=10,
         mem_mb=2000,
@@ -92,7 +90,7 @@ rule measure:
     # one core by default: on two, the calibration's map is then measured while numba compiles and the
     # verification's in the gaps of the search; more for many photos: --set-threads measure=N
     threads: 1
-    priority: lambda wc: 30 if wc.role == "calibration" else 0  # as virtual_experiment
+    priority: photos_priority
     resources:
         runtime=10,
         mem_mb=4000,
