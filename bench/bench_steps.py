@@ -1,20 +1,23 @@
 """Unloading and ejection of the ring (config/cases/ring.yaml at R 0.88, alpha 0.09): what the steps
 cost, what they change, and how that converges.
 
-    python bench/bench_steps.py [--sizes 0.49 0.245] [--maxima 0.1 0.05 0.025] [--frictionless]
+    python bench/bench_steps.py [--sizes 0.49 0.245] [--maxima 0.1 0.05 0.025] [--frictionless] [--corners]
 
 Prints, per mesh size: the solver wall time pressing only and with [pressing, unloading,
 ejection] (die top at the fill's top, 31 mm), the added fraction, the axial and radial
 spring-back, the largest ejection force, the elements at crack risk, and the difference of the
 simulated map (the default config's photo grid, 0.50 x 0.65 mm over r 7.35-11.2, z 15.5-23.25)
 pressed vs ejected (RMS, max), and the mean element density change of unloading and of ejection
-(the push out of the die and the free part after it); then the same on the default mesh for increasing
-increment maxima, with the observed order of the spring-back's increment convergence.
+(the push out of the die and the free part after it), and the increments and Newton iterations of each
+step; then the same on the default mesh for increasing increment maxima, with the observed order of the
+spring-back's increment convergence; with --corners, every corner of the default config's search box
+through all steps on the first size (converged, or the run's reason).
 --frictionless sets the die and core-rod friction to 0 (the release is then elastic).
 """
 from __future__ import annotations
 
 import argparse
+import itertools
 import math
 import time
 from pathlib import Path
@@ -23,7 +26,7 @@ import numpy as np
 import yaml
 
 from capfit.compare import area_average, at_step
-from solver.fe.case import load_case
+from solver.fe.case import load_case, with_design_values
 from solver.fe.mesh import build_mesh
 from solver.fe.result import to_dataset
 from solver.fe.solve import solve
@@ -31,6 +34,7 @@ from solver.fe.solve import solve
 ROOT = Path(__file__).resolve().parents[1]
 REGION = {"r": (7.35, 11.2), "z": (15.5, 23.25)}
 PHOTO = (0.50, 0.65)
+STEPS = ("pressing", "unloading", "ejection")
 
 
 def ring(size=None, maximum=None, steps=("pressing",), frictionless=False):
@@ -50,13 +54,39 @@ def ring(size=None, maximum=None, steps=("pressing",), frictionless=False):
     return load_case(data)
 
 
-def run(case):
+def run(case, must_converge=True):
+    """(result dataset, solver wall time s, {step: [increments, Newton iterations]}, solution)."""
     mesh = build_mesh(case)
+    rows = []
     t0 = time.perf_counter()
-    sol = solve(case, mesh)
+    sol = solve(case, mesh, progress=rows.append)
     wall = time.perf_counter() - t0
-    assert sol.status == "converged", sol.message
-    return to_dataset(case, mesh, sol), wall
+    assert sol.status == "converged" or not must_converge, sol.message
+    per_step = {}
+    for row in rows:
+        t = row["time_fraction"]
+        step = "pressing" if t <= 1 + 1e-12 else "unloading" if t <= 2 + 1e-12 else "ejection"
+        count = per_step.setdefault(step, [0, 0])
+        count[0] += 1
+        count[1] += row["newton_iterations"]
+    ds = to_dataset(case, mesh, sol) if sol.status == "converged" else None
+    return ds, wall, per_step, sol
+
+
+def effort(per_step):
+    return ", ".join(f"{k} {n}/{i}" for k, (n, i) in per_step.items())
+
+
+def corners(size, walls):
+    """Every corner of the default config's search box through all steps: converged, or why not."""
+    bounds = yaml.safe_load((ROOT / "config/config.yaml").read_text())["calibration"]["parameters"]
+    names = list(bounds)
+    print(f"\ncorners of the search box ({', '.join(names)}), mesh {size} mm: status, increments/iterations per step")
+    for corner in itertools.product(*[(bounds[n]["lower"], bounds[n]["upper"]) for n in names]):
+        point = dict(zip(names, corner))
+        _, wall, per_step, sol = run(with_design_values(ring(size, steps=STEPS, **walls), point), must_converge=False)
+        print(f"  {point}: {sol.status} in {wall:.1f} s ({effort(per_step)})"
+              + ("" if sol.status == "converged" else f": {sol.message}"))
 
 
 def photo_grid():
@@ -94,27 +124,36 @@ def main():
     ap.add_argument("--sizes", type=float, nargs="+", default=[0.49, 0.245])
     ap.add_argument("--maxima", type=float, nargs="+", default=[0.1, 0.05, 0.025])
     ap.add_argument("--frictionless", action="store_true", help="die and core-rod friction 0")
+    ap.add_argument("--corners", action="store_true",
+                    help="also run every corner of the config's search box on the first size")
     args = ap.parse_args()
     walls = {"frictionless": args.frictionless}
     print("size_mm elements press_s steps_s added  axial_% radial_% eject_kN crack  map_d_rms map_d_max map_d_mean"
           "  rho_d_unload rho_d_eject")
+    efforts = []
     for size in args.sizes:
-        _, t_press = run(ring(size, **walls))
-        ds, t_steps = run(ring(size, steps=("pressing", "unloading", "ejection"), **walls))
+        _, t_press, _, _ = run(ring(size, **walls))
+        ds, t_steps, per_step, _ = run(ring(size, steps=STEPS, **walls))
+        efforts.append(f"{size:g} mm: {effort(per_step)}")
         s = summary(ds)
         print(f"{size:7.4f} {s['n_el']:8d} {t_press:7.2f} {t_steps:7.2f} {t_steps / t_press - 1:5.0%} "
               f"{s['axial']:8.4f} {s['radial']:8.4f} {s['eject']:8.3f} {s['crack']:5d}  "
               f"{s['rms']:9.4f} {s['max']:9.4f} {s['mean']:+10.4f}  {s['d_unload']:+12.4f} {s['d_eject']:+11.4f}")
+    print("increments/Newton iterations per step (the ejection's include the free part):")
+    for line in efforts:
+        print("  " + line)
     print("\nincrement convergence on the default mesh")
     print("maximum  axial_%  radial_%  eject_kN  map_d_rms")
     rows = []
     for m in args.maxima:
-        ds, _ = run(ring(maximum=m, steps=("pressing", "unloading", "ejection"), **walls))
+        ds, _, _, _ = run(ring(maximum=m, steps=STEPS, **walls))
         rows.append(summary(ds))
         print(f"{m:7.4f} {rows[-1]['axial']:8.4f} {rows[-1]['radial']:9.4f} {rows[-1]['eject']:9.3f} {rows[-1]['rms']:10.4f}")
     if len(rows) >= 3:
         for key in ("axial", "radial", "eject"):
             print(f"observed order of {key}: {order(*(r[key] for r in rows[-3:])):.2f}")
+    if args.corners:
+        corners(args.sizes[0], walls)
 
 
 if __name__ == "__main__":

@@ -23,13 +23,13 @@ E, NU = 60000.0, 0.29
 M = E * (1 - NU) / ((1 + NU) * (1 - 2 * NU))        # constrained (oedometric) modulus
 
 
-def cylinder(steps, mu=0.0, d=26.2, modulus=E, size=1.0):
+def cylinder(steps, mu=0.0, d=26.2, modulus=E, size=1.0, increments=None):
     card = {"d": d, "beta": 77.1, "R": 0.88, "alpha": 0.09, "K": 1.0, "ev_pl0": 0.01,
             "hardening": {"W": 0.9073, "D": 0.0031}, "E": modulus, "nu": NU,
             "fill_density": 3.2, "theoretical_density": 7.85}
     case = {"material": card, "columns": [{"r": [0.0, 5.0], "fill": [0.0, 10.0], "final": [1.0, 9.0]}],
             "friction": {"die": mu, "punch": "tied"}, "mesh": {"size": size}, "process": "double",
-            "increments": {"tolerances": {"force": 1e-9, "displacement": 1e-8}},
+            "increments": {"tolerances": {"force": 1e-9, "displacement": 1e-8}, **(increments or {})},
             "steps": list(steps), "die_top": 10.0}
     case = load_case(case)
     mesh = build_mesh(case)
@@ -135,6 +135,39 @@ def test_ejection_force_is_friction_times_the_residual_wall_pressure():
     assert peak == pytest.approx(expected, rel=0.05)
 
 
+def test_each_step_keeps_to_its_own_increment_sizes():
+    """increments.unloading / increments.ejection bound those steps' increments (fractions of each
+    step's time), the pressing keeps its own; the unloading ends in one increment once the upper
+    punch has left the part, since the rest of its retraction touches nothing."""
+    _, _, sol = cylinder(("pressing", "unloading", "ejection"), mu=0.1,
+                         increments={"maximum": 0.2, "ejection": {"initial": 0.02, "maximum": 0.04}})
+    t = np.concatenate([[0.0], sol.time])
+    dt = np.diff(t)
+    pressing, unloading, ejection = (t[1:] <= 1.0 + 1e-12), (t[:-1] >= 1.0 - 1e-12) & (t[1:] <= 2.0 + 1e-12), \
+        (t[:-1] >= 2.0 - 1e-12) & (t[1:] <= 3.0 + 1e-12)
+    print(f"increments: pressing {pressing.sum()} (largest {dt[pressing].max():.3g}), unloading "
+          f"{unloading.sum()}, ejection {ejection.sum()} (largest {dt[ejection].max():.3g})")
+    assert dt[pressing].max() > 0.04 + 1e-9 and dt[pressing].max() <= 0.2 + 1e-12
+    assert dt[ejection].max() <= 0.04 + 1e-12 and ejection.sum() >= 25
+    upper = sol.punch_force[:, sol.punch_names.index("upper_0")]
+    clear = np.flatnonzero(unloading & (np.abs(upper) < 1e-9 * np.abs(upper).max()))
+    # the increment that released the punch's last node, then one to the step's end
+    assert clear.size == 2 and clear[1] == clear[0] + 1, (t, upper)
+    assert t[clear[1] + 1] == pytest.approx(2.0, abs=1e-12) and t[clear[0] + 1] < 1.5
+
+
+@pytest.mark.parametrize("increments, key, words", [
+    ({"ejection": {"maximum": 0.1}}, "increments.ejection", "the case has no ejection step"),
+    ({"unloading": {"initial": 0.01, "minimum": 0.1}}, "increments.unloading.minimum", "at most"),
+    ({"unloading": {"initial": 0.5, "maximum": 0.2}}, "increments.unloading", "minimum <= initial <= maximum"),
+    ({"unloading": {"largest": 0.5}}, "increments.unloading.largest", "unknown key"),
+])
+def test_bad_step_increments_are_refused(increments, key, words):
+    with pytest.raises(Exception) as info:
+        cylinder(("pressing", "unloading"), increments=increments)
+    assert f"key '{key}'" in str(info.value) and words in str(info.value), str(info.value)
+
+
 @pytest.mark.parametrize("steps, key, words", [
     (["pressing", "ejection"], "steps", "needs unloading before it"),
     (["unloading"], "steps", "each step needs the ones before it"),
@@ -159,24 +192,35 @@ def test_ejection_needs_a_die_top_that_holds_the_fill():
 
 
 def test_a_trial_state_past_theoretical_density_is_named_as_a_newton_trial():
-    """The ring at R 1.5, alpha 0.01 fails in unloading (a known failure of the steps at that corner
-    of the search box, recorded with its reason): a Newton iterate diverges and its trial strain
-    would pass theoretical density while the committed part stays far below it.  The message says
-    it was a trial state, beside the committed highest density, instead of blaming the part."""
-    from pathlib import Path
+    """A Newton iterate that diverges can give a trial strain past theoretical density while the
+    committed part is far from it: the message says it was a trial state, beside the committed
+    highest density, instead of blaming the part.  (The ring's unloading at R 1.5, alpha 0.01 once
+    failed so; it converges now, so the failure is injected: from the fifth increment on, the
+    material refuses every Newton trial after an attempt's first iterate.)"""
+    from solver.material import update
+    from solver.material.codes import Status
 
-    import yaml
+    seen = {"state": None, "states": 0, "calls": 0}
 
-    from solver.fe.case import with_design_values
+    def refusing_trials(arrays, de, stress_n, ev_pl_n, eps_pl_n, density_n, *rest):
+        out = update(arrays, de, stress_n, ev_pl_n, eps_pl_n, density_n, *rest)
+        state = np.asarray(ev_pl_n).tobytes()        # committed; stress_n is rotated per iterate
+        if state != seen["state"]:
+            seen.update(state=state, states=seen["states"] + 1, calls=0)
+        seen["calls"] += 1
+        if seen["states"] >= 5 and seen["calls"] >= 2:
+            out.status[0] = Status.THEORETICAL_DENSITY
+            seen["calls"] = 0           # the next call starts the cut-back attempt
+        return out
 
-    root = Path(__file__).resolve().parents[1]
-    data = yaml.safe_load((root / "config/cases/ring.yaml").read_text())
-    data["material"] = str((root / "config/cases" / data["material"]).resolve())
-    data.update(steps=["pressing", "unloading"], mesh={**data["mesh"], "size": 0.49})
-    data.pop("unloading", None)
-    case = with_design_values(load_case(data), {"R": 1.5, "alpha": 0.01})
-    sol = solve(case, build_mesh(case))
+    card = {"d": 26.2, "beta": 77.1, "R": 0.88, "alpha": 0.09, "K": 1.0, "ev_pl0": 0.01,
+            "hardening": {"W": 0.9073, "D": 0.0031}, "E": E, "nu": NU, "fill_density": 3.2,
+            "theoretical_density": 7.85}
+    case = load_case({"material": card, "columns": [{"r": [0.0, 5.0], "fill": [0.0, 10.0], "final": [1.0, 9.0]}],
+                      "friction": {"die": 0.1, "punch": "tied"}, "mesh": {"size": 1.0}})
+    sol = solve(case, build_mesh(case), point_update=refusing_trials)
+    print(sol.message)
     assert sol.status == "failed", sol.message
-    assert "theoretical density reached at Newton iterate" in sol.message and "(a trial state)" in sol.message
+    assert "theoretical density reached at Newton iterate 2 (a trial state)" in sol.message, sol.message
     highest = float(sol.message.split("highest plastic density ")[1].split(" g/cm3")[0])
     assert highest < 0.95 * case.material.theoretical_density, sol.message

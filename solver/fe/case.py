@@ -18,7 +18,7 @@ pressing (a side face may neither appear nor vanish); ``load_case`` checks it.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, astuple, dataclass
 from pathlib import Path
 import numpy as np
 
@@ -169,8 +169,19 @@ class Tolerances:
 
 
 @dataclass(frozen=True)
+class StepIncrements:
+    """The increment sizes of one step after pressing, in fractions of that step's time."""
+
+    initial: float
+    minimum: float
+    maximum: float
+
+
+@dataclass(frozen=True)
 class Incrementation:
-    """Automatic incrementation, in fractions of the pressing step time (0..1)."""
+    """Automatic incrementation, in fractions of the pressing step time (0..1); ``unloading`` and
+    ``ejection`` give those steps their own sizes (None: the pressing's), as each ABAQUS step has
+    its own."""
 
     initial: float = 0.01
     minimum: float = 1.0e-5
@@ -178,6 +189,16 @@ class Incrementation:
     max_increments: int = 1000
     max_newton: int = 12
     tolerances: Tolerances = Tolerances()
+    unloading: StepIncrements | None = None
+    ejection: StepIncrements | None = None
+
+    def of_step(self, step: str) -> StepIncrements:
+        """initial, minimum and maximum of ``step`` (pressing, unloading or ejection)."""
+        own = getattr(self, step) if step in ("unloading", "ejection") else None
+        return own or StepIncrements(self.initial, self.minimum, self.maximum)
+
+    def to_dict(self) -> dict:
+        return {k: v for k, v in asdict(self).items() if v is not None}
 
 
 class Punches:
@@ -262,14 +283,14 @@ class Case(Punches):
     def to_dict(self) -> dict:
         """A plain mapping that ``load_case`` reads back to an equal Case (material inlined)."""
         cols = [{"r": [c.r0, c.r1], **d} for c, d in zip(self.columns, columns_dict(self.columns))]
-        inc = asdict(self.increments)
         return {"material": self.material.to_dict(), "columns": cols, "core_rod": self.core_rod,
                 "friction": friction_dict(self.friction, self.core_rod), "mesh": {"size": self.mesh.size, "grading": {"r": self.mesh.grading_r,
                                                                               "z": self.mesh.grading_z},
                                           **({"max_elements": self.mesh.max_elements}
                                              if self.mesh.max_elements != MAX_ELEMENTS else {})},
                 "process": self.process, "steps": list(self.steps),
-                **({"die_top": self.die_top} if self.die_top is not None else {}), "increments": inc,
+                **({"die_top": self.die_top} if self.die_top is not None else {}),
+                "increments": self.increments.to_dict(),
                 "time_limit_s": self.time_limit_s}
 
 
@@ -451,16 +472,29 @@ class _CaseValidator(Validator):
             gr = gz = self.number("mesh.grading", grading, 1.0, 10.0)
         return MeshSpec(size, gr, gz, limit)
 
-    def increments(self, value) -> Incrementation:
+    def step_increments(self, key, value, default: StepIncrements) -> StepIncrements:
+        """initial, minimum and maximum under ``key`` (fractions of the step's time)."""
+        initial = self.number(f"{key}.initial", value.get("initial", default.initial), 0.0, 1.0, lo_open=True)
+        maximum = self.number(f"{key}.maximum", value.get("maximum", default.maximum), 0.0, 1.0, lo_open=True)
+        minimum = self.number(f"{key}.minimum", value.get("minimum", default.minimum), 0.0, initial,
+                              lo_open=True, note=f"(at most {key}.initial)")
+        if not minimum <= initial <= maximum:
+            self.fail(key, f"needs minimum <= initial <= maximum (got {minimum:g}, {initial:g}, {maximum:g})")
+        return StepIncrements(initial, minimum, maximum)
+
+    def increments(self, value, steps=("pressing",)) -> Incrementation:
         d = Incrementation()
         value = self.mapping("increments", value, tuple(asdict(d)))
-        initial = self.number("increments.initial", value.get("initial", d.initial), 0.0, 1.0, lo_open=True)
-        maximum = self.number("increments.maximum", value.get("maximum", d.maximum), 0.0, 1.0, lo_open=True)
-        minimum = self.number("increments.minimum", value.get("minimum", d.minimum), 0.0, initial,
-                              lo_open=True, note="(at most increments.initial)")
-        if not minimum <= initial <= maximum:
-            self.fail("increments", f"needs minimum <= initial <= maximum (got {minimum:g}, {initial:g}, "
-                                    f"{maximum:g})")
+        initial, minimum, maximum = astuple(self.step_increments("increments", value, d.of_step("pressing")))
+        after = {}
+        for step in ("unloading", "ejection"):
+            if step not in value:
+                continue
+            key = f"increments.{step}"
+            if step not in steps:
+                self.fail(key, f"the case has no {step} step (steps: {list(steps)})")
+            own = self.mapping(key, value[step], ("initial", "minimum", "maximum"))
+            after[step] = self.step_increments(key, own, StepIncrements(initial, minimum, maximum))
         max_inc = self.integer("increments.max_increments", value.get("max_increments", d.max_increments),
                                1, 10 ** 6)
         max_newton = self.integer("increments.max_newton", value.get("max_newton", d.max_newton), 1, 100)
@@ -470,7 +504,7 @@ class _CaseValidator(Validator):
                         lo_open=True),
             self.number("increments.tolerances.displacement",
                         tol.get("displacement", d.tolerances.displacement), 0.0, 1.0, lo_open=True))
-        return Incrementation(initial, minimum, maximum, max_inc, max_newton, tolerances)
+        return Incrementation(initial, minimum, maximum, max_inc, max_newton, tolerances, **after)
 
     def motion(self, key, value) -> Motion:
         time, z = self.table(key, value, "time", "z", Range(0.0, 1.0), Range(unit="mm"), min_len=2)
@@ -644,6 +678,6 @@ class _CaseValidator(Validator):
         return Case(material=self.material(data["material"]), columns=columns, core_rod=core_rod,
                     friction=friction, mesh=mesh, process=process,
                     steps=steps, die_top=die_top,
-                    increments=self.increments(data.get("increments", {})), time_limit_s=limit,
+                    increments=self.increments(data.get("increments", {}), steps), time_limit_s=limit,
                     source=self.src)
 

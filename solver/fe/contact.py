@@ -248,6 +248,12 @@ class Tooling:
         # a tied face on the axis or a wall: r is fixed there anyway, so no friction row
         self._no_friction = np.isin(fr.node, list(keep_r)) & (fr.kind == "punch")
 
+    def retracted_clear(self) -> bool:
+        """True once no face node of a retracting (unloading) punch touches the part."""
+        fr = self.fr
+        retracting = (fr.kind == "punch") & np.isin(fr.moves_with, list(self.retract))
+        return bool(self.retract) and not fr.active[retracting].any()
+
     def _normal_target(self, sel, t1):
         """Wall position (walls) or punch z at t1 (punch faces) of the selected entries, mm."""
         fr = self.fr

@@ -34,13 +34,18 @@ Process steps (``case.steps``), in step time:
 - pressing, 0 -> 1: the case's punch motions;
 - unloading, 1 -> 2: the upper punches retract by ``UNLOAD_TRAVEL`` of their
   column's final height; the powder springs back inside the die, separating
-  from them; the lower punches stay;
+  from them; the lower punches stay.  Once no upper punch touches the part the
+  rest of the retraction is taken in one increment;
 - ejection, 2 -> 3: every punch rises by the same travel, until the lowest
   lower punch face is ``case.EJECT_CLEARANCE`` of the part's height above the die's
   top edge (``case.die_top``); wall nodes above that edge are released (the
   part springs back as it leaves the die), die and core-rod friction act while
   in contact; then 3 -> 4, the free part: the lower punch faces become
   frictionless supports and the part relaxes, in one increment (no punch moves).
+
+Each step has its own increment sizes (``case.increments.of_step``).  After
+pressing the predictor extrapolates only an increment whose contact/friction set
+did not change.
 
 Results refer to the configuration at the end of the last step; ``steps``
 keeps a snapshot at the end of each (pressed, unloaded, ejected), and
@@ -233,6 +238,7 @@ class _Run:
         # work of the internal forces, 1/2 (f_n + f_1) . du per increment, and its hourglass share (N mm)
         self.energy = {"internal": 0.0, "hourglass": 0.0}
         self.force_sum = 0.0        # sum over converged increments of their force scale, N
+        self.set_changes = 0        # contact/friction set changes of the last converged increment
         self.fscale = 0.0
         self.t = 0.0
         self.hist_t, self.hist_d, self.hist_f = [], [], []
@@ -255,18 +261,20 @@ class _Run:
         t_end = STEP_ENDS[case.steps[-1]]
         breaks = sorted({0.0, *[b for b in (1.0, 2.0, 3.0, 4.0) if b <= t_end],
                          *[b for c in case.columns for b in c.breakpoints()]})
-        dt = min(inc.initial, inc.maximum)
+        lim = inc.of_step("pressing")
+        dt = min(lim.initial, lim.maximum)
         easy = 0
         dt_prev = None
         tol = inc.tolerances
         while self.t < t_end - 1e-12:
             if self.begin_step():
                 dt_prev = None          # a new step: the predictor restarts from rest
+                lim = inc.of_step(self.step)
                 # the free part moves no punch: its whole load is the release of the supports' reactions
                 # at its start, taken in one increment.  Where the release is plastic the answer depends on
                 # that path: ramping the reactions to zero instead moved the ring's mean ejected density by
                 # about 20 % of its change (0.49 mm mesh, -0.172 against -0.145 g/cm3)
-                dt = 1.0 if self.tooling.free else min(inc.initial, inc.maximum)
+                dt = 1.0 if self.tooling.free else min(lim.initial, lim.maximum)
             if self.n_inc >= inc.max_increments:
                 raise _RunFailed(f"maximum number of increments ({inc.max_increments}) reached at step time "
                                  f"{self.t:.4g}; raise increments.max_increments or increments.minimum")
@@ -281,15 +289,21 @@ class _Run:
             self.tooling.set_friction(self.density_n, self.card.theoretical_density)
             snap = self.tooling.snapshot()
             try:
-                scale = 0.0 if dt_prev is None else (t1 - self.t) / dt_prev
+                # after pressing, the last increment is extrapolated only if its contact/friction set did
+                # not change: one that released wall nodes (spring-back, the die's top edge) moved them
+                # once, and repeating that overshoots (ring, 0.49 mm, unloading + ejection + free part:
+                # 560 Newton iterations always extrapolating, 238 never, 233 so; over it and four
+                # corners of the search box 1828, 1477 and 1364)
+                one_off = self.step != "pressing" and self.set_changes > 0
+                scale = 0.0 if dt_prev is None or one_off else (t1 - self.t) / dt_prev
                 iters, resid, res, x1 = self.increment(self.t, t1, scale, tol, inc.max_newton)
             except _IncrementFailed as exc:
                 self.tooling.restore(snap)
                 dt = (t1 - self.t) * CUTBACK
                 easy = 0
-                if dt < inc.minimum * (1 - 1e-9):
+                if dt < lim.minimum * (1 - 1e-9):
                     rho_pl = self.card.fill_density * np.exp(self.ev_pl_n.max() - self.card.ev_pl0)
-                    raise _RunFailed(f"no convergence at the minimum increment ({inc.minimum:g}) at step time "
+                    raise _RunFailed(f"no convergence at the minimum increment ({lim.minimum:g}) at step time "
                                      f"{self.t:.4g}: {exc}; highest plastic density {rho_pl:.4g} g/cm3 "
                                      f"(theoretical density {self.card.theoretical_density:g})")
                 continue
@@ -298,13 +312,21 @@ class _Run:
             # like ABAQUS, contact changes (severe discontinuity iterations) do not count against growth
             easy = easy + 1 if iters - self.set_changes <= EASY_ITERATIONS else 0
             if easy >= 2:
-                dt = min(dt_prev * GROWTH, inc.maximum)
+                dt = min(dt_prev * GROWTH, lim.maximum)
                 easy = 0
             else:
-                dt = min(max(dt, dt_prev), inc.maximum)
+                dt = min(max(dt, dt_prev), lim.maximum)
+            if "unloading" in case.steps and self.step == "unloading" and self.tooling.retracted_clear():
+                # the upper punches have left the part: the rest of their retraction changes nothing
+                dt = 2.0 - self.t
             if self.progress is not None:
                 self.progress({"increment": self.n_inc, "time_fraction": self.t, "dt": dt_prev,
                                "newton_iterations": iters, "residual": resid})
+
+    @property
+    def step(self) -> str:
+        """The step the step time is in: pressing (0 -> 1), unloading (1 -> 2), ejection (2 -> 4)."""
+        return "pressing" if self.t < 1.0 - 1e-12 else "unloading" if self.t < 2.0 - 1e-12 else "ejection"
 
     def begin_step(self) -> bool:
         """Start the step the step time has reached (unloading at 1, ejection at 2, the free part

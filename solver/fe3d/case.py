@@ -43,7 +43,6 @@ class PrismCase(Punches):
     def to_dict(self) -> dict:
         """A plain mapping that ``load_case`` reads back to an equal case (material inlined)."""
         import json
-        from dataclasses import asdict
 
         from ..fe.case import MAX_ELEMENTS
 
@@ -53,7 +52,7 @@ class PrismCase(Punches):
         return {"geometry": "prismatic", **json.loads(self.geometry_keys), "material": self.material.to_dict(),
                 "columns": columns_dict(self.columns), "friction": friction_dict(self.friction, self.core_rod),
                 "mesh": mesh, "process": self.process, "steps": list(self.steps),
-                "increments": asdict(self.increments), "time_limit_s": self.time_limit_s}
+                "increments": self.increments.to_dict(), "time_limit_s": self.time_limit_s}
 
     @property
     def core_rod(self) -> bool:
