@@ -3,6 +3,7 @@
     python bench/bench_fe3d.py sector [--size 0.49] [--angle 5]     # ring as a wedge vs axisymmetric
     python bench/bench_fe3d.py hub [--size 0.7] [--angle 8]         # multi-level hub as a wedge
     python bench/bench_fe3d.py lug [--size 1.5]                     # the verification part
+    python bench/bench_fe3d.py slip [--size 1.5] [--elastic-slip 0.005]   # elastic slip against exact stick
 
 ``sector`` and ``hub``: the axisymmetric case (config/cases/ring.yaml or hub.yaml at the given
 element size) and the same part as a 3-D wedge between two mirror planes through the axis, meshed
@@ -10,7 +11,9 @@ structured (``mesh.structured``: the wedge's nodes at the axisymmetric mesh's ra
 3-D element densities are compared with the axisymmetric field at the element centres' (r, z)
 (linear interpolation between the axisymmetric centroids), and with a fine axisymmetric
 reference (element size / 4) to show how much of the difference is discretisation.  ``lug``:
-the verification part's run with the time per Newton iteration and its parts.
+the verification part's run with the time per Newton iteration and its parts.  ``slip``: the
+lug with exact stick (``friction.elastic_slip: 0``) and with the given elastic slip, and the
+differences of their punch forces and densities.
 """
 from __future__ import annotations
 
@@ -105,7 +108,9 @@ def compare(name, size, angle):
     print(f"  mass of the 3-D run, relative change {mass:.2e}")
 
 
-def lug(size, values=None):
+def lug(size, values=None, elastic_slip=None):
+    """Press the lug (design values over the case's, friction.elastic_slip if given), print its figures;
+    returns the Solution."""
     from solver.fe.case import load_case, with_design_values
     from solver.fe.mesh import build_mesh
     from solver.fe.solve import solve
@@ -115,6 +120,9 @@ def lug(size, values=None):
     if values:
         case = with_design_values(case, values)
         print(f"lug at {values}")
+    if elastic_slip is not None:
+        case = dataclasses.replace(case, friction=dataclasses.replace(case.friction, elastic_slip=elastic_slip))
+    print(f"friction.elastic_slip {case.friction.elastic_slip:g}")
     t0 = time.perf_counter()
     mesh = build_mesh(case)
     t_mesh = time.perf_counter() - t0
@@ -135,6 +143,22 @@ def lug(size, values=None):
     print(f"  linear solver {linear_name()}; internal work "
           f"{e['internal'] / 1000:.1f} J of the quarter, hourglass {e['hourglass'] / 1000:.4f} J = "
           f"{100 * e['hourglass'] / e['internal']:.3f} % of it")
+    return sol
+
+
+def slip(size, values, elastic_slip):
+    """The lug with exact stick and with elastic slip: punch-force and density differences."""
+    stick = lug(size, values, 0.0)
+    elastic = lug(size, values, elastic_slip)
+    if "converged" != stick.status or "converged" != elastic.status:
+        print("  no comparison: a run failed")
+        return
+    for k, n in enumerate(stick.punch_names):
+        a, b = stick.punch_force[-1, k], elastic.punch_force[-1, k]
+        print(f"  {n}: exact stick {a:.3f} kN, elastic slip {b:.3f} kN ({100 * (b / a - 1):+.3f} %)")
+    d = elastic.density - stick.density
+    print(f"  density, elastic slip - exact stick: RMS {np.sqrt(np.mean(d ** 2)):.2e}, max {np.abs(d).max():.2e} "
+          f"g/cm3 (range {stick.density.min():.3f} .. {stick.density.max():.3f})")
 
 
 def linear_name():
@@ -148,18 +172,25 @@ def linear_name():
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("what", choices=("sector", "hub", "lug"))
+    ap.add_argument("what", choices=("sector", "hub", "lug", "slip"))
     ap.add_argument("--size", type=float)
     ap.add_argument("--angle", type=float)
     ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
-                    help="lug: a design value (R, alpha, mu, ...) over the case's; repeatable")
+                    help="lug, slip: a design value (R, alpha, mu, ...) over the case's; repeatable")
+    ap.add_argument("--elastic-slip", type=float,
+                    help="lug: friction.elastic_slip over the case's; slip: the one compared (default: the case's default)")
     a = ap.parse_args(argv)
     if a.what == "sector":
         compare("ring", a.size or 0.49, a.angle or 5.0)
     elif a.what == "hub":
         compare("hub", a.size or 0.7, a.angle or 8.0)
     else:
-        lug(a.size or 1.5, {k: float(v) for k, v in (kv.split("=", 1) for kv in a.set)})
+        values = {k: float(v) for k, v in (kv.split("=", 1) for kv in a.set)}
+        if a.what == "lug":
+            lug(a.size or 1.5, values, a.elastic_slip)
+        else:
+            from solver.fe3d.case import ELASTIC_SLIP
+            slip(a.size or 1.5, values, ELASTIC_SLIP if a.elastic_slip is None else a.elastic_slip)
 
 
 if __name__ == "__main__":

@@ -225,18 +225,42 @@ def test_energy_balance_and_hourglass_share(closed_die):
     assert 0.0 < share < 0.01
 
 
+def _lug_corner(size, elastic_slip=None):
+    """The lug at (R, alpha) = (1.5, 0.22), a corner of the calibration's search box, at element size
+    ``size`` (mm), with ``friction.elastic_slip`` if given."""
+    from solver.fe.case import with_design_values
+
+    case = with_design_values(load_case(Path(__file__).resolve().parents[1] / "config" / "cases" / "lug.yaml"),
+                              {"R": 1.5, "alpha": 0.22})
+    friction = case.friction if elastic_slip is None else dataclasses.replace(case.friction, elastic_slip=elastic_slip)
+    return dataclasses.replace(case, mesh=dataclasses.replace(case.mesh, size=size), friction=friction)
+
+
+def test_lug_corner_first_increments_converge_with_elastic_slip():
+    """The lug's softest corner at 1.5 mm: with exact stick, neighbouring die and core-rod nodes
+    alternated stick and slip at every converged iterate (slips of 0.03 to 0.5 um, reaction 1.02 to
+    2.8 mu N at release) until the increment of 0.000625 failed at the second increment, and the
+    run at its minimum increment.  With the default elastic slip (0.005 of the element length,
+    7.5 um here) stick or slip follows the iterate and three increments of that size converge
+    without a cutback."""
+    case = _lug_corner(size=1.5)
+    dt = 0.000625
+    inc = dataclasses.replace(case.increments, initial=dt, minimum=dt, maximum=dt, max_increments=3)
+    sol = solve(dataclasses.replace(case, increments=inc), build_mesh(case))
+    assert sol.n_increments == 3, sol.message
+    assert "maximum number of increments (3) reached" in sol.message
+
+
 def test_lug_first_increment_converges_where_the_wall_slip_turns():
     """The lug at (R, alpha) = (1.5, 0.22), a corner of the calibration's search box: the powder is
     soft in shear there, so the slip of ~100 wall nodes turns within the first increment.  With the
     slip direction re-set only between Newton solves, every re-solve turned it again (0.1 to 15
     degrees) and the increment failed at any size; with the direction linearised in the Newton
-    (``Tooling3D.follow_slip``) the first increment converges at the run's initial size."""
-    from solver.fe.case import with_design_values
-
-    case = with_design_values(load_case(Path(__file__).resolve().parents[1] / "config" / "cases" / "lug.yaml"),
-                              {"R": 1.5, "alpha": 0.22})
+    (``Tooling3D.follow_slip``) the first increment converges at the run's initial size.  Exact
+    stick (``friction.elastic_slip: 0``), the friction this linearisation serves."""
+    case = _lug_corner(size=2.0, elastic_slip=0.0)
     inc = dataclasses.replace(case.increments, minimum=case.increments.initial, max_increments=1)
-    case = dataclasses.replace(case, mesh=dataclasses.replace(case.mesh, size=2.0), increments=inc)
+    case = dataclasses.replace(case, increments=inc)
     sol = solve(case, build_mesh(case))
     assert sol.n_increments == 1, sol.message
     assert sol.time[0] == pytest.approx(case.increments.initial)

@@ -24,6 +24,14 @@ axisymmetric tooling (``solver.fe.contact``), whose rules carry over:
   a slipping node whose slip turns by more than ``SLIP_TURN`` takes the new
   direction (the active set changed).  A corner node slides along z with the
   friction of both walls (capacity mu_1 N_1 + mu_2 N_2);
+- with ``friction.elastic_slip`` > 0 (the default, ABAQUS/Standard's elastic
+  slip) a sticking node is not prescribed: it may slip elastically by e, and
+  carries the friction force mu N e / gamma up to |e| = gamma (gamma the
+  option's fraction of the contact elements' average length), beyond which it
+  slips with mu N.  The stiffness mu N / gamma follows N (consistent tangent),
+  and stick or slip is a return mapping at every iterate, not an active set:
+  the exact stick chattered between neighbouring wall nodes at equilibrium
+  (docs/solver-3d.md, the lug's softest corner);
 - mirror planes are frictionless and never release.
 
 What the axisymmetric tooling does and this one does not yet: release of a
@@ -134,6 +142,7 @@ class Tooling3D:
         self._one_wall = [by_node[i][0][0] for i in one]
         self._held = np.array(sorted(set(corner) | {i for i in owner if self._tied}), dtype=np.int64)
         self._build_friction(owner)
+        self.gamma = case.friction.elastic_slip * _contact_length(mesh, self.rec_node)
         self._axes_t0 = None
         self.T = np.tile(np.eye(3), (n, 1, 1))
         self.mask = np.zeros(n, dtype=bool)
@@ -199,6 +208,9 @@ class Tooling3D:
         self.rec_w = np.zeros((m, E))
         self.stick = np.zeros(m, dtype=bool)
         self.s = np.zeros((m, 2))
+        # elastic slip (local tangential axes) of the committed state and of the latest iterate
+        self.e_n = np.zeros((m, 2))
+        self.e_1 = np.zeros((m, 2))
 
     # ------------------------------------------------------------------
     def punch_z(self, name, t):
@@ -287,6 +299,10 @@ class Tooling3D:
     def targets(self, t0, t1, x_n):
         """Prescribed local dofs and their end-of-increment values (local coordinates, mm)."""
         if self._axes_t0 != t0:        # axes fixed within an increment (and its cutback retries)
+            if self._axes_t0 is not None:
+                # a new t0 means the increment that ended there converged (the driver calls the tooling
+                # with no commit): its last iterate's elastic slip becomes the committed one
+                self.e_n = self.e_1.copy()
             self._set_axes(x_n)
             self._axes_t0 = t0
         dofs, vals = [], []
@@ -321,8 +337,10 @@ class Tooling3D:
         failed).  A slip that reverses (s . slip <= 0) keeps s, so the active set makes it stick."""
         if not self.rec_node.size:
             return
-        slip = self._tangential(self.local_vector(x_1.ravel())) - self._tangential(
-            self.local_vector(x_n.ravel()), self._wall_dz(t0, t1))
+        slip = self._slip(x_n, x_1, t0, t1)
+        if self.gamma > 0.0:
+            self._elastic_slip(f, slip, indptr, indices, data)
+            return
         sn = np.sqrt((slip * slip).sum(axis=1))
         turn = ~self.stick & ((slip * self.s).sum(axis=1) > 0.0)
         if not turn.any():
@@ -332,14 +350,34 @@ class Tooling3D:
         F = self.local_vector(f)
         P = (self.rec_w[turn] * F[self.rec_d[turn]]).sum(axis=1)
         block = -(P / sn[turn])[:, None, None] * (np.eye(2)[None] - s[:, :, None] * s[:, None, :])
-        t = self.rec_t[turn]
-        valid = (t[:, :, None] >= 0) & (t[:, None, :] >= 0)
-        rows = np.broadcast_to(t[:, :, None], block.shape)[valid]
-        cols = np.broadcast_to(t[:, None, :], block.shape)[valid]
-        # the tangential dofs are one node's: its diagonal block, sorted columns in each CSR row
-        pos = indptr[rows] + np.array([np.searchsorted(indices[indptr[r]:indptr[r + 1]], c)
-                                       for r, c in zip(rows, cols)], dtype=np.int64)
-        np.add.at(data, pos, block[valid])
+        _add_tangential_blocks(self.rec_t[turn], block, indptr, indices, data)
+
+    def _slip(self, x_n, x_1, t0, t1):
+        """Slip (m, 2) of each record over the increment to the iterate x_1, local tangential axes,
+        relative to its wall (side faces move with their punch)."""
+        return self._tangential(self.local_vector(x_1.ravel())) - self._tangential(
+            self.local_vector(x_n.ravel()), self._wall_dz(t0, t1))
+
+    def _elastic_slip(self, f, slip, indptr, indices, data):
+        """Elastic-slip Coulomb friction at the iterate: the return mapping of the trial elastic slip
+        e = e_n + slip onto |e| <= gamma sets q (|q| <= 1; ``slip_rows`` makes the residual
+        ``f_t - P q``, P = sum w f_n = -mu N), and the tangent gains ``-P dq/dslip``: I / gamma
+        sticking, (I - q q^T) / |e| slipping."""
+        e = self.e_n + slip
+        en = np.sqrt((e * e).sum(axis=1))
+        F = self.local_vector(f)
+        P = (self.rec_w * F[self.rec_d]).sum(axis=1)
+        on = P < 0.0                        # walls in compression carry friction
+        sliding = on & (en > self.gamma)
+        q = np.where(on[:, None], e / self.gamma, 0.0)
+        q[sliding] = e[sliding] / en[sliding, None]
+        self.s = q
+        self.e_1 = self.gamma * q
+        block = np.zeros((q.shape[0], 2, 2))
+        block[on] = -(P[on] / self.gamma)[:, None, None] * np.eye(2)[None]
+        qs = q[sliding]
+        block[sliding] = -(P[sliding] / en[sliding])[:, None, None] * (np.eye(2)[None] - qs[:, :, None] * qs[:, None, :])
+        _add_tangential_blocks(self.rec_t[on], block[on], indptr, indices, data)
 
     def slip_rows(self):
         """(t_rows, n_rows, coef) of the slipping nodes for ``solver.fe.contact.constrain``."""
@@ -352,12 +390,11 @@ class Tooling3D:
     def update_active_set(self, f, x_n, x_1, t0, t1, force_scale, contact=True):
         """Stick/slip switches and slip-direction turns; True if anything changed (walls do not
         release during pressing, so ``contact`` has nothing to switch)."""
-        if not self.rec_node.size:
-            return False
+        if not self.rec_node.size or self.gamma > 0.0:
+            return False        # elastic slip: stick or slip follows each iterate (follow_slip)
         tiny = 1e-9 * force_scale
         F = self.local_vector(f)
-        slip = self._tangential(self.local_vector(x_1.ravel())) - self._tangential(
-            self.local_vector(x_n.ravel()), self._wall_dz(t0, t1))
+        slip = self._slip(x_n, x_1, t0, t1)
         T = self._tangential(F)
         active = (self.rec_w != 0.0).any(axis=1)
         cap = np.maximum(-(self.rec_w * F[self.rec_d]).sum(axis=1), 0.0)
@@ -420,6 +457,34 @@ class Tooling3D:
 
     def restore(self, snap):
         self.stick[:], self.s[:] = snap
+
+
+def _add_tangential_blocks(t, block, indptr, indices, data):
+    """Add block (k, 2, 2) to the tangent's CSR data at the tangential dofs t (k, 2) of k records
+    (-1: padding)."""
+    valid = (t[:, :, None] >= 0) & (t[:, None, :] >= 0)
+    rows = np.broadcast_to(t[:, :, None], block.shape)[valid]
+    cols = np.broadcast_to(t[:, None, :], block.shape)[valid]
+    # the tangential dofs are one node's: its diagonal block, sorted columns in each CSR row
+    pos = indptr[rows] + np.array([np.searchsorted(indices[indptr[r]:indptr[r + 1]], c)
+                                   for r, c in zip(rows, cols)], dtype=np.int64)
+    np.add.at(data, pos, block[valid])
+
+
+def _contact_length(mesh, nodes):
+    """Average edge length (mm, fill) of the elements with a node among ``nodes``: the characteristic
+    length of ABAQUS's elastic slip."""
+    el = np.asarray(mesh.elements, dtype=np.int64)
+    el = el[np.isin(el, nodes).any(axis=1)]
+    if not el.size:
+        return 0.0
+    x = np.asarray(mesh.nodes, dtype=float)
+    a, b = np.array(_HEX_EDGES).T
+    return float(np.linalg.norm(x[el[:, a]] - x[el[:, b]], axis=2).mean())
+
+
+#: the 12 edges of a hexahedron in VTK_HEXAHEDRON order (0-3 bottom, 4-7 top)
+_HEX_EDGES = ((0, 1), (1, 2), (2, 3), (3, 0), (4, 5), (5, 6), (6, 7), (7, 4), (0, 4), (1, 5), (2, 6), (3, 7))
 
 
 def _full_area(geometry, k):
