@@ -178,7 +178,8 @@ def main(argv=None):
     ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                     help="lug, slip: a design value (R, alpha, mu, ...) over the case's; repeatable")
     ap.add_argument("--elastic-slip", type=float,
-                    help="lug: friction.elastic_slip over the case's; slip: the one compared (default: the case's default)")
+                    help="lug: friction.elastic_slip over the case's; slip: the one compared "
+                         "(default: the case's default)")
     a = ap.parse_args(argv)
     if a.what == "sector":
         compare("ring", a.size or 0.49, a.angle or 5.0)

@@ -62,7 +62,8 @@ def friction_force(wall_node, slip):
     constrain(indptr, np.zeros(0), np.zeros(0, np.int64), R, f_c, t_rows, n_rows, coef,
               np.zeros(0, np.int64), np.zeros(0))
     t = tool.rec_t[j]
-    block = np.array([[data[indptr[r] + np.searchsorted(indices[indptr[r]:indptr[r + 1]], c)] for c in t] for r in t])
+    block = np.array([[data[indptr[r] + np.searchsorted(indices[indptr[r]:indptr[r + 1]], c)] for c in t]
+                      for r in t])
     return f_c[t] - R[t], block
 
 
@@ -85,8 +86,8 @@ def test_sliding_node_tangent_is_the_force_derivative(wall_node):
     slip = gamma * np.array([2.0, -1.5])
     _, block = friction_force(wall_node, slip)
     h = 1e-6 * gamma
-    numeric = np.column_stack([(friction_force(wall_node, slip + h * e)[0] - friction_force(wall_node, slip - h * e)[0])
-                               / (2 * h) for e in np.eye(2)])
+    numeric = np.column_stack([(friction_force(wall_node, slip + h * e)[0]
+                                - friction_force(wall_node, slip - h * e)[0]) / (2 * h) for e in np.eye(2)])
     # the block is the residual's derivative, the residual is minus the friction force
     assert np.abs(block + numeric).max() <= 1e-6 * np.abs(block).max()
 

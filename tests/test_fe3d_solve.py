@@ -4,7 +4,9 @@
   the material-point driver's on the same logarithmic strain increments (1e-6), mass exact;
 - objectivity: the whole part (mesh, walls) turned by 30 degrees about z, with wall friction,
   gives the turned result (1e-8);
-- the die walls of a rotated rectangle expressed in local axes hold the nodes on them.
+- the die walls of a rotated rectangle expressed in local axes hold the nodes on them;
+- the lug at its softest corner (R 1.5, alpha 0.22): the first increments converge with the default
+  elastic slip at 1.5 mm, where exact stick chattered.
 """
 import dataclasses
 import math
@@ -232,7 +234,8 @@ def _lug_corner(size, elastic_slip=None):
 
     case = with_design_values(load_case(Path(__file__).resolve().parents[1] / "config" / "cases" / "lug.yaml"),
                               {"R": 1.5, "alpha": 0.22})
-    friction = case.friction if elastic_slip is None else dataclasses.replace(case.friction, elastic_slip=elastic_slip)
+    friction = (case.friction if elastic_slip is None
+                else dataclasses.replace(case.friction, elastic_slip=elastic_slip))
     return dataclasses.replace(case, mesh=dataclasses.replace(case.mesh, size=size), friction=friction)
 
 

@@ -376,7 +376,8 @@ class Tooling3D:
         block = np.zeros((q.shape[0], 2, 2))
         block[on] = -(P[on] / self.gamma)[:, None, None] * np.eye(2)[None]
         qs = q[sliding]
-        block[sliding] = -(P[sliding] / en[sliding])[:, None, None] * (np.eye(2)[None] - qs[:, :, None] * qs[:, None, :])
+        block[sliding] = (-(P[sliding] / en[sliding])[:, None, None]
+                          * (np.eye(2)[None] - qs[:, :, None] * qs[:, None, :]))
         _add_tangential_blocks(self.rec_t[on], block[on], indptr, indices, data)
 
     def slip_rows(self):
