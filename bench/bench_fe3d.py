@@ -2,7 +2,7 @@
 
     python bench/bench_fe3d.py sector [--size 0.49] [--angle 5]     # ring as a wedge vs axisymmetric
     python bench/bench_fe3d.py hub [--size 0.7] [--angle 8]         # multi-level hub as a wedge
-    python bench/bench_fe3d.py lug [--size 1.5]                     # the verification part
+    python bench/bench_fe3d.py lug [--size 1.5] [--whole]           # the verification part (--whole: no mirror planes)
     python bench/bench_fe3d.py slip [--size 1.5] [--elastic-slip 0.005]   # elastic slip against exact stick
 
 ``sector`` and ``hub``: the axisymmetric case (config/cases/ring.yaml or hub.yaml at the given
@@ -108,14 +108,20 @@ def compare(name, size, angle):
     print(f"  mass of the 3-D run, relative change {mass:.2e}")
 
 
-def lug(size, values=None, elastic_slip=None):
-    """Press the lug (design values over the case's, friction.elastic_slip if given), print its figures;
-    returns the Solution."""
+def lug(size, values=None, elastic_slip=None, whole=False):
+    """Press the lug (design values over the case's, friction.elastic_slip if given; ``whole``: the
+    whole part, without the case's mirror planes), print its figures; returns the Solution."""
     from solver.fe.case import load_case, with_design_values
     from solver.fe.mesh import build_mesh
     from solver.fe.solve import solve
 
-    case = load_case(ROOT / "config" / "cases" / "lug.yaml")
+    path = ROOT / "config" / "cases" / "lug.yaml"
+    data = yaml.safe_load(path.read_text())
+    data["material"] = str((path.parent / data["material"]).resolve())
+    if whole:
+        del data["mirror"]
+        print("the whole part (no mirror planes)")
+    case = load_case(data)
     case = dataclasses.replace(case, mesh=dataclasses.replace(case.mesh, size=size))
     if values:
         case = with_design_values(case, values)
@@ -141,7 +147,7 @@ def lug(size, values=None, elastic_slip=None):
         print(f"  density {sol.density.min():.3f} .. {sol.density.max():.3f} g/cm3")
     e = sol.energy
     print(f"  linear solver {linear_name()}; internal work "
-          f"{e['internal'] / 1000:.1f} J of the quarter, hourglass {e['hourglass'] / 1000:.4f} J = "
+          f"{e['internal'] / 1000:.1f} J of the modelled part, hourglass {e['hourglass'] / 1000:.4f} J = "
           f"{100 * e['hourglass'] / e['internal']:.3f} % of it")
     return sol
 
@@ -180,6 +186,7 @@ def main(argv=None):
     ap.add_argument("--elastic-slip", type=float,
                     help="lug: friction.elastic_slip over the case's; slip: the one compared "
                          "(default: the case's default)")
+    ap.add_argument("--whole", action="store_true", help="lug: the whole part, without the mirror planes")
     a = ap.parse_args(argv)
     if a.what == "sector":
         compare("ring", a.size or 0.49, a.angle or 5.0)
@@ -188,7 +195,7 @@ def main(argv=None):
     else:
         values = {k: float(v) for k, v in (kv.split("=", 1) for kv in a.set)}
         if a.what == "lug":
-            lug(a.size or 1.5, values, a.elastic_slip)
+            lug(a.size or 1.5, values, a.elastic_slip, a.whole)
         else:
             from solver.fe3d.case import ELASTIC_SLIP
             slip(a.size or 1.5, values, ELASTIC_SLIP if a.elastic_slip is None else a.elastic_slip)

@@ -44,6 +44,9 @@ COLUMNS = ("step", "exx", "eyy", "ezz", "exy", "eyz", "exz", "sxx", "syy", "szz"
 
 #: Mixed control: the stress residual tolerance, relative to max(1 MPa, |stress|).
 NEWTON_RTOL = 1.0e-10
+#: the material's ok status as a plain int: comparing a numpy int8 with the IntEnum member costs
+#: about 16 us, a third of a lab test's simulation time when done per trial
+OK = int(Status.OK)
 NEWTON_MAX_ITER = 50
 LINE_SEARCH_HALVINGS = 30
 
@@ -150,7 +153,7 @@ def _solve_mixed(point: _Point, de: np.ndarray, target: np.ndarray, u: np.ndarra
     keeps it from cycling across a surface switch.  Returns (de, result).
     """
     res = point.trial(de, density)
-    if res.status[0] != Status.OK:
+    if res.status[0] != OK:
         de = de.copy()
         de[u] = 0.0                     # the extrapolated guess failed: restart from zero
         res = point.trial(de, density)
@@ -159,7 +162,7 @@ def _solve_mixed(point: _Point, de: np.ndarray, target: np.ndarray, u: np.ndarra
     rows_cols = np.ix_(u, u)
     engineering_u = ENGINEERING[u]
     for _ in range(NEWTON_MAX_ITER):
-        if res.status[0] != Status.OK:
+        if res.status[0] != OK:
             return de, res
         r = res.stress[0, u] - target_u
         tol = NEWTON_RTOL * max(target_scale, float(np.abs(res.stress).max()))
@@ -178,7 +181,7 @@ def _solve_mixed(point: _Point, de: np.ndarray, target: np.ndarray, u: np.ndarra
             trial_de = de.copy()
             trial_de[u] += lam * delta
             trial = point.trial(trial_de, density)
-            if trial.status[0] == Status.OK and \
+            if trial.status[0] == OK and \
                     float(np.abs(trial.stress[0, u] - target_u).max()) < (1.0 - 1e-4 * lam) * norm:
                 break
             lam *= 0.5
@@ -250,7 +253,7 @@ def run_path(card: MaterialCard, segments) -> pd.DataFrame:
                 else:
                     res = point.trial(de, density)
                 status = int(res.status[0])
-                if status != Status.OK:
+                if status != OK:
                     raise MaterialPointError(f"{where}: material status {STATUS_NAMES.get(status, status)} "
                                              f"(ev_pl {float(res.ev_pl[0]):.6g}, density {density[0]:.6g} g/cm3)")
                 # strain-controlled totals land exactly on their targets (no drift from eps + (t - eps))

@@ -440,3 +440,6 @@ class Tooling:
     def restore(self, snap):
         fr = self.fr
         fr.active[:], fr.stick[:], fr.s[:] = snap
+
+    def commit(self):
+        """The increment converged: the active set already is its end state, nothing else to keep."""

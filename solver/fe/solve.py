@@ -462,6 +462,7 @@ class _Run:
         self.jac_ratio_trial = ratio
 
     def commit(self, t1, x1, res):
+        self.tooling.commit()
         ratio = self.jac_ratio_trial
         self.energy["internal"] += 0.5 * float((self.f_n + self.f) @ (x1 - self.x_n).ravel())
         self.energy["hourglass"] += self.disc.hourglass_work(self.x_n, x1, self.Q_n)

@@ -299,10 +299,6 @@ class Tooling3D:
     def targets(self, t0, t1, x_n):
         """Prescribed local dofs and their end-of-increment values (local coordinates, mm)."""
         if self._axes_t0 != t0:        # axes fixed within an increment (and its cutback retries)
-            if self._axes_t0 is not None:
-                # a new t0 means the increment that ended there converged (the driver calls the tooling
-                # with no commit): its last iterate's elastic slip becomes the committed one
-                self.e_n = self.e_1.copy()
             self._set_axes(x_n)
             self._axes_t0 = t0
         dofs, vals = [], []
@@ -455,6 +451,10 @@ class Tooling3D:
 
     def snapshot(self):
         return self.stick.copy(), self.s.copy()
+
+    def commit(self):
+        """The increment converged: its last iterate's elastic slip becomes the committed one."""
+        self.e_n = self.e_1.copy()
 
     def restore(self, snap):
         self.stick[:], self.s[:] = snap
