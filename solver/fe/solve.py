@@ -73,6 +73,8 @@ LINE_SEARCH_MAX = 4
 MAX_SET_CHANGES = 25
 #: Newton iterations during which the contact set is updated every iteration
 ACTIVE_SET_ITERATIONS = 5
+#: displacements below this fraction of the element size count as no motion (convergence criterion)
+STILL = 1.0e-6
 #: an element whose det J at a Gauss point falls below this fraction of its fill value fails the increment
 JACOBIAN_RATIO_MIN = 0.02
 #: unloading: each upper punch retracts by this fraction of its column's final height (3 % is
@@ -418,7 +420,9 @@ class _Run:
                 n_iter -= 1
                 continue
             ls = 0
-            incr = np.abs(x1 - self.x_n).max()
+            # an increment in which nothing moves (a part at rest after unloading) judges its corrections
+            # against a millionth of the element size, not against a motion of round-off size
+            incr = max(np.abs(x1 - self.x_n).max(), STILL * self.case.mesh.size)
             du_ok = du_prev is not None and np.abs(step * du_prev).max() <= tol.displacement * max(incr, 1e-30)
             if fixed_err <= 1e-12 * max(incr, 1.0) and ((rnorm <= tol.force and du_ok) or rnorm <= 1e-8):
                 tc = _time.perf_counter()
