@@ -31,7 +31,7 @@ import pandas as pd
 
 from .atomic_io import atomic_output
 from .card import CardError, MaterialCard, load_material, read_yaml
-from .material import STATUS_NAMES, SURFACE_NAMES, Status, pack, pressure_and_mises, update
+from .material import STATUS_NAMES, SURFACE_NAMES, Status, pack, pressure_and_mises, update_contiguous
 from .validation import Validator
 
 #: Voigt order of the six components (tensor strains in the CSV).
@@ -134,17 +134,31 @@ class _Point:
 
     def trial(self, de: np.ndarray, density: np.ndarray):
         """The material's answer to the tensor strain increment de (6,) from the committed state."""
-        return update(self.arrays, (de * ENGINEERING).reshape(1, 6), self.stress, self.ev_pl,
-                      self.eps_pl, density)
+        return update_contiguous(self.arrays, (de * ENGINEERING).reshape(1, 6), self.stress, self.ev_pl,
+                                 self.eps_pl, density)
 
     def commit(self, eps: np.ndarray, res) -> None:
+        # res's arrays are the update's fresh float64 outputs, never written again: kept, not copied
         self.eps = eps
-        self.stress = np.array(res.stress, dtype=float).reshape(1, 6)
-        self.ev_pl = np.array(res.ev_pl, dtype=float).reshape(1)
-        self.eps_pl = np.array(res.eps_pl, dtype=float).reshape(1, 6)
+        self.stress, self.ev_pl, self.eps_pl = res.stress, res.ev_pl, res.eps_pl
 
 
-def _solve_mixed(point: _Point, de: np.ndarray, target: np.ndarray, u: np.ndarray,
+class _MixedControl:
+    """A segment's stress-controlled components u and what Newton indexes with them, built once."""
+
+    def __init__(self, u: np.ndarray):
+        self.u = u
+        self.tangent_index = 6 * u[:, None] + u[None, :]   # rows and columns u of the flat tangent (36,)
+        self.engineering = ENGINEERING[u]
+        self.names = ", ".join(COMPONENTS[i] for i in u)
+
+
+def _abs_max(values: np.ndarray) -> float:
+    """max |values| over all elements, NaN propagating (ndarray.max without its Python wrapper)."""
+    return float(np.maximum.reduce(np.abs(values), axis=None))
+
+
+def _solve_mixed(point: _Point, de: np.ndarray, target: np.ndarray, control: _MixedControl,
                  density: np.ndarray, where: str):
     """Newton on the stress-controlled components u: find de[u] with stress[u] = target[u].
 
@@ -152,43 +166,42 @@ def _solve_mixed(point: _Point, de: np.ndarray, target: np.ndarray, u: np.ndarra
     function of (increment, state_n)); a backtracking line search on |residual|
     keeps it from cycling across a surface switch.  Returns (de, result).
     """
+    u = control.u
     res = point.trial(de, density)
     if res.status[0] != OK:
         de = de.copy()
         de[u] = 0.0                     # the extrapolated guess failed: restart from zero
         res = point.trial(de, density)
     target_u = target[u]
-    target_scale = max(1.0, float(np.abs(target_u).max()))
-    rows_cols = np.ix_(u, u)
-    engineering_u = ENGINEERING[u]
+    target_scale = max(1.0, _abs_max(target_u))
     for _ in range(NEWTON_MAX_ITER):
         if res.status[0] != OK:
             return de, res
-        r = res.stress[0, u] - target_u
-        tol = NEWTON_RTOL * max(target_scale, float(np.abs(res.stress).max()))
-        norm = float(np.abs(r).max())
+        r = res.stress.take(u) - target_u
+        tol = NEWTON_RTOL * max(target_scale, _abs_max(res.stress))
+        norm = _abs_max(r)
         if norm <= tol:
             return de, res
-        jac = res.tangent[0][rows_cols] * engineering_u   # d stress_u / d tensor strain_u
+        jac = res.tangent.take(control.tangent_index) * control.engineering  # d stress_u / d tensor strain_u
         try:
             delta = np.linalg.solve(jac, -r)
         except np.linalg.LinAlgError:
             raise MaterialPointError(f"{where}: the tangent is singular on the stress-controlled "
-                                     f"components ({', '.join(COMPONENTS[i] for i in u)}): the stress "
+                                     f"components ({control.names}): the stress "
                                      "target cannot be reached (beyond the limit surface?)") from None
+        de_u = de[u]
         lam = 1.0
         for _ in range(LINE_SEARCH_HALVINGS):
             trial_de = de.copy()
-            trial_de[u] += lam * delta
+            trial_de[u] = de_u + lam * delta
             trial = point.trial(trial_de, density)
-            if trial.status[0] == OK and \
-                    float(np.abs(trial.stress[0, u] - target_u).max()) < (1.0 - 1e-4 * lam) * norm:
+            if trial.status[0] == OK and _abs_max(trial.stress.take(u) - target_u) < (1.0 - 1e-4 * lam) * norm:
                 break
             lam *= 0.5
         else:
             raise MaterialPointError(
                 f"{where}: the line search cannot reduce the stress residual on the stress-controlled "
-                f"components ({', '.join(COMPONENTS[i] for i in u)}) below {norm:.3g} MPa (tolerance "
+                f"components ({control.names}) below {norm:.3g} MPa (tolerance "
                 f"{tol:.3g} MPa): the stress target looks unreachable from this state")
         de, res = trial_de, trial
     raise MaterialPointError(f"{where}: mixed control did not converge in {NEWTON_MAX_ITER} Newton "
@@ -242,14 +255,15 @@ def run_path(card: MaterialCard, segments) -> pd.DataFrame:
         for iseg, seg in enumerate(segments, start=1):
             stress_mode, start, end = _ramp(seg, point, stress_mode, held)
             u, known = np.flatnonzero(stress_mode), ~stress_mode
+            control = _MixedControl(u) if u.size else None
             for k in range(1, seg.steps + 1):
                 where = f"step {step + 1} (segment {iseg}, increment {k} of {seg.steps})"
                 w = k / seg.steps
                 target = (1.0 - w) * start + w * end   # exact at both ends
                 de = np.where(known, target - point.eps, last_de)
                 density = np.array([point.density()])
-                if u.size:
-                    de, res = _solve_mixed(point, de, target, u, density, where)
+                if control is not None:
+                    de, res = _solve_mixed(point, de, target, control, density, where)
                 else:
                     res = point.trial(de, density)
                 status = int(res.status[0])

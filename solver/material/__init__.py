@@ -52,16 +52,23 @@ def update(arrays: MaterialArrays, strain_increment, stress_n, ev_pl_n, eps_pl_n
     parameters are evaluated there).  ``substeps=0`` chooses substeps
     adaptively; a positive value fixes their number (Taylor tests).
     """
-    from .kernels import update_points
-
     de = np.ascontiguousarray(strain_increment, dtype=np.float64).reshape(-1, 6)
     n = de.shape[0]
+    return update_contiguous(arrays, de, np.ascontiguousarray(stress_n, dtype=np.float64).reshape(n, 6),
+                             np.ascontiguousarray(ev_pl_n, dtype=np.float64).reshape(n),
+                             np.ascontiguousarray(eps_pl_n, dtype=np.float64).reshape(n, 6),
+                             np.ascontiguousarray(density_n, dtype=np.float64).reshape(n), substeps)
+
+
+def update_contiguous(arrays: MaterialArrays, strain_increment, stress_n, ev_pl_n, eps_pl_n, density_n,
+                      substeps: int = 0) -> PointUpdate:
+    """``update`` for callers that already hold C-contiguous float64 arrays of the shapes (n, 6),
+    (n, 6), (n,), (n, 6), (n,): no conversion, no check (the material-point driver calls it per
+    Newton trial, where update's conversions cost more than the kernel)."""
+    from .kernels import update_points
+
+    n = strain_increment.shape[0]
     out = PointUpdate(np.empty((n, 6)), np.empty(n), np.empty((n, 6)), np.empty((n, 6, 6)),
                       np.empty(n, np.int8), np.empty(n, np.int8), np.empty(n, np.int32))
-    update_points(*arrays, de,
-                  np.ascontiguousarray(stress_n, dtype=np.float64).reshape(n, 6),
-                  np.ascontiguousarray(ev_pl_n, dtype=np.float64).reshape(n),
-                  np.ascontiguousarray(eps_pl_n, dtype=np.float64).reshape(n, 6),
-                  np.ascontiguousarray(density_n, dtype=np.float64).reshape(n),
-                  int(substeps), *out)
+    update_points(*arrays, strain_increment, stress_n, ev_pl_n, eps_pl_n, density_n, int(substeps), *out)
     return out
