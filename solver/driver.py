@@ -38,6 +38,7 @@ from .validation import Validator
 COMPONENTS = ("xx", "yy", "zz", "xy", "yz", "xz")
 #: Tensor -> engineering strain factors (the material API takes gamma = 2 eps).
 ENGINEERING = np.array([1.0, 1.0, 1.0, 2.0, 2.0, 2.0])
+ENGINEERING_FACTORS = ENGINEERING.tolist()
 SEGMENT_KEYS = ("steps", "strain", "stress")
 COLUMNS = ("step", "exx", "eyy", "ezz", "exy", "eyz", "exz", "sxx", "syy", "szz", "sxy", "syz", "sxz",
            "p", "q", "ev_pl", "pb", "surface")
@@ -118,12 +119,17 @@ def _segment(src: str, index: int, seg) -> Segment:
 # running a path
 # ---------------------------------------------------------------------------
 class _Point:
-    """The committed state of the material point and the increment call on it."""
+    """The committed state of the material point and the increment call on it.
+
+    Six-component vectors the driver computes with (strains, increments, targets) are lists of
+    floats: per-element float arithmetic gives numpy's bits at a fraction of its per-call cost on
+    six numbers.
+    """
 
     def __init__(self, card: MaterialCard):
         self.arrays = pack(card)          # packed once, not per step
         self.rho_fill = card.fill_density
-        self.eps = np.zeros(6)             # total tensor strain
+        self.eps = [0.0] * 6               # total tensor strain
         self.stress = np.zeros((1, 6))
         self.ev_pl = np.array([card.ev_pl0], dtype=float)
         self.eps_pl = np.zeros((1, 6))
@@ -132,12 +138,12 @@ class _Point:
         """Density (g/cm3) at the start of the increment: fill_density exp(-tr eps)."""
         return self.rho_fill * math.exp(-(self.eps[0] + self.eps[1] + self.eps[2]))
 
-    def trial(self, de: np.ndarray, density: np.ndarray):
-        """The material's answer to the tensor strain increment de (6,) from the committed state."""
-        return update_contiguous(self.arrays, (de * ENGINEERING).reshape(1, 6), self.stress, self.ev_pl,
-                                 self.eps_pl, density)
+    def trial(self, de: list, density: np.ndarray):
+        """The material's answer to the tensor strain increment de (six floats) from the committed state."""
+        engineering = np.array([[d * f for d, f in zip(de, ENGINEERING_FACTORS)]])
+        return update_contiguous(self.arrays, engineering, self.stress, self.ev_pl, self.eps_pl, density)
 
-    def commit(self, eps: np.ndarray, res) -> None:
+    def commit(self, eps: list, res) -> None:
         # res's arrays are the update's fresh float64 outputs, never written again: kept, not copied
         self.eps = eps
         self.stress, self.ev_pl, self.eps_pl = res.stress, res.ev_pl, res.eps_pl
@@ -147,18 +153,24 @@ class _MixedControl:
     """A segment's stress-controlled components u and what Newton indexes with them, built once."""
 
     def __init__(self, u: np.ndarray):
-        self.u = u
+        self.u = u.tolist()
         self.tangent_index = 6 * u[:, None] + u[None, :]   # rows and columns u of the flat tangent (36,)
         self.engineering = ENGINEERING[u]
         self.names = ", ".join(COMPONENTS[i] for i in u)
 
+    def residual(self, res, target_u: list) -> list:
+        """stress[u] - target[u] of an update result."""
+        stress = res.stress[0].tolist()
+        return [stress[i] - t for i, t in zip(self.u, target_u)]
 
-def _abs_max(values: np.ndarray) -> float:
-    """max |values| over all elements, NaN propagating (ndarray.max without its Python wrapper)."""
-    return float(np.maximum.reduce(np.abs(values), axis=None))
+
+def _abs_max(values: list) -> float:
+    """max |v| of a few floats, NaN if one is NaN (as ndarray.max: a NaN tolerance passes nothing)."""
+    magnitudes = [abs(v) for v in values]
+    return math.nan if math.isnan(sum(magnitudes)) else max(magnitudes)
 
 
-def _solve_mixed(point: _Point, de: np.ndarray, target: np.ndarray, control: _MixedControl,
+def _solve_mixed(point: _Point, de: list, target: list, control: _MixedControl,
                  density: np.ndarray, where: str):
     """Newton on the stress-controlled components u: find de[u] with stress[u] = target[u].
 
@@ -169,33 +181,33 @@ def _solve_mixed(point: _Point, de: np.ndarray, target: np.ndarray, control: _Mi
     u = control.u
     res = point.trial(de, density)
     if res.status[0] != OK:
-        de = de.copy()
-        de[u] = 0.0                     # the extrapolated guess failed: restart from zero
+        de = [0.0 if i in u else d for i, d in enumerate(de)]   # the extrapolated guess failed: from zero
         res = point.trial(de, density)
-    target_u = target[u]
+    target_u = [target[i] for i in u]
     target_scale = max(1.0, _abs_max(target_u))
     for _ in range(NEWTON_MAX_ITER):
         if res.status[0] != OK:
             return de, res
-        r = res.stress.take(u) - target_u
-        tol = NEWTON_RTOL * max(target_scale, _abs_max(res.stress))
+        r = control.residual(res, target_u)
+        tol = NEWTON_RTOL * max(target_scale, _abs_max(res.stress[0].tolist()))
         norm = _abs_max(r)
         if norm <= tol:
             return de, res
         jac = res.tangent.take(control.tangent_index) * control.engineering  # d stress_u / d tensor strain_u
         try:
-            delta = np.linalg.solve(jac, -r)
+            delta = np.linalg.solve(jac, [-x for x in r]).tolist()
         except np.linalg.LinAlgError:
             raise MaterialPointError(f"{where}: the tangent is singular on the stress-controlled "
                                      f"components ({control.names}): the stress "
                                      "target cannot be reached (beyond the limit surface?)") from None
-        de_u = de[u]
+        de_u = [de[i] for i in u]
         lam = 1.0
         for _ in range(LINE_SEARCH_HALVINGS):
-            trial_de = de.copy()
-            trial_de[u] = de_u + lam * delta
+            trial_de = list(de)
+            for i, d, step in zip(u, de_u, delta):
+                trial_de[i] = d + lam * step
             trial = point.trial(trial_de, density)
-            if trial.status[0] == OK and _abs_max(trial.stress.take(u) - target_u) < (1.0 - 1e-4 * lam) * norm:
+            if trial.status[0] == OK and _abs_max(control.residual(trial, target_u)) < (1.0 - 1e-4 * lam) * norm:
                 break
             lam *= 0.5
         else:
@@ -209,7 +221,7 @@ def _solve_mixed(point: _Point, de: np.ndarray, target: np.ndarray, control: _Mi
 
 
 def _ramp(seg: Segment, point: _Point, stress_mode: np.ndarray, held: np.ndarray):
-    """A segment's control modes (6,) bool (True: stress) and ramp ends start, end (6,)."""
+    """A segment's control modes (6,) bool (True: stress) and ramp ends start, end (six floats each)."""
     mode = stress_mode.copy()
     end = np.full(6, np.nan)
     for controlled, block in ((False, seg.strain), (True, seg.stress)):
@@ -218,7 +230,7 @@ def _ramp(seg: Segment, point: _Point, stress_mode: np.ndarray, held: np.ndarray
             end[COMPONENTS.index(comp)] = value
     # a component that changes mode ramps from its actual value, the others from their target
     start = np.where(mode != stress_mode, np.where(mode, point.stress[0], point.eps), held)
-    return mode, start, np.where(np.isnan(end), start, end)
+    return mode, start.tolist(), np.where(np.isnan(end), start, end).tolist()
 
 
 def _table(card: MaterialCard, strains, stresses, ev_pl, surface) -> pd.DataFrame:
@@ -227,7 +239,7 @@ def _table(card: MaterialCard, strains, stresses, ev_pl, surface) -> pd.DataFram
     table = {"step": np.arange(1, len(ev_pl) + 1)}
     table.update({f"e{c}": strains[:, i] for i, c in enumerate(COMPONENTS)})
     table.update({f"s{c}": stresses[:, i] for i, c in enumerate(COMPONENTS)})
-    table.update(p=p, q=q, ev_pl=ev_pl, pb=[card.pb(float(e)) for e in ev_pl],
+    table.update(p=p, q=q, ev_pl=ev_pl, pb=[card.pb(e) for e in ev_pl.tolist()],
                  surface=[SURFACE_NAMES[int(s)] for s in surface])
     return pd.DataFrame(table, columns=list(COLUMNS))
 
@@ -245,8 +257,8 @@ def run_path(card: MaterialCard, segments) -> pd.DataFrame:
     segments = load_path(list(segments))
     point = _Point(card)
     stress_mode = np.zeros(6, dtype=bool)    # False: strain controlled
-    held = np.zeros(6)                       # each component's current target (strain or stress)
-    last_de = np.zeros(6)                    # predictor for stress-controlled components
+    held = [0.0] * 6                         # each component's current target (strain or stress)
+    last_de = [0.0] * 6                      # predictor for stress-controlled components
     n_total = sum(s.steps for s in segments)
     strains, stresses = np.empty((n_total, 6)), np.empty((n_total, 6))
     ev_pl, surface = np.empty(n_total), np.empty(n_total, dtype=np.int8)
@@ -254,13 +266,13 @@ def run_path(card: MaterialCard, segments) -> pd.DataFrame:
     try:
         for iseg, seg in enumerate(segments, start=1):
             stress_mode, start, end = _ramp(seg, point, stress_mode, held)
-            u, known = np.flatnonzero(stress_mode), ~stress_mode
+            u, controlled = np.flatnonzero(stress_mode), stress_mode.tolist()
             control = _MixedControl(u) if u.size else None
             for k in range(1, seg.steps + 1):
                 where = f"step {step + 1} (segment {iseg}, increment {k} of {seg.steps})"
                 w = k / seg.steps
-                target = (1.0 - w) * start + w * end   # exact at both ends
-                de = np.where(known, target - point.eps, last_de)
+                target = [(1.0 - w) * a + w * b for a, b in zip(start, end)]   # exact at both ends
+                de = [d if c else t - e for c, t, e, d in zip(controlled, target, point.eps, last_de)]
                 density = np.array([point.density()])
                 if control is not None:
                     de, res = _solve_mixed(point, de, target, control, density, where)
@@ -271,9 +283,9 @@ def run_path(card: MaterialCard, segments) -> pd.DataFrame:
                     raise MaterialPointError(f"{where}: material status {STATUS_NAMES.get(status, status)} "
                                              f"(ev_pl {float(res.ev_pl[0]):.6g}, density {density[0]:.6g} g/cm3)")
                 # strain-controlled totals land exactly on their targets (no drift from eps + (t - eps))
-                point.commit(np.where(known, target, point.eps + de), res)
+                point.commit([e + d if c else t for c, t, e, d in zip(controlled, target, point.eps, de)], res)
                 last_de = de
-                held = np.where(stress_mode, target, point.eps)
+                held = [t if c else e for c, t, e in zip(controlled, target, point.eps)]
                 strains[step], stresses[step] = point.eps, point.stress[0]
                 ev_pl[step], surface[step] = point.ev_pl[0], res.surface[0]
                 step += 1

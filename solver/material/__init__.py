@@ -10,6 +10,7 @@ analyses map (r, z, theta, rz) -> (xx, yy, zz, xy).
 """
 from __future__ import annotations
 
+from functools import cache
 from typing import NamedTuple
 
 import numpy as np
@@ -65,10 +66,16 @@ def update_contiguous(arrays: MaterialArrays, strain_increment, stress_n, ev_pl_
     """``update`` for callers that already hold C-contiguous float64 arrays of the shapes (n, 6),
     (n, 6), (n,), (n, 6), (n,): no conversion, no check (the material-point driver calls it per
     Newton trial, where update's conversions cost more than the kernel)."""
-    from .kernels import update_points
-
     n = strain_increment.shape[0]
     out = PointUpdate(np.empty((n, 6)), np.empty(n), np.empty((n, 6)), np.empty((n, 6, 6)),
                       np.empty(n, np.int8), np.empty(n, np.int8), np.empty(n, np.int32))
-    update_points(*arrays, strain_increment, stress_n, ev_pl_n, eps_pl_n, density_n, int(substeps), *out)
+    _update_points()(*arrays, strain_increment, stress_n, ev_pl_n, eps_pl_n, density_n, int(substeps), *out)
     return out
+
+
+@cache
+def _update_points():
+    """The kernel, imported on first use (importing numba is slow) and then held: an import
+    statement per call costs a few microseconds, a fifth of a small update."""
+    from .kernels import update_points
+    return update_points
