@@ -28,6 +28,7 @@ from typing import Mapping
 
 import numpy as np
 import pandas as pd
+from numpy.linalg import _umath_linalg
 
 from .atomic_io import atomic_output
 from .card import CardError, MaterialCard, load_material, read_yaml
@@ -170,6 +171,14 @@ def _abs_max(values: list) -> float:
     return math.nan if math.isnan(sum(magnitudes)) else max(magnitudes)
 
 
+def _solve_small(jac: np.ndarray, rhs: list) -> list:
+    """np.linalg.solve(jac, rhs) for float64 jac (m, m) and m floats rhs, as a list: solve's own LAPACK
+    gufunc (so the same bits) without its argument checks and conversions, which cost more than the
+    solve on 3x3; a singular jac raises the invalid flag, here FloatingPointError (solve: LinAlgError)."""
+    with np.errstate(invalid="raise", over="ignore", divide="ignore", under="ignore"):
+        return _umath_linalg.solve1(jac, np.array(rhs), signature="dd->d").tolist()
+
+
 def _solve_mixed(point: _Point, de: list, target: list, control: _MixedControl,
                  density: np.ndarray, where: str):
     """Newton on the stress-controlled components u: find de[u] with stress[u] = target[u].
@@ -195,8 +204,8 @@ def _solve_mixed(point: _Point, de: list, target: list, control: _MixedControl,
             return de, res
         jac = res.tangent.take(control.tangent_index) * control.engineering  # d stress_u / d tensor strain_u
         try:
-            delta = np.linalg.solve(jac, [-x for x in r]).tolist()
-        except np.linalg.LinAlgError:
+            delta = _solve_small(jac, [-x for x in r])
+        except FloatingPointError:
             raise MaterialPointError(f"{where}: the tangent is singular on the stress-controlled "
                                      f"components ({control.names}): the stress "
                                      "target cannot be reached (beyond the limit surface?)") from None

@@ -72,7 +72,7 @@ def cubic_elastic(arrays, de, stress_n, ev_pl_n, eps_pl_n, density_n, substeps=0
 
 @pytest.fixture
 def elastic(monkeypatch):
-    monkeypatch.setattr(driver, "update", linear_elastic)
+    monkeypatch.setattr(driver, "update_contiguous", linear_elastic)
 
 
 def path(*segments):
@@ -112,7 +112,7 @@ def test_shear_columns_are_tensor_components(card, monkeypatch):
         seen.append(np.array(de).ravel())
         return linear_elastic(arrays, de, *rest, **kw)
 
-    monkeypatch.setattr(driver, "update", recording)
+    monkeypatch.setattr(driver, "update_contiguous", recording)
     out = run_path(card, path({"steps": 2, "strain": {"xy": 0.001, "xz": -0.002}}))
     np.testing.assert_allclose(out["exy"], [0.0005, 0.001], rtol=1e-15)
     # the material sees engineering shear gamma = 2 eps; sxy = 2 mu exy
@@ -132,7 +132,7 @@ def test_density_and_committed_state_passed_to_material(card, monkeypatch):
         seen.append((float(density_n[0]), np.array(stress_n).ravel().copy(), float(ev_pl_n[0])))
         return linear_elastic(arrays, de, stress_n, ev_pl_n, eps_pl_n, density_n, substeps)
 
-    monkeypatch.setattr(driver, "update", recording)
+    monkeypatch.setattr(driver, "update_contiguous", recording)
     out = run_path(card, path({"steps": 3, "strain": {"xx": -0.03, "zz": -0.06}}))
     traces = [0.0, -0.03, -0.06]              # tr(eps) at the start of increments 1..3
     np.testing.assert_allclose([s[0] for s in seen], [3.0 * math.exp(-t) for t in traces], rtol=1e-15)
@@ -193,13 +193,13 @@ def test_stress_controlled_shear(card, elastic):
 
 def test_mixed_control_newton_on_a_nonlinear_material(card, monkeypatch):
     """Newton with the tangent sub-block meets the stress targets to the stated tolerance."""
-    monkeypatch.setattr(driver, "update", cubic_elastic)
+    monkeypatch.setattr(driver, "update_contiguous", cubic_elastic)
     out = run_path(card, path({"steps": 3, "strain": {"zz": -0.02}, "stress": {"xx": -5.0, "yy": 0.0}}))
     scale = np.maximum(1.0, np.abs(out[["sxx", "syy", "szz"]].to_numpy()).max(axis=1))
     np.testing.assert_array_less(np.abs(out["sxx"] - (-5.0 * np.arange(1, 4) / 3)), 1e-10 * scale * 1.0001)
     np.testing.assert_array_less(np.abs(out["syy"]), 1e-10 * scale * 1.0001)
     # the nonlinearity matters: the lateral strains differ from the linear-elastic answer
-    monkeypatch.setattr(driver, "update", linear_elastic)
+    monkeypatch.setattr(driver, "update_contiguous", linear_elastic)
     lin = run_path(card, path({"steps": 3, "strain": {"zz": -0.02}, "stress": {"xx": -5.0, "yy": 0.0}}))
     assert np.max(np.abs(out["eyy"] - lin["eyy"]) / np.abs(lin["eyy"])) > 0.01
 
@@ -211,7 +211,7 @@ def test_unreachable_stress_target_is_an_error(card, monkeypatch):
         tangent = res.tangent * (np.abs(res.stress) < 10.0)[:, :, None]
         return res._replace(stress=stress, tangent=tangent)
 
-    monkeypatch.setattr(driver, "update", perfectly_plastic)
+    monkeypatch.setattr(driver, "update_contiguous", perfectly_plastic)
     with pytest.raises(MaterialPointError, match=r"step 1 \(segment 1, increment 1 of 2\)"):
         run_path(card, path({"steps": 2, "stress": {"xy": 30.0}}))
 
@@ -222,17 +222,17 @@ def test_material_failure_names_the_step(card, monkeypatch):
         bad = density_n > 3.0 * math.exp(0.025)      # past the second increment
         return res._replace(status=np.where(bad, Status.NOT_CONVERGED, Status.OK).astype(np.int8))
 
-    monkeypatch.setattr(driver, "update", failing)
+    monkeypatch.setattr(driver, "update_contiguous", failing)
     segs = path({"steps": 5, "strain": {"zz": -0.1}})
     with pytest.raises(MaterialPointError, match=r"step 3 \(segment 1.*not_converged") as err:
         run_path(card, segs)
     # the increments before the failure come with the error
-    monkeypatch.setattr(driver, "update", linear_elastic)
+    monkeypatch.setattr(driver, "update_contiguous", linear_elastic)
     pd.testing.assert_frame_equal(err.value.completed, run_path(card, segs).iloc[:2], check_exact=True)
 
 
 def test_deterministic(card, monkeypatch, tmp_path):
-    monkeypatch.setattr(driver, "update", cubic_elastic)
+    monkeypatch.setattr(driver, "update_contiguous", cubic_elastic)
     segs = path({"steps": 7, "strain": {"zz": -0.02, "xy": 0.003}, "stress": {"xx": -3.0, "yy": 0.0}})
     a, b = run_path(card, segs), run_path(card, segs)
     pd.testing.assert_frame_equal(a, b, check_exact=True)
@@ -324,7 +324,7 @@ def test_cli_material_failure_writes_nothing(tmp_path, capsys, monkeypatch):
         res = linear_elastic(arrays, de, *rest, **kw)
         return res._replace(status=np.full(1, Status.THEORETICAL_DENSITY, np.int8))
 
-    monkeypatch.setattr(driver, "update", failing)
+    monkeypatch.setattr(driver, "update_contiguous", failing)
     mat, pth, out = write_inputs(tmp_path)
     assert main(["material-point", "--material", str(mat), "--path", str(pth), "-o", str(out)]) == 1
     assert "step 1 (segment 1, increment 1 of 4): material status theoretical_density" in capsys.readouterr().err
