@@ -32,7 +32,8 @@ from numpy.linalg import _umath_linalg
 
 from .atomic_io import atomic_output
 from .card import CardError, MaterialCard, load_material, read_yaml
-from .material import STATUS_NAMES, SURFACE_NAMES, Status, pack, pressure_and_mises, update_contiguous
+from .material import (STATUS_NAMES, SURFACE_NAMES, Status, pack, pressure_and_mises, update_contiguous,
+                       update_outputs)
 from .validation import Validator
 
 #: Voigt order of the six components (tensor strains in the CSV).
@@ -134,6 +135,10 @@ class _Point:
         self.stress = np.zeros((1, 6))
         self.ev_pl = np.array([card.ev_pl0], dtype=float)
         self.eps_pl = np.zeros((1, 6))
+        # trials write in turn into two result buffers: a trial's result stays valid through the next trial
+        # (Newton keeps the last accepted one while it tries the next), not beyond; commit copies
+        self._outputs = (update_outputs(1), update_outputs(1))
+        self._next_output = 0
 
     def density(self) -> float:
         """Density (g/cm3) at the start of the increment: fill_density exp(-tr eps)."""
@@ -142,12 +147,13 @@ class _Point:
     def trial(self, de: list, density: np.ndarray):
         """The material's answer to the tensor strain increment de (six floats) from the committed state."""
         engineering = np.array([[d * f for d, f in zip(de, ENGINEERING_FACTORS)]])
-        return update_contiguous(self.arrays, engineering, self.stress, self.ev_pl, self.eps_pl, density)
+        out = self._outputs[self._next_output]
+        self._next_output ^= 1
+        return update_contiguous(self.arrays, engineering, self.stress, self.ev_pl, self.eps_pl, density, out=out)
 
     def commit(self, eps: list, res) -> None:
-        # res's arrays are the update's fresh float64 outputs, never written again: kept, not copied
         self.eps = eps
-        self.stress, self.ev_pl, self.eps_pl = res.stress, res.ev_pl, res.eps_pl
+        self.stress, self.ev_pl, self.eps_pl = res.stress.copy(), res.ev_pl.copy(), res.eps_pl.copy()
 
 
 class _MixedControl:
@@ -245,12 +251,12 @@ def _ramp(seg: Segment, point: _Point, stress_mode: np.ndarray, held: np.ndarray
 def _table(card: MaterialCard, strains, stresses, ev_pl, surface) -> pd.DataFrame:
     """The result rows (columns COLUMNS) from strains, stresses (m, 6), ev_pl (m,), surface codes (m,)."""
     p, q = pressure_and_mises(stresses)
-    table = {"step": np.arange(1, len(ev_pl) + 1)}
-    table.update({f"e{c}": strains[:, i] for i, c in enumerate(COMPONENTS)})
-    table.update({f"s{c}": stresses[:, i] for i, c in enumerate(COMPONENTS)})
-    table.update(p=p, q=q, ev_pl=ev_pl, pb=[card.pb(e) for e in ev_pl.tolist()],
-                 surface=[SURFACE_NAMES[int(s)] for s in surface])
-    return pd.DataFrame(table, columns=list(COLUMNS))
+    # the float columns as one block: a DataFrame of 16 separate columns costs a quarter more
+    values = np.column_stack([strains, stresses, p, q, ev_pl, [card.pb(e) for e in ev_pl.tolist()]])
+    frame = pd.DataFrame(values, columns=list(COLUMNS[1:-1]))
+    frame.insert(0, "step", np.arange(1, len(ev_pl) + 1))
+    frame["surface"] = [SURFACE_NAMES[s] for s in surface.tolist()]
+    return frame
 
 
 def run_path(card: MaterialCard, segments) -> pd.DataFrame:

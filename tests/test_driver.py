@@ -47,8 +47,8 @@ def elastic_matrix(arrays) -> np.ndarray:
     return d
 
 
-def linear_elastic(arrays, de, stress_n, ev_pl_n, eps_pl_n, density_n, substeps=0):
-    """Stand-in kernel: rate-form linear elasticity, every point elastic and ok."""
+def linear_elastic(arrays, de, stress_n, ev_pl_n, eps_pl_n, density_n, substeps=0, out=None):
+    """Stand-in kernel: rate-form linear elasticity, every point elastic and ok (fresh outputs, out unused)."""
     d = elastic_matrix(arrays)
     de = np.asarray(de).reshape(-1, 6)
     n = de.shape[0]
@@ -60,7 +60,7 @@ def linear_elastic(arrays, de, stress_n, ev_pl_n, eps_pl_n, density_n, substeps=
 CUBIC = 0.05   # 1/MPa^2: strong enough that Newton needs several iterations
 
 
-def cubic_elastic(arrays, de, stress_n, ev_pl_n, eps_pl_n, density_n, substeps=0):
+def cubic_elastic(arrays, de, stress_n, ev_pl_n, eps_pl_n, density_n, substeps=0, out=None):
     """Stand-in kernel with a nonlinear response: ds = y + c y^3, y = D de (componentwise)."""
     d = elastic_matrix(arrays)
     de = np.asarray(de).reshape(-1, 6)
@@ -128,7 +128,7 @@ def test_shear_columns_are_tensor_components(card, monkeypatch):
 def test_density_and_committed_state_passed_to_material(card, monkeypatch):
     seen = []
 
-    def recording(arrays, de, stress_n, ev_pl_n, eps_pl_n, density_n, substeps=0):
+    def recording(arrays, de, stress_n, ev_pl_n, eps_pl_n, density_n, substeps=0, out=None):
         seen.append((float(density_n[0]), np.array(stress_n).ravel().copy(), float(ev_pl_n[0])))
         return linear_elastic(arrays, de, stress_n, ev_pl_n, eps_pl_n, density_n, substeps)
 
@@ -217,7 +217,7 @@ def test_unreachable_stress_target_is_an_error(card, monkeypatch):
 
 
 def test_material_failure_names_the_step(card, monkeypatch):
-    def failing(arrays, de, stress_n, ev_pl_n, eps_pl_n, density_n, substeps=0):
+    def failing(arrays, de, stress_n, ev_pl_n, eps_pl_n, density_n, substeps=0, out=None):
         res = linear_elastic(arrays, de, stress_n, ev_pl_n, eps_pl_n, density_n)
         bad = density_n > 3.0 * math.exp(0.025)      # past the second increment
         return res._replace(status=np.where(bad, Status.NOT_CONVERGED, Status.OK).astype(np.int8))

@@ -61,14 +61,21 @@ def update(arrays: MaterialArrays, strain_increment, stress_n, ev_pl_n, eps_pl_n
                              np.ascontiguousarray(density_n, dtype=np.float64).reshape(n), substeps)
 
 
+def update_outputs(n: int) -> PointUpdate:
+    """Uninitialised result arrays of n points, for update_contiguous's ``out``."""
+    return PointUpdate(np.empty((n, 6)), np.empty(n), np.empty((n, 6)), np.empty((n, 6, 6)),
+                       np.empty(n, np.int8), np.empty(n, np.int8), np.empty(n, np.int32))
+
+
 def update_contiguous(arrays: MaterialArrays, strain_increment, stress_n, ev_pl_n, eps_pl_n, density_n,
-                      substeps: int = 0) -> PointUpdate:
+                      substeps: int = 0, out: PointUpdate | None = None) -> PointUpdate:
     """``update`` for callers that already hold C-contiguous float64 arrays of the shapes (n, 6),
     (n, 6), (n,), (n, 6), (n,): no conversion, no check (the material-point driver calls it per
-    Newton trial, where update's conversions cost more than the kernel)."""
+    Newton trial, where update's conversions cost more than the kernel).  ``out``
+    (update_outputs(n), not aliasing the inputs) is written and returned; None: new arrays."""
     n = strain_increment.shape[0]
-    out = PointUpdate(np.empty((n, 6)), np.empty(n), np.empty((n, 6)), np.empty((n, 6, 6)),
-                      np.empty(n, np.int8), np.empty(n, np.int8), np.empty(n, np.int32))
+    if out is None:
+        out = update_outputs(n)
     _update_points()(*arrays, strain_increment, stress_n, ev_pl_n, eps_pl_n, density_n, int(substeps), *out)
     return out
 
