@@ -28,7 +28,6 @@ from typing import Mapping
 
 import numpy as np
 import pandas as pd
-from numpy.linalg import _umath_linalg
 
 from .atomic_io import atomic_output
 from .card import CardError, MaterialCard, load_material, read_yaml
@@ -178,11 +177,8 @@ def _abs_max(values: list) -> float:
 
 
 def _solve_small(jac: np.ndarray, rhs: list) -> list:
-    """np.linalg.solve(jac, rhs) for float64 jac (m, m) and m floats rhs, as a list: solve's own LAPACK
-    gufunc (so the same bits) without its argument checks and conversions, which cost more than the
-    solve on 3x3; a singular jac raises the invalid flag, here FloatingPointError (solve: LinAlgError)."""
-    with np.errstate(invalid="raise", over="ignore", divide="ignore", under="ignore"):
-        return _umath_linalg.solve1(jac, np.array(rhs), signature="dd->d").tolist()
+    """np.linalg.solve(jac, rhs) for float64 jac (m, m) and m floats rhs, as a list."""
+    return np.linalg.solve(jac, np.array(rhs)).tolist()
 
 
 def _solve_mixed(point: _Point, de: list, target: list, control: _MixedControl,
@@ -211,7 +207,7 @@ def _solve_mixed(point: _Point, de: list, target: list, control: _MixedControl,
         jac = res.tangent.take(control.tangent_index) * control.engineering  # d stress_u / d tensor strain_u
         try:
             delta = _solve_small(jac, [-x for x in r])
-        except FloatingPointError:
+        except np.linalg.LinAlgError:
             raise MaterialPointError(f"{where}: the tangent is singular on the stress-controlled "
                                      f"components ({control.names}): the stress "
                                      "target cannot be reached (beyond the limit surface?)") from None
