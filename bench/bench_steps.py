@@ -7,7 +7,8 @@ Prints, per mesh size: the solver wall time pressing only and with [pressing, un
 ejection] (die top at the fill's top, 31 mm), the added fraction, the axial and radial
 spring-back, the largest ejection force, the elements at crack risk, and the difference of the
 simulated map (the default config's photo grid, 0.50 x 0.65 mm over r 7.35-11.2, z 15.5-23.25)
-pressed vs ejected (RMS, max), and the mean element density change of unloading and of ejection
+pressed vs ejected (RMS, max), the plastic loosening (the smallest and largest loss of plastic volume
+strain of an element after pressing), and the mean element density change of unloading and of ejection
 (the push out of the die and the free part after it), and the increments and Newton iterations of each
 step; then the same on the default mesh for increasing increment maxima, with the observed order of the
 spring-back's increment convergence; with --corners, every corner of the default config's search box
@@ -108,9 +109,12 @@ def summary(ds):
     a = ds.attrs
     rho = {name: np.asarray(ds["step_density"].sel(step=name), float) for name in ("pressed", "unloaded", "ejected")}
     steps = {"unload": rho["unloaded"] - rho["pressed"], "eject": rho["ejected"] - rho["unloaded"]}
+    # plastic loosening: the plastic volume strain each element lost after pressing
+    loosening = np.asarray(ds["step_ev_pl"].sel(step="pressed"), float) - np.asarray(ds["ev_pl"], float)
     return {"axial": a["springback_axial_percent"], "radial": a["springback_radial_percent"],
             "eject": a["ejection_force_max_kN"], "crack": a["crack_risk_elements"], "n_el": ds.sizes["element"],
             "rms": float(np.sqrt(np.mean(d ** 2))), "max": float(np.abs(d).max()), "mean": float(d.mean()),
+            "loosen_min": float(loosening.min()), "loosen_max": float(loosening.max()),
             **{f"d_{k}": float(v.mean()) for k, v in steps.items()}}
 
 
@@ -129,7 +133,8 @@ def main():
     args = ap.parse_args()
     walls = {"frictionless": args.frictionless}
     print("size_mm elements press_s steps_s added  axial_% radial_% eject_kN crack  map_d_rms map_d_max map_d_mean"
-          "  rho_d_unload rho_d_eject")
+          "  rho_d_unload rho_d_eject  loosening_min loosening_max")
+    run(ring(args.sizes[0], **walls))      # loads the numba kernels, so that the first timing is the solver's
     efforts = []
     for size in args.sizes:
         _, t_press, _, _ = run(ring(size, **walls))
@@ -138,7 +143,8 @@ def main():
         s = summary(ds)
         print(f"{size:7.4f} {s['n_el']:8d} {t_press:7.2f} {t_steps:7.2f} {t_steps / t_press - 1:5.0%} "
               f"{s['axial']:8.4f} {s['radial']:8.4f} {s['eject']:8.3f} {s['crack']:5d}  "
-              f"{s['rms']:9.4f} {s['max']:9.4f} {s['mean']:+10.4f}  {s['d_unload']:+12.4f} {s['d_eject']:+11.4f}")
+              f"{s['rms']:9.4f} {s['max']:9.4f} {s['mean']:+10.4f}  {s['d_unload']:+12.4f} {s['d_eject']:+11.4f}"
+              f"  {s['loosen_min']:13.5f} {s['loosen_max']:13.5f}")
     print("increments/Newton iterations per step (the ejection's include the free part):")
     for line in efforts:
         print("  " + line)
