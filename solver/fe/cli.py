@@ -43,9 +43,6 @@ def add_parser(subparsers) -> None:
     warm = subparsers.add_parser("warm", help="compile the numba kernels into the cache (NUMBA_CACHE_DIR)",
                                  description="Press a tiny built-in ring so every kernel is compiled and cached; "
                                              "run once before FE jobs fan out.")
-    warm.add_argument("--kernels", choices=("all", "material"), default="all",
-                      help="material: only the material point's kernels (the lab tests' driver), so that "
-                           "their users need not wait for the FE kernels (default all)")
     warm.set_defaults(func=_warm)
 
 
@@ -166,15 +163,11 @@ def _warm(args) -> int:
 
     t0 = time.perf_counter()
     card = load_material(str(resources.files("solver") / "examples" / "ring-material.yaml"))
-    # the material-point driver's specialisations (lab tests are simulated in the optimiser steps); the
-    # FE run below shares the material kernels and adds its own
+    case = load_case({**WARM_CASE, "material": card.to_dict()})
+    sol = solve(case, build_mesh(case))
+    # the material-point driver's specialisations (lab tests are simulated in the optimiser steps)
     from ..driver import run_path
     run_path(card, [{"steps": 4, "stress": {"xx": -60.0, "yy": -60.0, "zz": -60.0}},
                     {"steps": 4, "strain": {"xy": 0.002}, "stress": {"xx": -20.0, "yy": -20.0, "zz": -20.0}}])
-    if args is not None and args.kernels == "material":
-        print(f"material kernels ready in {time.perf_counter() - t0:.1f} s", flush=True)
-        return 0
-    case = load_case({**WARM_CASE, "material": card.to_dict()})
-    sol = solve(case, build_mesh(case))
     print(f"numba kernels ready in {time.perf_counter() - t0:.1f} s (warm-up run {sol.status})", flush=True)
     return 0 if sol.status == "converged" else 1

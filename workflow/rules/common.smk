@@ -77,8 +77,7 @@ def solver_build():
 
 SOLVER_BUILD = solver_build()
 NUMBA_CACHE = f".numba_cache/{SOLVER_BUILD}"
-NUMBA_MATERIAL = f"{NUMBA_CACHE}/material.ready"   # the material point's kernels (lab tests)
-NUMBA_READY = f"{NUMBA_CACHE}/ready"                # and the FE kernels
+NUMBA_READY = f"{NUMBA_CACHE}/ready"
 
 
 def write_if_changed(path, text):
@@ -302,7 +301,7 @@ def _stage_inputs(wc, stage):
         # the material the lab tests are simulated with: the frozen case's card (any mesh)
         inputs["lab_tests"] = LAB_TESTS
         inputs["case"] = frozen_case("calibration")[1]
-        inputs["numba"] = ancient(NUMBA_MATERIAL)
+        inputs["numba"] = ancient(NUMBA_READY)
     if k == 0 and stage == "mesh_check":
         inputs["coarse"] = final_step(wc)
     if k > 0:
@@ -360,7 +359,7 @@ def final_states(wc):
     out = search_states(wc)
     if LAB_TESTS and METHOD == "gauss_newton":
         # the profile-likelihood intervals simulate the material tests (the frozen case's card)
-        out.update(lab_tests=LAB_TESTS, case=frozen_case("calibration")[1], numba=ancient(NUMBA_MATERIAL))
+        out.update(lab_tests=LAB_TESTS, case=frozen_case("calibration")[1], numba=ancient(NUMBA_READY))
     return out
 
 

@@ -1,35 +1,10 @@
 # FE compaction runs: one per design point, keyed by content (results/runs/<case key>/<point>/)
 
 
-rule warm_material:
-    # a cluster job, not a local rule: numba's cache is specific to the CPU model of the nodes;
-    # first in the queue, since every optimiser step (the lab tests' material point) and FE run
-    # waits for it and the virtual experiments and image analysis do not
-    output:
-        touch(NUMBA_MATERIAL),
-    priority: 100
-    threads: 1
-    resources:
-        runtime=10,
-        mem_mb=1000,
-        cpus_per_task=1,
-    params:
-        cache=lambda wc, output: os.path.dirname(output[0]),
-    log:
-        f"{OUT}/logs/warm_material.log",
-    benchmark:
-        f"{OUT}/benchmarks/warm_numba/warm_material.tsv"
-    conda:
-        "../../envs/capfit.yaml"
-    shell:
-        "NUMBA_CACHE_DIR={params.cache} NUMBA_NUM_THREADS=1 python -m solver warm --kernels material > {log} 2>&1"
-
-
 rule warm_numba:
-    # the FE kernels, on top of the material's: a job of its own, so that the first optimiser step
-    # (whose lab-test prefit needs only the material point) need not wait for them
-    input:
-        ancient(NUMBA_MATERIAL),
+    # a cluster job, not a local rule: numba's cache is specific to the CPU model of the nodes;
+    # first in the queue, since every FE run and optimiser step waits for it and the virtual
+    # experiments and image analysis do not
     output:
         touch(NUMBA_READY),
     priority: 100

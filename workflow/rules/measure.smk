@@ -30,7 +30,7 @@ rule virtual_lab_tests:
     input:
         plan=DEMO.get("lab_test_plan", "lab_test_plan"),
         case=lambda wc: frozen_case("calibration")[1],
-        numba=ancient(NUMBA_MATERIAL),
+        numba=ancient(NUMBA_READY),
     output:
         VIRTUAL_LAB_TESTS,
     params:
