@@ -176,11 +176,6 @@ def _abs_max(values: list) -> float:
     return math.nan if math.isnan(sum(magnitudes)) else max(magnitudes)
 
 
-def _solve_small(jac: np.ndarray, rhs: list) -> list:
-    """np.linalg.solve(jac, rhs) for float64 jac (m, m) and m floats rhs, as a list."""
-    return np.linalg.solve(jac, np.array(rhs)).tolist()
-
-
 def _solve_mixed(point: _Point, de: list, target: list, control: _MixedControl,
                  density: np.ndarray, where: str):
     """Newton on the stress-controlled components u: find de[u] with stress[u] = target[u].
@@ -206,7 +201,7 @@ def _solve_mixed(point: _Point, de: list, target: list, control: _MixedControl,
             return de, res
         jac = res.tangent.take(control.tangent_index) * control.engineering  # d stress_u / d tensor strain_u
         try:
-            delta = _solve_small(jac, [-x for x in r])
+            delta = np.linalg.solve(jac, np.array([-x for x in r])).tolist()
         except np.linalg.LinAlgError:
             raise MaterialPointError(f"{where}: the tangent is singular on the stress-controlled "
                                      f"components ({control.names}): the stress "

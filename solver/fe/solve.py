@@ -423,7 +423,7 @@ class _Run:
             # an increment in which nothing moves (a part at rest after unloading) judges its corrections
             # against a millionth of the element size, not against a motion of round-off size
             incr = max(np.abs(x1 - self.x_n).max(), STILL * self.case.mesh.size)
-            du_ok = du_prev is not None and np.abs(step * du_prev).max() <= tol.displacement * max(incr, 1e-30)
+            du_ok = du_prev is not None and np.abs(step * du_prev).max() <= tol.displacement * incr
             if fixed_err <= 1e-12 * max(incr, 1.0) and ((rnorm <= tol.force and du_ok) or rnorm <= 1e-8):
                 tc = _time.perf_counter()
                 changed = tool.update_active_set(f, self.x_n, x1, t0, t1, fscale)
