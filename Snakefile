@@ -17,6 +17,7 @@ include: "workflow/rules/common.smk"
 include: "workflow/rules/material.smk"
 include: "workflow/rules/measure.smk"
 include: "workflow/rules/fe.smk"
+include: "workflow/rules/compare.smk"
 include: "workflow/rules/optimise.smk"
 include: "workflow/rules/report.smk"
 include: "workflow/rules/studies.smk"
@@ -29,7 +30,8 @@ report: os.path.abspath(FIRST_PAGE) if os.path.exists(FIRST_PAGE) else "workflow
 
 localrules:
     all,
-    compare,
+    extract,
+    correlate,
     calibration_step,
     mesh_check_step,
     calibration,
@@ -45,6 +47,7 @@ localrules:
 wildcard_constraints:
     role="calibration|verification",
     fekey="[0-9a-f]{12}",
+    plankey="[0-9a-f]{12}",
     point="[A-Za-z0-9_]+=[-+0-9.e]+(@[A-Za-z0-9_]+=[-+0-9.e]+)*",
     k="[0-9]+",
 

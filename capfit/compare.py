@@ -286,37 +286,27 @@ class DamagedResult(Exception):
 def compare_result_file(result_path, map_ds: xr.Dataset, *, variable: str = "density", fit: bool = False,
                         n_sub: int = 10, at: str = "final", order: int = 2, section: dict | None = None,
                         press_record=None) -> dict:
-    """One FE run against the measured map, as the optimiser reads it: :func:`compare`'s metrics and
+    """One FE run against the measured map, as the optimiser reads it: the result extracted at the
+    map's photos, then correlated (:mod:`capfit.extraction`): :func:`compare`'s metrics and
     simulated map, the FE run's status and timing (``fe``), the punch forces at the press record's
     readings (``press``, when press_record names its CSV), or the seed's polynomial-fit comparison
     (``fit``).  A result file that cannot be read is moved aside (:func:`capfit.run_store.quarantine`)
     and raises DamagedResult naming both paths."""
+    from .extraction import correlate, extract, plan_of_map
+
+    plan = plan_of_map(map_ds, variable=variable, n_sub=n_sub, at=at, section=section)
+    return correlate(extract(read_result_file(result_path), plan), map_ds, press_record=press_record,
+                     fit=fit, order=order)
+
+
+def read_result_file(result_path) -> xr.Dataset:
+    """An FE result; one that cannot be read is moved aside and raises DamagedResult."""
     from solver.fe.result import ResultFileError, read_result
 
-    from .measure.densitymap_poly import fit as poly_fit
-    from .press import read_press_record, simulate_press
     from .run_store import quarantine
 
     try:
-        res = read_result(result_path)
+        return read_result(result_path)
     except ResultFileError as exc:
         moved = quarantine(result_path)
         raise DamagedResult(f"{exc}\nmoved to {moved}; run snakemake again and the FE run is recomputed") from None
-    out = compare(res, map_ds, variable=variable, n_sub=n_sub, at=at, section=section)
-    fe = {"status": res.attrs["status"], "message": res.attrs["message"],
-          "wall_time_s": float(res.attrs.get("wall_time_s", np.nan)),
-          "n_increments": int(res.attrs.get("n_increments", 0))}
-    if out["status"] == "failed":
-        out["reason"] = f"FE run failed: {fe['message']}"
-    elif press_record is not None:
-        # the punch forces at the press record's displacements (checked against the case at start)
-        out["press"] = simulate_press(res, read_press_record(press_record), press_record).tolist()
-    elif fit:
-        # the seed's choice: both maps replaced by their polynomial fits before comparing
-        idx = np.asarray(out["photo"])
-        r, z = np.asarray(map_ds["r"])[idx], np.asarray(map_ds["z"])[idx]
-        sim_fit = poly_fit(r, z, out["sim"], order=order)(r, z)
-        out.update(measures(sim_fit, np.asarray(map_ds["density_fit"], float)[idx]))
-        out["fitted"] = True
-    out["fe"] = fe
-    return out

@@ -24,8 +24,6 @@ from typing import Callable
 
 import numpy as np
 import yaml
-from scipy import ndimage
-from skimage import draw, io
 
 from solver.atomic_io import atomic_output, write_text_atomic
 
@@ -101,6 +99,8 @@ def render_pores(shape: tuple[int, int], porosity: float, model: PoreModel,
     """(H, W) bool pore mask whose pore fraction first reaches `porosity` (0 <= porosity < 0.9)."""
     if not 0.0 <= porosity < 0.9:
         raise ValueError(f"porosity {porosity:.4f}: allowed 0 <= porosity < 0.9")
+    from skimage import draw   # here: the measurement plan (frames, write_plan) needs no imaging
+
     h, w = shape
     mask = np.zeros(shape, bool)
     target = porosity * h * w
@@ -125,6 +125,8 @@ def render_photo(pores: np.ndarray, optics: Optics, rng: np.random.Generator) ->
     pore_level = optics.solid_level - (optics.solid_level - optics.pore_level) * contrast
     scene = np.where(pores, np.float32(pore_level), np.float32(optics.solid_level))
     if optics.blur > 0:
+        from scipy import ndimage
+
         scene = ndimage.gaussian_filter(scene, optics.blur, mode="reflect")
     angle = rng.uniform(0.0, 2.0 * np.pi)
     c, s = np.cos(angle), np.sin(angle)
@@ -178,10 +180,10 @@ class VirtualExperiment:
     symmetry: tuple[str, ...] = ()
     exclude: dict = field(default_factory=lambda: {"columns": 0, "rows": 0})  # the case file's edge exclusion
 
-    def photos(self) -> list[dict]:
-        """One dict per photo: specimen, image name, x, y (photo frame, mm), r, z, target."""
+    def frames(self) -> list[dict]:
+        """One dict per photo, without its content: specimen, image name, x, y (photo frame, mm),
+        width, height (mm), r, z (section, mm), and k, its grid position."""
         r, z = self.grid.centres()
-        rel = np.asarray(self.density(r, z), float) / self.theoretical_density
         out = []
         for spec in self.specimens:
             for k in range(len(r)):
@@ -189,9 +191,16 @@ class VirtualExperiment:
                 y = self.grid.z[1] - z[k] + spec.stage_offset[1]
                 out.append({"specimen": spec.name, "image": f"{spec.name}_{k:03d}.{self.image_format}",
                             "x": round(float(x), 6), "y": round(float(y), 6),
-                            "r": float(r[k]), "z": float(z[k]),
-                            "target_relative_density": float(rel[k] + spec.relative_offset)})
+                            "width": self.grid.width, "height": self.grid.height,
+                            "r": float(r[k]), "z": float(z[k]), "k": k})
         return out
+
+    def photos(self) -> list[dict]:
+        """:meth:`frames` with each photo's target relative density (the field plus its specimen's offset)."""
+        r, z = self.grid.centres()
+        rel = np.asarray(self.density(r, z), float) / self.theoretical_density
+        offset = {spec.name: spec.relative_offset for spec in self.specimens}
+        return [{**f, "target_relative_density": float(rel[f["k"]] + offset[f["specimen"]])} for f in self.frames()]
 
     def render(self, number: int, photo: dict) -> tuple[np.ndarray, float]:
         """(image, rendered solid fraction) of photo `number`."""
@@ -220,6 +229,8 @@ class VirtualExperiment:
         The manifest, truth and case files are written last, each to a temporary
         name and renamed, so a half-finished run leaves no manifest.
         """
+        from skimage import io
+
         outdir = Path(outdir)
         outdir.mkdir(parents=True, exist_ok=True)
         rows = self.photos()
@@ -229,13 +240,20 @@ class VirtualExperiment:
             with atomic_output(outdir / photo["image"]) as tmp:
                 io.imsave(tmp, image, check_contrast=False,
                           **({"quality": 95} if self.image_format == "jpg" else {}))
-        manifest_cols = ["image", "specimen", "x", "y", "width", "height"]
-        for photo in rows:
-            photo["width"], photo["height"] = self.grid.width, self.grid.height
-        _write_csv(outdir / "truth.csv", rows, manifest_cols + ["r", "z", "target_relative_density", "solid_fraction"])
+        _write_csv(outdir / "truth.csv", rows, MANIFEST_COLUMNS + ("r", "z", "target_relative_density", "solid_fraction"))
+        return self.write_plan(outdir, rows)
+
+    def write_plan(self, outdir: str | Path, rows: list[dict] | None = None) -> Path:
+        """Write case.yaml and manifest.csv (the photos' positions, not the photos) into outdir; return
+        the manifest path: the measurement plan, which needs neither the field nor the images."""
+        outdir = Path(outdir)
+        outdir.mkdir(parents=True, exist_ok=True)
         write_text_atomic(outdir / "case.yaml", yaml.safe_dump(self.case(), sort_keys=False))
-        _write_csv(outdir / "manifest.csv", rows, manifest_cols)
+        _write_csv(outdir / "manifest.csv", self.frames() if rows is None else rows, MANIFEST_COLUMNS)
         return outdir / "manifest.csv"
+
+
+MANIFEST_COLUMNS = ("image", "specimen", "x", "y", "width", "height")
 
 
 def _write_csv(path: Path, rows: list[dict], columns: list[str]) -> None:
@@ -264,3 +282,16 @@ def field_from_netcdf(path: str, variable: str):
         out = lin(rq, zq)
         return np.where(np.isfinite(out), out, near(rq, zq))
     return density
+
+
+def demo_experiment(demo: dict, exclude: dict, theoretical_density: float, density=None) -> VirtualExperiment:
+    """The virtual experiment of a workflow config's ``measurement.demo`` and ``measurement.exclude``
+    (config/schema.yaml); without ``density`` (rho(r, z)) only its plan (frames, write_plan) is usable."""
+    r_range, z_range = (tuple(float(v) for v in demo["region"][k]) for k in ("r", "z"))
+    return VirtualExperiment(
+        density=density, theoretical_density=float(theoretical_density),
+        grid=Grid(r_range, z_range, float(demo["photo"][0]), float(demo["photo"][1]),
+                  tuple(int(n) for n in demo["pixels"])),
+        specimens=specimens_with_scatter(demo["specimens"], float(demo["specimen_scatter"]), int(demo["seed"])),
+        pores=PoreModel(median_radius=float(demo["pore_radius"])), seed=int(demo["seed"]),
+        symmetry=tuple(demo["symmetry"] or ()), exclude=dict(exclude))

@@ -167,8 +167,30 @@ def test_proposals_are_rounded_canonically():
     for e in opt.state["evaluations"]:
         for v, q in zip(e["point"], (1e-6, 1e-7)):       # decimal quantum <= 1e-6 of each range
             assert abs(v / q - round(v / q)) < 1e-6
-        assert e["key"] == f"R={e['point'][0]!r},alpha={e['point'][1]!r}"
+        assert e["key"] == f"R={e['point'][0]!r}@alpha={e['point'][1]!r}"   # the FE run's point string
         assert opt.evaluation(e["key"]) is e          # the public lookup by key
+
+
+def test_a_state_saved_with_the_old_keys_resumes_as_the_new(tmp_path):
+    """States saved before the keys were the FE runs' point strings keyed points by name=value
+    joined by ',': loaded, they are renamed everywhere and the run goes on as if never saved."""
+    f = bowl(np.array([0.3, -0.2]))
+    straight, _ = sequence(f)
+    opt = Optimizer.create(P, START)
+    for _ in range(3):
+        opt.tell([f(p) for p in opt.ask()])
+    text = json.dumps(opt.state)
+    for e in opt.state["evaluations"]:
+        text = text.replace(json.dumps(e["key"]), json.dumps(e["key"].replace("@", ",")))
+    assert "@" not in text
+    (tmp_path / "old.json").write_text(text)
+    old = Optimizer.from_state(tmp_path / "old.json")
+    assert old.state == opt.state
+    seq = []
+    while not old.done:
+        seq.append(old.ask())
+        old.tell([f(p) for p in seq[-1]])
+    assert seq == straight[3:]
 
 
 def sequence(f, tmp_path=None, resume_at=None, **settings):

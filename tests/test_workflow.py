@@ -178,7 +178,7 @@ def test_damaged_and_deleted_runs_are_recomputed_by_a_rerun(coarse, tmp_path):
     deleted.unlink()
     t0 = time.perf_counter()
     log = snakemake(wd)
-    ran = {r: len(executed(log, r)) for r in ("fe_run", "compare", "measure", "virtual_experiment", "calibration_step",
+    ran = {r: len(executed(log, r)) for r in ("fe_run", "extract", "correlate", "measure", "virtual_experiment", "calibration_step",
                                               "mesh_check_step", "calibration", "verification", "plots")}
     print(f"rerun after damage: {time.perf_counter() - t0:.1f} s, jobs {ran}")
     assert f"FE result {used[0]}: not a readable netCDF file" in log and f"FE result {used[-1]}: missing" in log
@@ -206,7 +206,9 @@ def test_design_target_predicts_the_reported_interval(coarse):
 def test_new_micrographs_recompute_no_fe_key(coarse, tmp_path):
     """Real photos (manifest + plan) replace the demo; then one specimen's photos are replaced
     by new ones copied with old modification times.  The measurement reruns, FE runs only
-    for keys never computed."""
+    for keys never computed; the photos are where the demo's were, so the measurement plan is
+    the demo's: the correlations and optimiser steps run again, no extraction of a result that
+    was extracted before."""
     wd, _, _ = coarse
     demo = wd / "results/coarse/calibration/micrographs"
     photos = wd / "photos"
@@ -215,10 +217,12 @@ def test_new_micrographs_recompute_no_fe_key(coarse, tmp_path):
     cfg["calibration"]["measurement"] = {"manifest": "photos/manifest.csv", "plan": "photos/case.yaml",
                                          "order": 2}
     (wd / "config/tests/photos.yaml").write_text(yaml.safe_dump(cfg))
-    before = results(wd)
+    before, extracted = results(wd), extractions(wd)
     log = snakemake(wd, config="config/tests/photos.yaml")
     assert executed(log, "measure"), "switching to the photos must rerun the measurement"
     assert not set(executed(log, "fe_run")) & before
+    assert executed(log, "calibration_step") and executed(log, "correlate")
+    assert_extracted_once(wd, log, extracted)
     # new photos of specimen B from another virtual experiment (another seed), old mtimes kept
     other = tmp_path / "other"
     subprocess.run([sys.executable, "-m", "capfit", "synth", str(other), "--field-nc",
@@ -231,13 +235,27 @@ def test_new_micrographs_recompute_no_fe_key(coarse, tmp_path):
         os.utime(img, (old, old))
         shutil.copy2(img, photos / img.name)
     map_before = (wd / "results/coarse/calibration/map.nc").read_bytes()
-    before = results(wd)
+    before, extracted = results(wd), extractions(wd)
     log = snakemake(wd, config="config/tests/photos.yaml")
     assert executed(log, "measure"), "new micrographs (old mtimes) must rerun the measurement"
     assert (wd / "results/coarse/calibration/map.nc").read_bytes() != map_before
     fe = executed(log, "fe_run")
-    print(f"FE jobs after new micrographs: {len(fe)} (all new keys)")
+    print(f"FE jobs after new micrographs: {len(fe)} (all new keys), extraction jobs "
+          f"{len(executed(log, 'extract'))}, correlation jobs {len(executed(log, 'correlate'))}")
     assert not set(fe) & before
+    assert executed(log, "calibration_step") and executed(log, "correlate")
+    assert_extracted_once(wd, log, extracted)
+
+
+def extractions(wd: Path) -> dict:
+    """The FE results extracted at measurement plans: path -> mtime."""
+    return {str(p.relative_to(wd)): p.stat().st_mtime_ns for p in (wd / "results/plans").glob("*/*/*.nc")}
+
+
+def assert_extracted_once(wd: Path, log: str, before: dict):
+    """No extraction made before the run was made again, by a job or by an optimiser step."""
+    assert not set(executed(log, "extract")) & set(before)
+    assert {p: m for p, m in extractions(wd).items() if p in before} == before
 
 
 def interrupt(wd: Path, sig: int, finished_before: int) -> dict:

@@ -74,8 +74,7 @@ class GaussNewton(StateOptimiser):
     def __init__(self, state: dict):
         if state.get("format") != FORMAT:
             raise ValueError(f"not a Gauss-Newton state: format {state.get('format')!r}, expected {FORMAT!r}")
-        self.state = state
-        self._index = {e["key"]: e for e in state["evaluations"]}
+        self._adopt(state)
 
     # ------------------------------------------------------------------ construction and I/O
     @classmethod

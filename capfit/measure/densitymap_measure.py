@@ -50,6 +50,20 @@ def _departs(values: np.ndarray, margin: float) -> np.ndarray:
     return np.abs(values - med) > margin * abs(med)
 
 
+def photo_positions(table, plan: Plan) -> dict:
+    """Where the map's photos are, from the manifest table alone (read_manifest; no image is read):
+    pos (n,) the map point of each manifest row; r, z (m,) mm, the points; ref, the manifest rows of
+    the first specimen (alphabetical) at each point, whose width and height are the map's; excluded
+    (m,) bool, the edge photos.  The measurement plan the FE results are extracted at
+    (capfit.extraction) is this, so new micrographs at the same positions extract nothing again."""
+    pos, r, z = dm.match_positions(table["r"], table["z"], table["specimen"], plan.tolerance)
+    first = {}  # position -> manifest row of the first specimen (alphabetical) that has it
+    for i in np.lexsort((table["specimen"].to_numpy(), pos)):
+        first.setdefault(int(pos[i]), i)
+    ref = table.iloc[[first[p] for p in range(len(r))]]
+    return {"pos": pos, "r": r, "z": z, "ref": ref, "excluded": dm.edge_exclusion(r, z, plan)}
+
+
 def measure(manifest_path: str | Path, plan: Plan, settings: Settings = Settings()) -> tuple[xr.Dataset, list[str]]:
     """The measured map and the list of warnings (strings naming the photo)."""
     table = read_manifest(manifest_path, plan)
@@ -69,7 +83,8 @@ def measure(manifest_path: str | Path, plan: Plan, settings: Settings = Settings
     rho_t = plan.theoretical_density
     table["density"] = table["solid_fraction"] * rho_t
     specimens = sorted(table["specimen"].unique())
-    pos, r, z = dm.match_positions(table["r"], table["z"], table["specimen"], plan.tolerance)
+    where = photo_positions(table, plan)
+    pos, r, z, ref, excluded = (where[k] for k in ("pos", "r", "z", "ref", "excluded"))
     m = len(r)
 
     def tab(col):
@@ -80,7 +95,6 @@ def measure(manifest_path: str | Path, plan: Plan, settings: Settings = Settings
     used = np.where(outlier, np.nan, rho_s) if settings.drop_outliers else rho_s
     n_spec = np.isfinite(used).sum(axis=0)
     mean = np.where(n_spec > 0, np.nansum(used, axis=0) / np.maximum(n_spec, 1), np.nan)
-    excluded = dm.edge_exclusion(r, z, plan)
     keep = ~excluded & np.isfinite(mean)
     fit = poly.fit(r[keep], z[keep], mean[keep], settings.order, plan.tolerance)
     fitted = fit(r, z)
@@ -89,10 +103,6 @@ def measure(manifest_path: str | Path, plan: Plan, settings: Settings = Settings
     outlier_fit = keep & (np.abs(resid) > settings.outlier_k * max(spread, 1e-12 * rho_t))
     comparison = poly.compare_orders(r[keep], z[keep], mean[keep], settings.compare_orders, plan.tolerance)
     row, col = dm.grid_indices(r, z, plan.tolerance)
-    first = {}  # position -> manifest row of the first specimen (alphabetical) that has it
-    for i in np.lexsort((table["specimen"].to_numpy(), pos)):
-        first.setdefault(int(pos[i]), i)
-    ref = table.iloc[[first[p] for p in range(m)]]
     dr = tab("dr")
     dz = tab("dz")
 

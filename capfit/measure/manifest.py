@@ -158,12 +158,13 @@ def _line(i: int) -> int:
     return i + 2  # the header is line 1
 
 
-def read_manifest(path: str | Path, plan: Plan) -> pd.DataFrame:
+def read_manifest(path: str | Path, plan: Plan, check_images: bool = True) -> pd.DataFrame:
     """Validated manifest with section-frame positions.
 
     Returns one row per photo: image (absolute path), mask (absolute path or ""),
     specimen, x, y, width, height (mm), row, col, r, z (mm, section centre),
-    dr, dz (mm, photo size along r and z), line (CSV line number).
+    dr, dz (mm, photo size along r and z), line (CSV line number).  ``check_images=False``: the
+    positions only; the image and mask files need not exist (the measurement plan).
     """
     src = str(path)
     try:
@@ -197,7 +198,7 @@ def read_manifest(path: str | Path, plan: Plan) -> pd.DataFrame:
         for name, lst in ((img, images), (msk, masks)):
             if name.strip():
                 p = (base / name.strip()).resolve()
-                if not p.is_file():
+                if check_images and not p.is_file():
                     raise ManifestError(f"{src}: line {_line(i)}: image file {name.strip()!r} not found (looked in {base})")
                 lst.append(str(p))
             else:

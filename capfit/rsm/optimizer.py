@@ -35,8 +35,7 @@ class Optimizer(BoxWilson):
     def __init__(self, state: dict):
         if state.get("format") != FORMAT:
             raise ValueError(f"not an optimiser state: format {state.get('format')!r}, expected {FORMAT!r}")
-        self.state = state
-        self._index = {e["key"]: e for e in state["evaluations"]}
+        self._adopt(state)
 
     # ------------------------------------------------------------------ construction
     @classmethod

@@ -42,7 +42,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from ..workflow_io import to_builtins, write_json
+from ..workflow_io import point_string, to_builtins, write_json
 from .design import Region, ccd, first_order_design, place_region
 from .model import fit_polynomial
 from .surrogate import map_candidate, map_press_rms, on_region_face, surrogate_optimum
@@ -56,8 +56,20 @@ def _quantum(lower: float, upper: float, rel: float) -> tuple[float, int]:
 
 
 def point_key(names, values) -> str:
-    """Canonical key ``name=value,...`` of a (rounded) point."""
-    return ",".join(f"{n}={float(v)!r}" for n, v in zip(names, values))
+    """Canonical key of a (rounded) point: the FE run key's point string
+    (:func:`capfit.workflow_io.point_string`, ``R=0.88@alpha=0.09``)."""
+    return point_string(dict(zip(names, values)))
+
+
+def _renamed(obj, new_of: dict):
+    """obj (JSON-plain) with every string that is a key of new_of replaced by its value."""
+    if isinstance(obj, str):
+        return new_of.get(obj, obj)
+    if isinstance(obj, list):
+        return [_renamed(v, new_of) for v in obj]
+    if isinstance(obj, dict):
+        return {k: _renamed(v, new_of) for k, v in obj.items()}
+    return obj
 
 
 class StateOptimiser:
@@ -65,6 +77,16 @@ class StateOptimiser:
     bounds, point rounding (``settings.round_rel`` of each bound range) and loading a saved state."""
 
     state: dict
+
+    def _adopt(self, state: dict) -> None:
+        """Take ``state`` as this optimiser's, its evaluations keyed by :func:`point_key`: a state
+        saved before the keys became the run keys' point strings (``name=value`` joined by ``,``
+        in parameter order) has them renamed, with every reference to them."""
+        names = [p["name"] for p in state["parameters"]]
+        new_of = {e["key"]: point_key(names, e["point"]) for e in state["evaluations"]}
+        new_of = {old: new for old, new in new_of.items() if old != new}
+        self.state = _renamed(state, new_of) if new_of else state
+        self._index = {e["key"]: e for e in self.state["evaluations"]}
 
     @classmethod
     def from_state(cls, path):

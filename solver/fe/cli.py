@@ -1,6 +1,6 @@
 """``python -m solver run`` and ``python -m solver mesh``: the FE solver's command line.
 
-``run CASE.yaml -o RESULT.nc [--vtu RESULT.vtu] [--material CARD.yaml] [--set R=0.88 ...] [--quiet]``
+``run CASE.yaml -o RESULT.nc [--mesh MESH.nc] [--vtu RESULT.vtu] [--material CARD.yaml] [--set R=0.88 ...] [--quiet]``
 presses the case and writes the result Dataset (:mod:`solver.fe.result`),
 printing one progress line per converged increment (increment, step-time
 fraction, increment size, Newton iterations, residual over the force scale).
@@ -9,7 +9,9 @@ and the exit code is 0.  Only bad input (case, card, options, output folder)
 exits non-zero (2).
 
 ``mesh CASE.yaml -o MESH.vtu`` writes the fill mesh with its node sets, to
-check a case in ParaView before running it.
+check a case in ParaView before running it; ``-o MESH.nc`` writes the dataset
+``run --mesh MESH.nc`` reads (:mod:`solver.mesh_store`), so that the runs of one
+case mesh it once.
 """
 from __future__ import annotations
 
@@ -28,6 +30,9 @@ def add_parser(subparsers) -> None:
     run.add_argument("-o", "--output", required=True, type=Path, metavar="RESULT.nc", help="result dataset")
     run.add_argument("--vtu", type=Path, metavar="RESULT.vtu", help="also write the final mesh and fields")
     run.add_argument("--material", type=Path, metavar="CARD.yaml", help="use this card instead of the case's")
+    run.add_argument("--mesh", type=Path, metavar="MESH.nc",
+                     help="the case's fill mesh, written by `python -m solver mesh CASE.yaml -o MESH.nc` "
+                          "(refused if built from another case file); default: meshed here")
     run.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                      help="override a scalar material parameter (e.g. R=0.88 alpha=0.09) or mu, the "
                           "Coulomb friction of every wall; repeatable")
@@ -35,10 +40,12 @@ def add_parser(subparsers) -> None:
                      help="wall-clock limit: the run ends as status=failed past it (overrides the case's time_limit_s)")
     run.add_argument("--quiet", action="store_true", help="no progress lines")
     run.set_defaults(func=_run)
-    mesh = subparsers.add_parser("mesh", help="write a case's fill mesh (VTU/XDMF) with its node sets",
-                                 description="Write the fill mesh of a case with its node sets.")
+    mesh = subparsers.add_parser("mesh", help="write a case's fill mesh (VTU/XDMF, or netCDF for --mesh) with its "
+                                              "node sets",
+                                 description="Write the fill mesh of a case with its node sets: VTU or XDMF to "
+                                             "look at, netCDF (.nc) for `run --mesh`.")
     mesh.add_argument("case", type=Path, metavar="CASE.yaml", help="case file")
-    mesh.add_argument("-o", "--output", required=True, type=Path, metavar="MESH.vtu", help="mesh file")
+    mesh.add_argument("-o", "--output", required=True, type=Path, metavar="MESH.vtu|MESH.nc", help="mesh file")
     mesh.set_defaults(func=_mesh)
     warm = subparsers.add_parser("warm", help="compile the numba kernels into the cache (NUMBA_CACHE_DIR)",
                                  description="Press a tiny built-in ring so every kernel is compiled and cached; "
@@ -109,7 +116,15 @@ def _run(args) -> int:
     if args.vtu is not None:
         _check_output(args.vtu, (".vtu",), "--vtu")
     case = load(args)
-    mesh = build_mesh(case)
+    if args.mesh is not None:
+        from ..mesh_store import MeshFileError, read_mesh_file
+
+        try:
+            mesh = read_mesh_file(args.mesh, args.case)
+        except MeshFileError as exc:
+            raise CardError(f"--mesh {exc}") from None
+    else:
+        mesh = build_mesh(case)
     if not args.quiet:
         print(f"{args.case}: {mesh.n_elements} elements, {mesh.n_nodes} nodes, punches "
               f"{', '.join(case.punch_names)}", flush=True)
@@ -128,10 +143,14 @@ def _mesh(args) -> int:
     from .case import load_case
     from .mesh import build_mesh, write_mesh
 
-    _check_output(args.output, (".vtu", ".xdmf"), "-o")
+    _check_output(args.output, (".vtu", ".xdmf", ".nc"), "-o")
     mesh = build_mesh(load_case(args.case))
     try:
-        if mesh.nodes.shape[1] == 3:            # a prismatic part's hexahedra
+        if args.output.suffix.lower() == ".nc":  # the dataset FE runs read (--mesh)
+            from ..mesh_store import write_mesh_file
+
+            write_mesh_file(mesh, args.case, args.output)
+        elif mesh.nodes.shape[1] == 3:            # a prismatic part's hexahedra
             mesh.write(args.output)
         else:
             write_mesh(mesh, args.output)

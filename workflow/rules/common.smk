@@ -227,9 +227,61 @@ def micrograph_checksum(role):
     return path
 
 
-def compare_inputs(wc):
-    """The FE result and the measured map; for the calibration part also the press record."""
-    inputs = {"result": f"{RUNS}/{wc.fekey}/{wc.point}/result.nc", "map": f"{OUT}/{wc.role}/map.nc"}
+# ---- measurement plans: where the photos are, not what they show (capfit.extraction) ------------
+PLANS = "results/plans"   # plan.json and the FE results extracted at it, keyed by the plan's content
+
+
+def measurement_plan(role):
+    """(key, path) of the role's measurement plan, written under results/plans/<key>/plan.json when
+    absent: from the manifest's positions and the plan's registration (no image read), or from the
+    virtual experiment's frames.  New micrographs at the same positions keep the key, and with it
+    every extraction made."""
+    m = measurement(role)
+    stamps = tuple(os.stat(m[k]).st_mtime_ns for k in ("manifest", "plan")) if "manifest" in m else ()
+    return _measurement_plan(role, stamps)
+
+
+@functools.lru_cache(maxsize=None)
+def _measurement_plan(role, stamps):
+    """measurement_plan, computed once per role and (with real photos) the manifest's and plan's mtimes."""
+    from capfit.extraction import make_plan, plan_from_manifest, plan_key
+
+    settings = {k: v for k, v in comparison_settings(role).items() if k in ("variable", "n_sub", "at", "section")}
+    m = measurement(role)
+    if "manifest" in m:
+        plan = plan_from_manifest(m["manifest"], m["plan"], **settings)
+    else:
+        import tempfile
+
+        from capfit.synth import demo_experiment
+        from solver.fe.case import load_case
+
+        rho_th = load_case(config[role]["fe_case"]).material.theoretical_density
+        with tempfile.TemporaryDirectory() as tmp:
+            manifest = demo_experiment(m["demo"], m["exclude"], rho_th).write_plan(tmp)
+            plan = plan_from_manifest(manifest, Path(tmp) / "case.yaml", **settings)
+    key = plan_key(plan)
+    path = Path(PLANS) / key / "plan.json"
+    if not path.exists():
+        write_text_atomic(path, json.dumps(plan, indent=1, sort_keys=True) + "\n")
+    return key, str(path)
+
+
+def extraction_path(role, fekey, point):
+    """The role's FE run (fekey, point) extracted at the role's measurement plan."""
+    return f"{PLANS}/{measurement_plan(role)[0]}/{fekey}/{point}.nc"
+
+
+def extraction_of_result(role, result):
+    """extraction_path of an FE result's path (results/runs/<fekey>/<point>/result.nc)."""
+    fekey, point = Path(result).parts[-3:-1]
+    return extraction_path(role, fekey, point)
+
+
+def correlate_inputs(wc):
+    """The FE run extracted at the role's plan and the measured map; for the calibration part also
+    the press record."""
+    inputs = {"extraction": extraction_path(wc.role, wc.fekey, wc.point), "map": f"{OUT}/{wc.role}/map.nc"}
     if PRESS_RECORD and wc.role == "calibration":
         inputs["press_record"] = PRESS_RECORD
     return inputs
@@ -294,7 +346,7 @@ def step_state(k, stage="search"):
 
 def _stage_inputs(wc, stage):
     k = int(wc.k)
-    inputs = {"map": f"{OUT}/calibration/map.nc"}
+    inputs = {"map": f"{OUT}/calibration/map.nc", "plan": ancient(measurement_plan("calibration")[1])}
     if PRESS_RECORD:
         inputs["press_record"] = PRESS_RECORD
     if LAB_TESTS:
@@ -326,6 +378,12 @@ def pending_results(state_file, refinement):
     """The FE result files of the points an optimiser state waits for: what the next step compares."""
     names, pending = _pending_points(str(state_file), os.stat(state_file).st_mtime_ns)
     return [result_path("calibration", dict(zip(names, x)), refinement) for x in pending]
+
+
+def step_extractions(wc, input):
+    """Where a step's FE results are extracted at the calibration's plan (the step extracts them, or
+    reads the extractions already made)."""
+    return [extraction_of_result("calibration", r) for r in (input.results if "results" in input.keys() else [])]
 
 
 def step_inputs(wc):

@@ -25,12 +25,34 @@ rule warm_numba:
         "NUMBA_CACHE_DIR={params.cache} NUMBA_NUM_THREADS=1 python -m solver warm > {log} 2>&1"
 
 
-rule fe_run:
-    # A finished run is never recomputed: its inputs are content-addressed (the frozen case) or
-    # irrelevant to the result once present (the numba cache), hence ancient(); the time limit
-    # is a resource, not a param, so changing it reruns nothing already computed.
+rule mesh:
+    # the fill mesh of a case key, built once and read by every design point's FE run (the design
+    # values are material and friction values: they do not change the mesh)
     input:
         case=ancient(f"{RUNS}/{{fekey}}/case.yaml"),
+    output:
+        f"{RUNS}/{{fekey}}/mesh.nc",
+    priority: 50  # the FE runs wait for it, as for the numba cache
+    resources:
+        runtime=10,
+        mem_mb=2000,
+    log:
+        f"{RUNS}/{{fekey}}/mesh.log",
+    benchmark:
+        f"{OUT}/benchmarks/mesh/{{fekey}}.tsv"
+    conda:
+        "../../envs/capfit.yaml"
+    shell:
+        "python -m solver mesh {input.case} -o {output} > {log} 2>&1"
+
+
+rule fe_run:
+    # A finished run is never recomputed: its inputs are content-addressed (the frozen case and its
+    # mesh) or irrelevant to the result once present (the numba cache), hence ancient(); the time
+    # limit is a resource, not a param, so changing it reruns nothing already computed.
+    input:
+        case=ancient(f"{RUNS}/{{fekey}}/case.yaml"),
+        mesh=ancient(f"{RUNS}/{{fekey}}/mesh.nc"),
         numba=ancient(NUMBA_READY),
     output:
         f"{RUNS}/{{fekey}}/{{point}}/result.nc",
@@ -52,22 +74,6 @@ rule fe_run:
     shell:
         "export NUMBA_CACHE_DIR=$(dirname {input.numba}) NUMBA_NUM_THREADS=1 OMP_NUM_THREADS=1"
         " OPENBLAS_NUM_THREADS=1 MKL_NUM_THREADS=1;"
-        " python -m solver run {input.case} {params.sets} --time-limit {resources.fe_time_limit_s} --quiet"
+        " python -m solver run {input.case} --mesh {input.mesh} {params.sets} --time-limit {resources.fe_time_limit_s} --quiet"
         " -o {output} > {log} 2>&1"
 
-
-rule compare:
-    input:
-        unpack(compare_inputs),
-    output:
-        f"{OUT}/{{role}}/compare/{{fekey}}/{{point}}.json",
-    params:
-        settings=lambda wc: comparison_settings(wc.role),
-    log:
-        f"{OUT}/logs/{{role}}/compare/{{fekey}}/{{point}}.log",
-    benchmark:
-        f"{OUT}/benchmarks/compare/{{role}}/{{fekey}}/{{point}}.tsv"
-    conda:
-        "../../envs/capfit.yaml"
-    script:
-        "../scripts/compare.py"

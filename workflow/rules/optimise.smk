@@ -14,7 +14,8 @@ checkpoint calibration_step:
         settings=optimiser_settings(),
         fixed=FIXED,
         numba_cache=NUMBA_CACHE,
-        compare=comparison_settings(),
+        compare={k: v for k, v in comparison_settings().items() if k in ("fit", "order")},
+        extractions=step_extractions,
     priority: 20  # the search is the critical path: its steps first, then its FE runs
     log:
         f"{OUT}/logs/steps/step_{{k}}.log",
@@ -39,7 +40,8 @@ checkpoint mesh_check_step:
         settings=optimiser_settings("mesh_check"),
         fixed=FIXED,
         numba_cache=NUMBA_CACHE,
-        compare=comparison_settings(),
+        compare={k: v for k, v in comparison_settings().items() if k in ("fit", "order")},
+        extractions=step_extractions,
     priority: 20  # as calibration_step
     log:
         f"{OUT}/logs/mesh_check/step_{{k}}.log",

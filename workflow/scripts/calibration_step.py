@@ -2,7 +2,8 @@
 
 Step 0 creates the optimiser (Gauss-Newton or Box-Wilson, config calibration.method) from
 the config and the measured map; step k compares step k-1's FE results with the map (in this
-one process: capfit.compare.compare_result_file), tells it the comparisons and saves the state
+one process, for all its points: each result extracted at the measurement plan, or its extraction
+read when made already, then correlated: capfit.extraction), tells it the comparisons and saves the state
 with the next points.  The mesh check's step 0 (input ``coarse``, the search's final state)
 starts the same search at the search's estimate.
 """
@@ -12,7 +13,8 @@ import os
 os.environ.setdefault("NUMBA_CACHE_DIR", os.path.abspath(snakemake.params.numba_cache))  # noqa: F821
 
 
-from capfit.compare import DamagedResult, compare_result_file, measurement_matrix
+from capfit.compare import DamagedResult, measurement_matrix
+from capfit.extraction import correlate, extraction_file, read_plan_file
 from capfit.measure.densitymap import read_map
 from capfit.estimate.gauss_newton import GaussNewton
 from capfit.estimate.loading import load_optimiser
@@ -72,10 +74,11 @@ else:
     opt = load_optimiser(sm.input.state)
     mp = read_map(sm.input.map)
     press = sm.input.press_record if "press_record" in sm.input.keys() else None
+    plan = read_plan_file(sm.input.plan)
     results = []
-    for point, path in zip(opt.ask(), sm.input.results):
+    for point, path, extracted in zip(opt.ask(), sm.input.results, p.extractions):
         try:
-            v = compare_result_file(path, mp, **p.compare, press_record=press)
+            v = correlate(extraction_file(path, plan, extracted), mp, press_record=press, **p.compare)
         except DamagedResult as exc:
             raise SystemExit(str(exc)) from None
         results.append(with_lab(point, v) if v["status"] == "ok" else {"status": "failed", "reason": v.get("reason")})

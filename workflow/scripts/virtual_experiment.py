@@ -9,7 +9,7 @@ from pathlib import Path
 import xarray as xr
 
 from capfit.run_store import quarantine
-from capfit.synth import Grid, PoreModel, VirtualExperiment, field_from_netcdf, specimens_with_scatter
+from capfit.synth import demo_experiment, field_from_netcdf
 from solver.fe.case import load_case
 
 sm = snakemake  # noqa: F821  (injected by Snakemake)
@@ -39,13 +39,7 @@ if sm.params.section is not None:
     out.mkdir(parents=True, exist_ok=True)
     field = str(out / "truth_section.nc")
     write_result(on_section(read_result(sm.input.truth), sm.params.section), field)
-r_range, z_range = (tuple(float(v) for v in demo["region"][k]) for k in ("r", "z"))
-experiment = VirtualExperiment(
-    density=field_from_netcdf(field, "density"), theoretical_density=float(rho_th),
-    grid=Grid(r_range, z_range, float(demo["photo"][0]), float(demo["photo"][1]), tuple(int(n) for n in demo["pixels"])),
-    specimens=specimens_with_scatter(demo["specimens"], float(demo["specimen_scatter"]), int(demo["seed"])),
-    pores=PoreModel(median_radius=float(demo["pore_radius"])), seed=int(demo["seed"]),
-    symmetry=tuple(demo["symmetry"] or ()), exclude=dict(sm.params.exclude))
+experiment = demo_experiment(demo, sm.params.exclude, rho_th, field_from_netcdf(field, "density"))
 manifest = experiment.write(out)
 with open(sm.log[0], "w") as log:
     log.write(f"{manifest}: {len(experiment.photos())} photos of {field}; truth in {manifest.with_name('truth.csv')}, "
