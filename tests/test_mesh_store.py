@@ -8,9 +8,10 @@ import numpy as np
 import pytest
 import yaml
 
-from solver.fe.case import load_case
+from solver.fe.case import load_case, with_design_values
 from solver.fe.mesh import build_mesh
-from solver.fe.result import read_result
+from solver.fe.result import to_dataset
+from solver.fe.solve import solve
 from solver.mesh_store import MeshFileError, mesh_dataset, mesh_from_dataset, read_mesh_file, write_mesh_file
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -77,17 +78,18 @@ def run_cli(*args, cwd):
 
 
 def test_a_run_on_the_stored_mesh_is_the_run_that_meshes_itself(tmp_path):
-    """python -m solver mesh -o mesh.nc, then run --mesh: bit-identical to the run that meshes."""
+    """python -m solver mesh -o mesh.nc, then the run on it: bit-identical to the run that meshes;
+    run --mesh with the mesh of another case file exits 2 naming the option, before any work."""
     case_file = tmp_path / "case.yaml"
     case_file.write_text(yaml.safe_dump(RING))
-    assert run_cli("mesh", case_file, "-o", "mesh.nc", cwd=tmp_path).returncode == 0
-    for name, extra in (("own.nc", []), ("stored.nc", ["--mesh", "mesh.nc"])):
-        proc = run_cli("run", case_file, "--set", "R=0.8", "--quiet", "-o", name, *extra, cwd=tmp_path)
-        assert proc.returncode == 0, proc.stderr
-    own, stored = read_result(tmp_path / "own.nc"), read_result(tmp_path / "stored.nc")
+    proc = run_cli("mesh", case_file, "-o", "mesh.nc", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    case = with_design_values(load_case(case_file), {"R": 0.8})
+    own = to_dataset(case, build_mesh(case), solve(case, build_mesh(case)))
+    stored_mesh = read_mesh_file(tmp_path / "mesh.nc", case_file)
+    stored = to_dataset(case, stored_mesh, solve(case, stored_mesh))
     for v in ("density", "stress", "node_r", "node_z", "punch_force"):
         assert np.array_equal(own[v].values, stored[v].values), v
-    # the mesh of another case file: exit 2, naming the option and what to do
     other = tmp_path / "other.yaml"
     other.write_text(yaml.safe_dump({**RING, "columns": [{**RING["columns"][0], "fill": [0.0, 9.0]}]}))
     proc = run_cli("run", other, "--mesh", "mesh.nc", "-o", "x.nc", cwd=tmp_path)

@@ -155,3 +155,27 @@ def test_bad_lab_tests_and_press_records_refused_at_start(tmp_path, key, text, w
     assert code != 0 and f"calibration.{key}" in out and all(w in out for w in words), out[-2000:]
     assert "Traceback" not in out
     assert not (wd / "results/coarse").exists()
+
+
+def test_photos_outside_the_section_refused_at_start(tmp_path):
+    """The measurement plan (where the photos are) is read before any job: a manifest position
+    outside the plan's section is refused naming the manifest's line, with no traceback."""
+    wd = workdir(tmp_path / "wd")
+    photos = wd / "photos"
+    photos.mkdir()
+    rows = ["image,specimen,x,y,width,height"] + [f"A_{k}.png,A,{x},{0.4},0.77,0.775"
+                                                  for k, x in enumerate([0.385, 1.155, 40.0])]
+    (photos / "manifest.csv").write_text("\n".join(rows) + "\n")
+    for k in range(3):
+        (photos / f"A_{k}.png").write_bytes(b"not read before the measurement")
+    (photos / "case.yaml").write_text(yaml.safe_dump({"measurement": {
+        "theoretical_density": 7.85, "edges": {"r": [7.35, 11.2], "z": [15.5, 23.25]},
+        "specimens": {"A": {"origin": [7.35, 23.25], "axes": [1, -1]}}}}))
+    cfg = yaml.safe_load((wd / CONFIG).read_text())
+    cfg["calibration"]["measurement"] = {"manifest": "photos/manifest.csv", "plan": "photos/case.yaml"}
+    (wd / "config/tests/bad.yaml").write_text(yaml.safe_dump(cfg))
+    code, out = _dry_run(wd, config="config/tests/bad.yaml")
+    assert code != 0 and "calibration.measurement: photos/manifest.csv: line 4: photo centre r=47.35" in out, \
+        out[-2000:]
+    assert "Traceback" not in out
+    assert not (wd / "results/coarse").exists()

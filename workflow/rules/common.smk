@@ -249,7 +249,12 @@ def _measurement_plan(role, stamps):
     settings = {k: v for k, v in comparison_settings(role).items() if k in ("variable", "n_sub", "at", "section")}
     m = measurement(role)
     if "manifest" in m:
-        plan = plan_from_manifest(m["manifest"], m["plan"], **settings)
+        from capfit.measure.manifest import ManifestError
+
+        try:
+            plan = plan_from_manifest(m["manifest"], m["plan"], **settings)
+        except ManifestError as exc:      # before any job: the photos' positions are the plan
+            refuse(f"{role}.measurement: {exc}")
     else:
         import tempfile
 
