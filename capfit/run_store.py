@@ -45,15 +45,22 @@ def dry_run_requested(argv) -> bool:
     return False
 
 
-def recover_runs(out_dir, runs_dir, dry_run: bool = False, consumers=()) -> list[tuple[str, str]]:
+def recover_runs(out_dir, runs_dir, dry_run: bool = False, consumers=(), plan_dirs=()) -> list[tuple[str, str]]:
     """Find derived files whose FE result is missing or damaged; unless ``dry_run``, quarantine the
     damaged results and remove those files.  The derived files are the comparisons under
-    ``out_dir`` (``<role>/compare/<key>/<point>.json``, one run each) and ``consumers``: (optimiser
-    step, [the FE results it compared]) pairs.  (derived path, report
-    line) per removed file."""
+    ``out_dir`` (``<role>/compare/<key>/<point>.json``, one run each), the extractions in
+    ``plan_dirs`` (the current measurement plans' ``<key>/<point>.nc``, of run keys whose folder
+    still exists: removed too, so that the FE run, which is the part's record, is made again
+    rather than left aside) and ``consumers``: (optimiser step, [the FE results it compared])
+    pairs.  (derived path, report line) per removed file."""
     pairs = []
     for comparison in sorted(Path(out_dir).glob("*/compare/*/*.json")):
         pairs.append((comparison, [Path(runs_dir) / comparison.parent.name / comparison.stem / "result.nc"]))
+    for plan_dir in plan_dirs:
+        for extraction in sorted(Path(plan_dir).glob("*/*.nc")):
+            key = Path(runs_dir) / extraction.parent.name
+            if (key / "case.yaml").exists():      # a run key removed as a whole is not brought back
+                pairs.append((extraction, [key / extraction.stem / "result.nc"]))
     pairs += [(Path(path), [Path(r) for r in results]) for path, results in consumers]
     lines, moved = [], {}
     for derived, results in pairs:
@@ -76,7 +83,8 @@ def recover_runs(out_dir, runs_dir, dry_run: bool = False, consumers=()) -> list
             continue
         if not dry_run:
             derived.unlink()
-        what = "the comparison" if derived.parent.parent.name == "compare" else "the optimiser step"
+        what = ("the comparison" if derived.parent.parent.name == "compare" else
+                "the extraction" if derived.suffix == ".nc" else "the optimiser step")
         for result, (reason, action) in bad:
             lines.append((str(derived), f"FE result {result}: {reason}; {action}, with {what} {derived}"))
     return lines

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from solver.atomic_io import atomic_output, write_text_atomic
+from solver.atomic_io import write_text_atomic
 from solver.validation import name_value_pairs
 
 
@@ -61,13 +61,6 @@ def sha256_of(paths, root=None, names: bool = True) -> str:
 def write_json(path, obj) -> None:
     """Write ``obj`` (JSON-plain, finite) to ``path`` as strict JSON, atomically."""
     write_text_atomic(path, json.dumps(obj, indent=1, sort_keys=True, allow_nan=False) + "\n")
-
-
-def save_figure(fig, path, **options) -> None:
-    """``fig.savefig(path, **options)`` (a matplotlib figure) atomically: the format follows
-    ``path``'s extension, as the temporary file has it too."""
-    with atomic_output(path) as tmp:
-        fig.savefig(tmp, **options)
 
 
 def point_string(values: dict) -> str:

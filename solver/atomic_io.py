@@ -48,3 +48,17 @@ def write_text_atomic(path, text: str) -> None:
     """Write ``text`` to ``path`` atomically, newlines as given (no translation)."""
     with atomic_output(path) as tmp, open(tmp, "w", newline="") as fh:
         fh.write(text)
+
+
+def save_figure(fig, path, close: bool = False, **options) -> None:
+    """``fig.savefig(path, **options)`` (a matplotlib figure) atomically: the format follows
+    ``path``'s extension, as the temporary file has it too, unless ``options`` give one.
+    ``close``: the figure is closed afterwards (pyplot), whether or not saving succeeded."""
+    try:
+        with atomic_output(path) as tmp:
+            fig.savefig(tmp, **options)
+    finally:
+        if close:
+            import matplotlib.pyplot as plt
+
+            plt.close(fig)

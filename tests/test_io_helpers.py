@@ -7,7 +7,8 @@ import stat
 import numpy as np
 import pytest
 
-from capfit.workflow_io import save_figure, to_builtins, write_json
+from capfit.workflow_io import to_builtins, write_json
+from solver.atomic_io import save_figure
 from solver import atomic_io
 from solver.atomic_io import atomic_output, write_text_atomic
 

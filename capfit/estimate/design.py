@@ -511,10 +511,6 @@ def design_figure(out, path) -> None:
     fig.tight_layout(rect=(0, bottom, 1, 0.97))
     from pathlib import Path
 
-    from solver.atomic_io import atomic_output
+    from solver.atomic_io import save_figure
 
-    try:
-        with atomic_output(path) as tmp:
-            fig.savefig(tmp, dpi=130, format=Path(path).suffix.lstrip(".") or "png")
-    finally:
-        plt.close(fig)
+    save_figure(fig, path, close=True, dpi=130, format=Path(path).suffix.lstrip(".") or "png")

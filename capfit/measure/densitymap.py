@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from solver.atomic_io import atomic_output
+from solver.atomic_io import atomic_output, save_figure
 
 from .manifest import ManifestError, Plan, cluster
 
@@ -183,8 +183,4 @@ def write_png(ds: xr.Dataset, path: str | Path) -> None:
     ax.set_ylabel("z (mm)")
     ax.set_title("measured density (hatched: edge-excluded)", fontsize=9)
     fig.colorbar(pc, ax=ax, label="density (g/cm3)")
-    try:
-        with atomic_output(path) as tmp:
-            fig.savefig(tmp, format="png", metadata={"Software": None})
-    finally:
-        plt.close(fig)
+    save_figure(fig, path, close=True, format="png", metadata={"Software": None})

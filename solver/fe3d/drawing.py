@@ -98,7 +98,6 @@ def draw(case, path, section=None) -> None:
     side.set_title("punch faces: fill (light) and end of pressing")
     side.grid(alpha=0.3, axis="y")
     fig.tight_layout()
-    from ..atomic_io import atomic_output
-    with atomic_output(path) as tmp:
-        fig.savefig(tmp, dpi=130, format="png")
-    plt.close(fig)
+    from ..atomic_io import save_figure
+
+    save_figure(fig, path, close=True, dpi=130, format="png")

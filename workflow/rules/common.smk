@@ -23,8 +23,19 @@ def refuse(message):
     sys.exit(f"error in {files}: {message}")
 
 
+def drop_nulls(mapping):
+    """Remove, in place, every key whose value is null: a later config file (--configfile A B,
+    merged key by key) removes a key of an earlier one by giving it as null."""
+    for key in [k for k, v in mapping.items() if v is None]:
+        del mapping[key]
+    for value in mapping.values():
+        if isinstance(value, dict):
+            drop_nulls(value)
+
+
 # the schema's violation in one line (Snakemake's own message dumps the schema), then its
 # defaults filled in, then what the schema cannot express (capfit.config_check)
+drop_nulls(config)
 _problem = schema_error(config, SCHEMA)
 if _problem:
     refuse(_problem)
@@ -525,7 +536,8 @@ RECOMPARE = []
 if workflow.is_main_process:
     from capfit.run_store import dry_run_requested, recover_runs
 
-    for _path, _line in recover_runs(OUT, RUNS, dry_run=dry_run_requested(sys.argv), consumers=step_consumers()):
+    for _path, _line in recover_runs(OUT, RUNS, dry_run=dry_run_requested(sys.argv), consumers=step_consumers(),
+                                     plan_dirs=[Path(measurement_plan(r)[1]).parent for r in ROLES]):
         print(_line, file=sys.stderr)
         if _path not in RECOMPARE:
             RECOMPARE.append(_path)

@@ -21,7 +21,7 @@ import yaml  # noqa: E402
 
 from capfit.compare import measurement_matrix  # noqa: E402
 from capfit.measure.densitymap import read_map  # noqa: E402
-from capfit.workflow_io import save_figure  # noqa: E402
+from solver.atomic_io import save_figure  # noqa: E402
 from solver.atomic_io import write_text_atomic  # noqa: E402
 
 sm = snakemake  # noqa: F821  (injected by Snakemake)

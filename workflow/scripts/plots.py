@@ -16,7 +16,7 @@ from matplotlib.patches import Rectangle  # noqa: E402
 
 from capfit.measure.densitymap import read_map  # noqa: E402
 from capfit.estimate.loading import load_optimiser  # noqa: E402
-from capfit.workflow_io import save_figure  # noqa: E402
+from solver.atomic_io import save_figure  # noqa: E402
 
 sm = snakemake  # noqa: F821  (injected by Snakemake)
 
