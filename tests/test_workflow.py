@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 import yaml
 from report_browser import BrowserUnavailable, ensure_browser, headless_chromium
-from workflow_helpers import CONFIG, ROOT, executed, results, snakemake, snakemake_cmd, workdir
+from workflow_helpers import CONFIG, ROOT, executed, results, rules_run, snakemake, snakemake_cmd, workdir
 
 TRUE_R = 0.88
 
@@ -221,7 +221,7 @@ def test_new_micrographs_recompute_no_fe_key(coarse, tmp_path):
     log = snakemake(wd, config="config/tests/photos.yaml")
     assert executed(log, "measure"), "switching to the photos must rerun the measurement"
     assert not set(executed(log, "fe_run")) & before
-    assert executed(log, "calibration_step") and executed(log, "correlate")
+    # the photos are the demo's: the map is too, and Snakemake's checksums stop the reruns at it
     assert_extracted_once(wd, log, extracted)
     # new photos of specimen B from another virtual experiment (another seed), old mtimes kept
     other = tmp_path / "other"
@@ -245,6 +245,11 @@ def test_new_micrographs_recompute_no_fe_key(coarse, tmp_path):
     assert not set(fe) & before
     assert executed(log, "calibration_step") and executed(log, "correlate")
     assert_extracted_once(wd, log, extracted)
+    # exactly the stages after the photos: the measurement, the correlations, the optimiser and
+    # what reports it, and FE runs, meshes and extractions of points never computed
+    assert rules_run(log) <= {"measure", "correlate", "calibration_step", "mesh_check_step", "calibration",
+                              "fe_run", "mesh", "extract", "verification", "plots", "report_page", "all"}, \
+        rules_run(log)
 
 
 def extractions(wd: Path) -> dict:

@@ -50,8 +50,13 @@ def snakemake(wd: Path, *args, config=CONFIG, timeout=RUN_TIMEOUT) -> str:
 
 def executed(log: str, rule: str) -> list[str]:
     """Outputs of the jobs of `rule` that Snakemake started, from its log."""
-    jobs = re.findall(rf"^(?:local)?rule {rule}:\n(.*?)(?=\n\S|\Z)", log, flags=re.M | re.S)
+    jobs = re.findall(rf"^(?:local)?(?:rule|checkpoint) {rule}:\n(.*?)(?=\n\S|\Z)", log, flags=re.M | re.S)
     return [m.group(1).strip() for job in jobs for m in [re.search(r"output: (\S+)", job)] if m]
+
+
+def rules_run(log: str) -> set[str]:
+    """The rules of the jobs Snakemake started, from its log."""
+    return set(re.findall(r"^(?:local)?(?:rule|checkpoint) (\w+):$", log, flags=re.M))
 
 
 def results(wd: Path) -> set[str]:
