@@ -48,6 +48,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..fe.contact import node_average
+from ..fe.friction import add_tangential_blocks, contact_length, elastic_slip_return
 from .assembly import rotate_blocks
 
 #: a stuck node slips when its tangential reaction exceeds mu N by this relative amount
@@ -142,7 +143,7 @@ class Tooling3D:
         self._one_wall = [by_node[i][0][0] for i in one]
         self._held = np.array(sorted(set(corner) | {i for i in owner if self._tied}), dtype=np.int64)
         self._build_friction(owner)
-        self.gamma = case.friction.elastic_slip * _contact_length(mesh, self.rec_node)
+        self.gamma = case.friction.elastic_slip * contact_length(mesh, self.rec_node, _HEX_EDGES)
         self._axes_t0 = None
         self.T = np.tile(np.eye(3), (n, 1, 1))
         self.mask = np.zeros(n, dtype=bool)
@@ -346,7 +347,7 @@ class Tooling3D:
         F = self.local_vector(f)
         P = (self.rec_w[turn] * F[self.rec_d[turn]]).sum(axis=1)
         block = -(P / sn[turn])[:, None, None] * (np.eye(2)[None] - s[:, :, None] * s[:, None, :])
-        _add_tangential_blocks(self.rec_t[turn], block, indptr, indices, data)
+        add_tangential_blocks(self.rec_t[turn], block, indptr, indices, data)
 
     def _slip(self, x_n, x_1, t0, t1):
         """Slip (m, 2) of each record over the increment to the iterate x_1, local tangential axes,
@@ -355,26 +356,16 @@ class Tooling3D:
             self.local_vector(x_n.ravel()), self._wall_dz(t0, t1))
 
     def _elastic_slip(self, f, slip, indptr, indices, data):
-        """Elastic-slip Coulomb friction at the iterate: the return mapping of the trial elastic slip
-        e = e_n + slip onto |e| <= gamma sets q (|q| <= 1; ``slip_rows`` makes the residual
-        ``f_t - P q``, P = sum w f_n = -mu N), and the tangent gains ``-P dq/dslip``: I / gamma
-        sticking, (I - q q^T) / |e| slipping."""
-        e = self.e_n + slip
-        en = np.sqrt((e * e).sum(axis=1))
+        """Elastic-slip Coulomb friction at the iterate (``solver.fe.friction``): the return mapping
+        of the trial elastic slip e = e_n + slip onto |e| <= gamma sets q (|q| <= 1; ``slip_rows``
+        makes the residual ``f_t - P q``, P = sum w f_n = -mu N), and the tangent gains
+        ``-P dq/dslip``: I / gamma sticking, (I - q q^T) / |e| slipping."""
         F = self.local_vector(f)
         P = (self.rec_w * F[self.rec_d]).sum(axis=1)
-        on = P < 0.0                        # walls in compression carry friction
-        sliding = on & (en > self.gamma)
-        q = np.where(on[:, None], e / self.gamma, 0.0)
-        q[sliding] = e[sliding] / en[sliding, None]
+        q, on, block = elastic_slip_return(self.e_n + slip, P, self.gamma)
         self.s = q
         self.e_1 = self.gamma * q
-        block = np.zeros((q.shape[0], 2, 2))
-        block[on] = -(P[on] / self.gamma)[:, None, None] * np.eye(2)[None]
-        qs = q[sliding]
-        block[sliding] = (-(P[sliding] / en[sliding])[:, None, None]
-                          * (np.eye(2)[None] - qs[:, :, None] * qs[:, None, :]))
-        _add_tangential_blocks(self.rec_t[on], block[on], indptr, indices, data)
+        add_tangential_blocks(self.rec_t[on], block[on], indptr, indices, data)
 
     def slip_rows(self):
         """(t_rows, n_rows, coef) of the slipping nodes for ``solver.fe.contact.constrain``."""
@@ -458,30 +449,6 @@ class Tooling3D:
 
     def restore(self, snap):
         self.stick[:], self.s[:] = snap
-
-
-def _add_tangential_blocks(t, block, indptr, indices, data):
-    """Add block (k, 2, 2) to the tangent's CSR data at the tangential dofs t (k, 2) of k records
-    (-1: padding)."""
-    valid = (t[:, :, None] >= 0) & (t[:, None, :] >= 0)
-    rows = np.broadcast_to(t[:, :, None], block.shape)[valid]
-    cols = np.broadcast_to(t[:, None, :], block.shape)[valid]
-    # the tangential dofs are one node's: its diagonal block, sorted columns in each CSR row
-    pos = indptr[rows] + np.array([np.searchsorted(indices[indptr[r]:indptr[r + 1]], c)
-                                   for r, c in zip(rows, cols)], dtype=np.int64)
-    np.add.at(data, pos, block[valid])
-
-
-def _contact_length(mesh, nodes):
-    """Average edge length (mm, fill) of the elements with a node among ``nodes``: the characteristic
-    length of ABAQUS's elastic slip."""
-    el = np.asarray(mesh.elements, dtype=np.int64)
-    el = el[np.isin(el, nodes).any(axis=1)]
-    if not el.size:
-        return 0.0
-    x = np.asarray(mesh.nodes, dtype=float)
-    a, b = np.array(_HEX_EDGES).T
-    return float(np.linalg.norm(x[el[:, a]] - x[el[:, b]], axis=2).mean())
 
 
 #: the 12 edges of a hexahedron in VTK_HEXAHEDRON order (0-3 bottom, 4-7 top)

@@ -1,0 +1,67 @@
+"""Coulomb friction with elastic slip (ABAQUS/Standard's default), shared by the axisymmetric
+tooling (``solver.fe.contact``, a one-dimensional wall tangent) and the prismatic one
+(``solver.fe3d.contact``, a two-dimensional tangent plane).
+
+A node in frictional contact does not stick exactly: it may slip elastically by e (k
+tangential components) and carries the friction force ``mu N e / gamma`` up to |e| = gamma,
+beyond which it slides with ``mu N`` along e.  With ``P = -mu N`` (the tooling's
+``sum w f_n``) the node's tangential residual is ``f_t - P q``, q = e / max(|e|, gamma); stick
+or slip is the return mapping of the trial e = e_n + slip onto |e| <= gamma at every iterate
+(not an active set), and the tangent gains ``-P dq/dslip``: I / gamma sticking,
+(I - q q^T) / |e| sliding (zero for k = 1).  gamma is ``friction.elastic_slip`` times the
+characteristic contact length, the average edge length of the elements touching the contact
+nodes.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+#: a trial elastic slip within this relative distance of gamma lies on the slip surface (round-off)
+SURFACE_TOL = 1.0e-9
+
+
+def elastic_slip_return(e, P, gamma):
+    """Return mapping of the trial elastic slips e (m, k) mm of nodes with friction capacity P (m,)
+    (P = -mu N < 0: in compression, carrying friction) onto |e| <= gamma (mm, > 0).
+
+    Returns (q (m, k): the friction direction times its fraction of mu N, |q| <= 1, 0 where P >= 0;
+    on (m,) bool: the nodes carrying friction; block (m, k, k): ``-P dq/de``, the tangent's
+    addition on each node's tangential dofs)."""
+    e = np.asarray(e, dtype=float)
+    en = np.sqrt((e * e).sum(axis=1))
+    on = P < 0.0
+    # on the slip surface (|e| = gamma: a node that slid in the last increment, at its first iterate)
+    # the sliding branch: continuing to slide takes no tangential stiffness
+    sliding = on & (en >= gamma * (1.0 - SURFACE_TOL))
+    q = np.where(on[:, None], e / gamma, 0.0)
+    q[sliding] = e[sliding] / en[sliding, None]
+    k = e.shape[1]
+    block = np.zeros((e.shape[0], k, k))
+    block[on] = -(P[on] / gamma)[:, None, None] * np.eye(k)[None]
+    qs = q[sliding]
+    block[sliding] = -(P[sliding] / en[sliding])[:, None, None] * (np.eye(k)[None] - qs[:, :, None] * qs[:, None, :])
+    return q, on, block
+
+
+def add_tangential_blocks(t, block, indptr, indices, data):
+    """Add block (m, k, k) to the tangent's CSR data at the tangential dofs t (m, k) of m nodes
+    (-1: padding)."""
+    valid = (t[:, :, None] >= 0) & (t[:, None, :] >= 0)
+    rows = np.broadcast_to(t[:, :, None], block.shape)[valid]
+    cols = np.broadcast_to(t[:, None, :], block.shape)[valid]
+    # the tangential dofs are one node's: its diagonal block, sorted columns in each CSR row
+    pos = indptr[rows] + np.array([np.searchsorted(indices[indptr[r]:indptr[r + 1]], c)
+                                   for r, c in zip(rows, cols)], dtype=np.int64)
+    np.add.at(data, pos, block[valid])
+
+
+def contact_length(mesh, nodes, edges):
+    """Average edge length (mm, fill) of the elements with a node among ``nodes``: the characteristic
+    length of ABAQUS's elastic slip.  ``edges``: the element's edges as pairs of local node indices."""
+    el = np.asarray(mesh.elements, dtype=np.int64)
+    el = el[np.isin(el, nodes).any(axis=1)]
+    if not el.size:
+        return 0.0
+    x = np.asarray(mesh.nodes, dtype=float)
+    a, b = np.array(edges).T
+    return float(np.linalg.norm(x[el[:, a]] - x[el[:, b]], axis=2).mean())
