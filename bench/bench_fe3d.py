@@ -197,7 +197,7 @@ def main(argv=None):
         if a.what == "lug":
             lug(a.size or 1.5, values, a.elastic_slip, a.whole)
         else:
-            from solver.fe3d.case import ELASTIC_SLIP
+            from solver.fe.case import ELASTIC_SLIP
             slip(a.size or 1.5, values, ELASTIC_SLIP if a.elastic_slip is None else a.elastic_slip)
 
 

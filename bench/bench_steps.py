@@ -38,10 +38,12 @@ PHOTO = (0.50, 0.65)
 STEPS = ("pressing", "unloading", "ejection")
 
 
-def ring(size=None, maximum=None, steps=("pressing",), frictionless=False):
+def ring(size=None, maximum=None, steps=("pressing",), frictionless=False, elastic_slip=None):
     data = yaml.safe_load((ROOT / "config/cases/ring.yaml").read_text())
     if frictionless:
         data["friction"] = {**data["friction"], "die": 0.0, "core_rod": 0.0}
+    if elastic_slip is not None:
+        data["friction"] = {**data["friction"], "elastic_slip": elastic_slip}
     data["material"] = str((ROOT / "config/cases" / data["material"]).resolve())
     data.pop("unloading", None)
     data["steps"] = list(steps)
@@ -130,8 +132,10 @@ def main():
     ap.add_argument("--frictionless", action="store_true", help="die and core-rod friction 0")
     ap.add_argument("--corners", action="store_true",
                     help="also run every corner of the config's search box on the first size")
+    ap.add_argument("--elastic-slip", type=float, default=None,
+                    help="friction.elastic_slip (default: the case's, i.e. the solver's default)")
     args = ap.parse_args()
-    walls = {"frictionless": args.frictionless}
+    walls = {"frictionless": args.frictionless, "elastic_slip": args.elastic_slip}
     print("size_mm elements press_s steps_s added  axial_% radial_% eject_kN crack  map_d_rms map_d_max map_d_mean"
           "  rho_d_unload rho_d_eject  loosening_min loosening_max")
     run(ring(args.sizes[0], **walls))      # loads the numba kernels, so that the first timing is the solver's

@@ -3,19 +3,18 @@
 - a stuck node's tangential force is k_t x slip, k_t = mu N / gamma, below mu N, and mu N along
   the slip beyond gamma (exact to round-off), with the tangent k_t on its tangential dofs;
 - the sliding node's tangent block is the derivative of its friction force (central differences);
-- the option is read for prismatic parts only, within its range, and kept by the case's dict.
+- the option is read within its range and kept by the case's dict.
 """
 from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
 
 from solver.fe.case import CaseError, load_case
 from solver.fe.contact import constrain
 from solver.fe.mesh import build_mesh
 from solver.fe3d.assembly import pattern
-from solver.fe3d.case import ELASTIC_SLIP
+from solver.fe.case import ELASTIC_SLIP
 from solver.fe3d.contact import Tooling3D
 
 MATERIAL = str(Path(__file__).resolve().parents[1] / "config" / "ring-material.yaml")
@@ -92,7 +91,8 @@ def test_sliding_node_tangent_is_the_force_derivative(wall_node):
     assert np.abs(block + numeric).max() <= 1e-6 * np.abs(block).max()
 
 
-def test_elastic_slip_option_is_read_for_prismatic_parts_only():
+def test_elastic_slip_option_is_read_for_prismatic_parts():
+    """(axisymmetric cases: tests/test_fe_friction.py)"""
     assert block_case({"die": MU}).friction.elastic_slip == ELASTIC_SLIP
     case = block_case({"die": MU, "elastic_slip": 0.0})
     assert case.friction.elastic_slip == 0.0
@@ -101,10 +101,3 @@ def test_elastic_slip_option_is_read_for_prismatic_parts_only():
         with pytest.raises(CaseError, match=r"key 'friction.elastic_slip': must (lie in|be a finite number in) "
                                             r"\[0, 0.1\]"):
             block_case({"die": MU, "elastic_slip": bad})
-    ring = Path(__file__).resolve().parents[1] / "config" / "cases" / "ring.yaml"
-    data = yaml.safe_load(ring.read_text())
-    data["material"] = str(ring.parent / data["material"])
-    data["friction"]["elastic_slip"] = 0.005
-    with pytest.raises(CaseError, match=r"key 'friction.elastic_slip': unknown key; allowed keys are die, "
-                                        r"core_rod, punch, side"):
-        load_case(data)

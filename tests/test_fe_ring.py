@@ -172,13 +172,16 @@ def _pressed(case, mesh):
     return run
 
 
-@pytest.mark.parametrize("punch", ["tied", 0.1])
-def test_contact_constraints_hold_exactly(punch):
+@pytest.mark.parametrize("punch, elastic_slip", [("tied", 0.0), (0.1, 0.0), ("tied", None), (0.1, None)])
+def test_contact_constraints_hold_exactly(punch, elastic_slip):
     """Exact-constraint contact: no penetration, slipping nodes carry mu N, stuck nodes at most mu N
-    (walls, and with punch friction 0.1 also the punch faces, where the radial slip is resisted)."""
+    (walls, and with punch friction 0.1 also the punch faces, where the radial slip is resisted);
+    with exact stick (elastic_slip 0) and the default elastic slip, where s is the fraction of mu N
+    a node carries, |s| <= 1, and nothing is stuck exactly."""
     from solver.fe.contact import GAP_TOL
     case = ring_case(1.0)
-    case = dataclasses.replace(case, friction=dataclasses.replace(case.friction, punch=punch))
+    es = case.friction.elastic_slip if elastic_slip is None else elastic_slip
+    case = dataclasses.replace(case, friction=dataclasses.replace(case.friction, punch=punch, elastic_slip=es))
     mesh = build_mesh(case)
     run = _pressed(case, mesh)
     fr, f, x = run.tooling.fr, run.f_n, run.x_n
@@ -203,6 +206,8 @@ def test_contact_constraints_hold_exactly(punch):
     print(f"largest Coulomb defect on slipping nodes: {err:.2e} of the mean nodal force")
     assert err <= case.increments.tolerances.force
     assert np.all(np.abs(T[stick]) <= fr.mu[stick] * N[stick] * (1 + 1e-9))
+    if es > 0:
+        assert np.all(np.abs(fr.s[act]) <= 1.0) and not stick.any()
 
 
 def _failed(sol, words):
@@ -239,9 +244,11 @@ def test_failure_distorted_element(monkeypatch):
 def test_failure_newton_budget_names_the_contact_set_changes():
     """A Newton budget spent partly on contact/friction set changes says so: the old message,
     "Newton did not converge in 1 iterations", hid that the budget had grown by one per change
-    (the 3-D lug's corner ran out of it while every solve between the changes converged)."""
+    (the 3-D lug's corner ran out of it while every solve between the changes converged).  Exact
+    stick: its friction's first slips are set changes (elastic slip has none in pressing)."""
     case = ring_case(2.0)
-    case = dataclasses.replace(case, increments=dataclasses.replace(case.increments, max_newton=1))
+    case = dataclasses.replace(case, increments=dataclasses.replace(case.increments, max_newton=1),
+                               friction=dataclasses.replace(case.friction, elastic_slip=0.0))
     sol = solve(case, build_mesh(case))
     _failed(sol, ["Newton did not converge in ", "max_newton 1 plus one per contact/friction set change"])
     iterations = int(sol.message.split("Newton did not converge in ")[1].split(" iterations")[0])

@@ -45,6 +45,11 @@ LEVEL_GAP = 0.05
 MAX_ELEMENTS = 200_000
 #: friction.elastic_slip above this fraction of an element is no longer a small regularisation of sticking
 ELASTIC_SLIP_MAX = 0.1
+#: default friction.elastic_slip: the slip of a sticking node at mu N, as a fraction of the contact
+#: elements' average edge length (ABAQUS/Standard's default).  Exact stick chattered on the prismatic
+#: lug (docs/solver-3d.md) and took the ring's unloading one stick-slip row per Newton re-solve
+#: (docs/cases.md, "What the steps cost")
+ELASTIC_SLIP = 0.005
 
 
 class CaseError(CardError):
@@ -129,15 +134,15 @@ class Friction:
     """Powder/tool friction.  ``die``, ``core_rod``, ``side`` (the side faces of
     neighbouring punches in multi-level parts; defaults to ``die``): a
     constant mu (float) or a :class:`FrictionTable`.  ``punch``: ``'tied'``
-    or a constant mu on the punch faces.  ``elastic_slip`` (prismatic parts only, None for
-    axisymmetric ones): the slip of a sticking node at mu N, as a fraction of the contact
-    elements' average length (ABAQUS's elastic slip; 0: exact stick)."""
+    or a constant mu on the punch faces.  ``elastic_slip``: the slip of a sticking node at
+    mu N, as a fraction of the contact elements' average edge length (ABAQUS's elastic slip;
+    0: exact stick), for the walls and a Coulomb punch face (a tied face holds exactly)."""
 
     die: float | FrictionTable
     core_rod: float | FrictionTable
     punch: str | float
     side: float | FrictionTable
-    elastic_slip: float | None = None
+    elastic_slip: float = ELASTIC_SLIP
 
     def mu(self, wall: str, relative_density):
         """mu of ``wall`` ('die', 'core_rod', 'side') at the given relative density (scalar or array)."""
@@ -245,8 +250,7 @@ def friction_dict(friction, core_rod: bool) -> dict:
     out = {k: law(getattr(friction, k)) for k in ("die", "core_rod", "punch", "side")}
     if not core_rod:
         del out["core_rod"]
-    if friction.elastic_slip is not None:
-        out["elastic_slip"] = friction.elastic_slip
+    out["elastic_slip"] = friction.elastic_slip
     return out
 
 
@@ -446,10 +450,8 @@ class _CaseValidator(Validator):
             return FrictionTable(*self.table(key, value, "relative_density", "mu", Range(0.0, 1.0), Range(0.0, 1.0)))
         return self.number(key, value, 0.0, 1.0)
 
-    def friction(self, value, elastic_slip=None) -> Friction:
-        """``elastic_slip``: the default of ``friction.elastic_slip`` where the tooling has the option
-        (prismatic parts); None refuses the key."""
-        keys = ("die", "core_rod", "punch", "side") + (() if elastic_slip is None else ("elastic_slip",))
+    def friction(self, value) -> Friction:
+        keys = ("die", "core_rod", "punch", "side", "elastic_slip")
         value = self.mapping("friction", value, keys)
         if "die" not in value:
             self.fail("friction.die", "is required (Coulomb mu in [0, 1] or a table over relative density)")
@@ -461,10 +463,9 @@ class _CaseValidator(Validator):
             if isinstance(punch, str):
                 self.fail("friction.punch", f"must be 'tied' or a Coulomb mu in [0, 1] (got {punch!r})")
             punch = self.number("friction.punch", punch, 0.0, 1.0)
-        if elastic_slip is not None:
-            elastic_slip = self.number("friction.elastic_slip", value.get("elastic_slip", elastic_slip), 0.0,
-                                       ELASTIC_SLIP_MAX, note="(fraction of the average element length; 0: "
-                                                              "exact stick)")
+        elastic_slip = self.number("friction.elastic_slip", value.get("elastic_slip", ELASTIC_SLIP), 0.0,
+                                   ELASTIC_SLIP_MAX, note="(fraction of the contact elements' average edge "
+                                                          "length; 0: exact stick)")
         return Friction(die, core, punch, side, elastic_slip)
 
     def mesh(self, value, columns) -> MeshSpec:

@@ -1,8 +1,8 @@
 """Rigid tooling: punches, die wall, core rod and the side faces of neighbouring punches.
 
-Method: exact constraints (Lagrange multipliers eliminated as prescribed
-dofs), no penalty -- so there is no penetration and no elastic slip to
-estimate:
+Method: exact normal constraints (Lagrange multipliers eliminated as
+prescribed dofs), no penalty -- so there is no penetration -- and Coulomb
+friction either with elastic slip (the default) or with exact stick:
 
 - a punch face node has its z prescribed to the punch position; with
   ``friction.punch = 'tied'`` its r is held too, otherwise r is governed by
@@ -19,7 +19,19 @@ estimate:
   tangent, which keeps Newton consistent.  A stuck node whose reaction
   exceeds ``mu N`` (relative excess ``STICK_TOL``) slips; a slipping node whose
   slip reverses sticks.  At convergence every slipping node carries exactly
-  ``mu N``;
+  ``mu N``.  That is exact stick, ``friction.elastic_slip: 0``;
+- with ``friction.elastic_slip`` > 0 (the default, ABAQUS/Standard's elastic
+  slip, as the prismatic tooling ``solver.fe3d.contact``; the shared return
+  mapping is ``solver.fe.friction``) a sticking node is not prescribed: it may
+  slip elastically by e and carries ``mu N e / gamma`` up to |e| = gamma
+  (``gamma``: the option's fraction of the contact elements' average edge
+  length), beyond which it slides with ``mu N``; s is then the signed fraction
+  q = e / max(|e|, gamma) in the same row operation, and the tangent gains the
+  stiffness ``mu N / gamma`` of a sticking node (``follow_slip``).  Stick or
+  slip is a return mapping at every iterate, not an active-set change: with
+  exact stick the ring's wall nodes began slipping during unloading one row per
+  converged re-solve (docs/cases.md, "What the steps cost").  A tied punch face
+  (``friction.punch: tied``) still holds its nodes exactly;
 - a node on a punch face and on a wall (or the axis) follows the punch in z
   and the wall in r;
 - unloading (``begin_unloading``): the upper punch faces become separable
@@ -28,23 +40,29 @@ estimate:
 - ejection (``begin_ejection``): every punch moves up by the same travel (the
   part rides on the lower ones, the upper ones keep clear); the die and the
   core rod end at ``die_top``: a wall node above it is released and never comes
-  back in contact, so the part springs back as it leaves the die;
+  back in contact, so the part springs back as it leaves the die; its die and
+  core-rod nodes restart slipping with no direction (below), with elastic slip
+  too (the elastic slip of unloading is dropped: the first slip sets it);
 - the free part (``begin_free``): the lower punch faces become frictionless
   supports (z held, r free), so the ejected part relaxes radially as it would
   lying on the punch.
 
 Start: every contact node slips with no direction yet (frictionless), so the
-first iterate is not pinned at the walls; its first slip sets the direction.
+first iterate is not pinned at the walls; its first slip sets the direction
+(with elastic slip the start is no elastic slip, e = 0, which is as free: no
+normal force yet).
 The active set follows the iterate during the first Newton iterations and is
 checked again at convergence (``update_active_set``); the increment repeats
 its iterations when it changes.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 from numba import njit
+
+from .friction import add_tangential_blocks, contact_length, elastic_slip_return
 
 #: a stuck node slips when its tangential reaction exceeds mu N by this relative amount
 STICK_TOL = 1.0e-9
@@ -52,6 +70,8 @@ STICK_TOL = 1.0e-9
 GAP_TOL = 1.0e-9
 #: after pressing, a node re-sticks at most this often in one increment; then it stays slipping
 MAX_STICK_FLIPS = 3
+#: the 4 edges of a Q4 element (the characteristic contact length of elastic slip)
+_Q4_EDGES = ((0, 1), (1, 2), (2, 3), (3, 0))
 
 
 @njit(cache=True)
@@ -97,7 +117,9 @@ def node_average(elements, n_nodes):
 class Frictional:
     """Nodes in frictional contact: arrays (m,) of node, normal and tangential dof, side (+1/-1),
     kind ('die', 'core_rod', 'side', 'punch'), wall (punch name it moves with, or ''),
-    can_separate; state active, stick, slip sign s, mu."""
+    can_separate; state active, stick, slip sign s (with elastic slip: q, the friction force's
+    signed fraction of mu N), mu, and the elastic slip (mm) committed (e_n) and at the latest
+    iterate (e_1)."""
 
     node: np.ndarray
     ndof: np.ndarray
@@ -111,6 +133,13 @@ class Frictional:
     stick: np.ndarray
     s: np.ndarray
     mu: np.ndarray
+    e_n: np.ndarray = field(default=None)
+    e_1: np.ndarray = field(default=None)
+
+    def __post_init__(self):
+        for name in ("e_n", "e_1"):
+            if getattr(self, name) is None:
+                setattr(self, name, np.zeros(self.node.size))
 
 
 class Tooling:
@@ -163,6 +192,9 @@ class Tooling:
             normal_pos=np.array(col[6], dtype=float), can_separate=np.array(col[7], dtype=bool),
             active=np.ones(m, dtype=bool), stick=np.zeros(m, dtype=bool), s=np.zeros(m), mu=np.zeros(m))
         self.mu_punch = mu_punch
+        #: elastic slip at mu N (mm): friction.elastic_slip x the contact elements' average edge length
+        #: (0: exact stick)
+        self.gamma = case.friction.elastic_slip * contact_length(mesh, self.fr.node, _Q4_EDGES)
         self.fixed_r = np.array(sorted(fixed_r), dtype=np.int64)
         # punch-face nodes on the die or core rod: r held by the wall, until they rise above its top
         die_core = {int(i) for kind in ("die", "core_rod") for i in sets.get(kind, ())}
@@ -177,6 +209,7 @@ class Tooling:
         self.wall_top = np.inf      # z of the die's and core rod's top edge once ejection starts, mm
         self.free = False           # lower punch faces frictionless supports (the ejected part)
         self._flips = np.zeros(0, dtype=np.int64)   # re-sticks per node in the current increment
+        self._left = np.zeros(0, dtype=bool)        # wall nodes that have left the die for good
         self.case = case
         self.node_punch = owner
         # node -> adjacent elements, for the density a tabulated mu is read at
@@ -201,6 +234,7 @@ class Tooling:
         walls = (fr.kind == "die") | (fr.kind == "core_rod")
         fr.stick[walls] = False
         fr.s[walls] = 0.0
+        fr.e_n[walls] = np.nan          # elastic slip: no direction yet either (follow_slip)
 
     def begin_free(self):
         """The ejected part on the lower punches: their faces hold z only (frictionless)."""
@@ -242,9 +276,8 @@ class Tooling:
                              active=np.ones(m, dtype=bool),
                              stick=np.array([tied and i not in keep_r for i in new]), s=np.zeros(m),
                              mu=np.zeros(m))
-            for f in ("node", "ndof", "tdof", "side", "kind", "moves_with", "normal_pos", "can_separate",
-                      "active", "stick", "s", "mu"):
-                setattr(fr, f, np.concatenate([getattr(fr, f), getattr(add, f)]))
+            for f in fields(Frictional):
+                setattr(fr, f.name, np.concatenate([getattr(fr, f.name), getattr(add, f.name)]))
         # a tied face on the axis or a wall: r is fixed there anyway, so no friction row
         self._no_friction = np.isin(fr.node, list(keep_r)) & (fr.kind == "punch")
 
@@ -331,10 +364,51 @@ class Tooling:
                 out[j] = self.punch_z(w, t1) - self.punch_z(w, t0)
         return out
 
-    @staticmethod
-    def follow_slip(f, x_n, x_1, t0, t1, indptr, indices, data):
-        """Nothing to follow: the axisymmetric wall tangent is one-dimensional, the slip direction a
-        sign, whose reversal the active set handles (3-D: ``solver.fe3d.contact.Tooling3D``)."""
+    def _slip(self, x_n, x_1, t0, t1):
+        """Tangential motion (m,) mm of every entry over the increment to the iterate x_1, relative to
+        its wall (side faces move with their punch)."""
+        fr = self.fr
+        tcomp = fr.tdof - 2 * fr.node
+        return (x_1[fr.node, tcomp] - x_n[fr.node, tcomp]
+                - self._wall_step(np.ones(fr.node.size, dtype=bool), t0, t1))
+
+    def _elastic(self):
+        """The entries whose friction is elastic slip (gamma > 0, a finite mu: not a tied face)."""
+        fr = self.fr
+        if self.gamma <= 0.0:
+            return np.zeros(fr.node.size, dtype=bool)
+        return np.isfinite(fr.mu) & ~fr.stick
+
+    def follow_slip(self, f, x_n, x_1, t0, t1, indptr, indices, data):
+        """Elastic slip (``gamma`` > 0; ``solver.fe.friction``): the return mapping of each contact
+        node's trial elastic slip e = e_n + slip onto |e| <= gamma sets q = s (|q| <= 1,
+        ``slip_rows`` makes the residual ``f_t - mu s side f_n``), and the tangent gains
+        ``mu N / gamma`` on the tangential dof of a sticking node (zero sliding: the wall tangent is
+        one-dimensional).  Exact stick (gamma 0): nothing to follow, the slip direction is a sign
+        whose reversal the active set handles (3-D: ``solver.fe3d.contact.Tooling3D``)."""
+        if self.gamma <= 0.0:
+            return
+        fr = self.fr
+        fr.e_1[:] = 0.0                 # out of contact: no elastic slip to keep
+        el = self._elastic() & fr.active
+        if not el.any():
+            return
+        P = fr.mu[el] * fr.side[el] * f[fr.ndof[el]]
+        slip = self._slip(x_n, x_1, t0, t1)[el]
+        # no direction yet (the start of ejection): frictionless until the node moves; its first slip
+        # sets the direction, as if it had slid that way (the exact-stick rule of update_active_set),
+        # so that a slip reversing later in the increment sticks
+        idx = np.flatnonzero(el)
+        fresh = np.isnan(fr.e_n[idx])
+        first = fresh & (slip != 0.0)
+        fr.e_n[idx[first]] = self.gamma * np.sign(slip[first])
+        still = fresh & ~first
+        e = np.where(still, 0.0, fr.e_n[idx]) + slip
+        q, on, block = elastic_slip_return(e[:, None], P, self.gamma)
+        block[still] = 0.0
+        fr.s[el] = q[:, 0]
+        fr.e_1[el] = self.gamma * q[:, 0]
+        add_tangential_blocks(fr.tdof[el][on, None], block[on], indptr, indices, data)
 
     def slip_rows(self):
         """(t_rows, n_rows, coef) of the slipping nodes for :func:`constrain`."""
@@ -362,15 +436,19 @@ class Tooling:
         N = -fr.side * f[fr.ndof]
         T = f[fr.tdof]
         nodes = fr.node
-        tcomp = fr.tdof - 2 * nodes
         ncomp = fr.ndof - 2 * nodes
-        wall = np.zeros(nodes.size)
         sel = np.ones(nodes.size, dtype=bool)
-        wall[:] = self._wall_step(sel, t0, t1)
-        slip = x_1[nodes, tcomp] - x_n[nodes, tcomp] - wall
+        slip = self._slip(x_n, x_1, t0, t1)
+        elastic = self._elastic()       # stick or slip is the return mapping of follow_slip
         gap = fr.side * (x_1[nodes, ncomp] - self._normal_target(sel, t1))
         # above the die's (core rod's) top edge there is no wall: released for good
-        gone = ((fr.kind == "die") | (fr.kind == "core_rod")) & (x_1[nodes, 1] > self.wall_top)
+        if self._left.size != nodes.size:
+            self._left = np.zeros(nodes.size, dtype=bool)
+        # ... and a node released there at a converged iterate never comes back (the die's top corner
+        # would pull it back down through friction, free it would rise again: it chattered)
+        gone = ((fr.kind == "die") | (fr.kind == "core_rod")) & ((x_1[nodes, 1] > self.wall_top) | self._left)
+        if contact:
+            self._left |= gone
         for j in range(nodes.size):
             if gone[j]:
                 if fr.active[j]:
@@ -389,6 +467,8 @@ class Tooling:
                     fr.active[j] = False
                     changed = True
                     continue
+            if elastic[j]:
+                continue
             if not fr.stick[j] and fr.s[j] == 0.0:
                 # frictionless start: the first slip sets the direction friction opposes
                 if fr.mu[j] > 0.0 and slip[j] != 0.0:
@@ -435,11 +515,13 @@ class Tooling:
         """The active set at the start of an increment attempt (which starts its chatter count)."""
         fr = self.fr
         self._flips = np.zeros(fr.node.size, dtype=np.int64)
-        return fr.active.copy(), fr.stick.copy(), fr.s.copy()
+        return fr.active.copy(), fr.stick.copy(), fr.s.copy(), fr.e_n.copy(), self._left.copy()
 
     def restore(self, snap):
         fr = self.fr
-        fr.active[:], fr.stick[:], fr.s[:] = snap
+        fr.active[:], fr.stick[:], fr.s[:], fr.e_n[:], self._left = snap
 
     def commit(self):
-        """The increment converged: the active set already is its end state, nothing else to keep."""
+        """The increment converged: the active set already is its end state; its last iterate's
+        elastic slip becomes the committed one."""
+        self.fr.e_n = self.fr.e_1.copy()

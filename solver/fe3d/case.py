@@ -15,11 +15,6 @@ from dataclasses import dataclass
 from ..card import MaterialCard
 from ..fe.case import (PROCESSES, STEPS, Column, Friction, Incrementation, MeshSpec, Punches, columns_dict,
                        friction_dict)
-
-#: default friction.elastic_slip: the slip of a sticking wall node at mu N, as a fraction of the
-#: contact elements' average length (ABAQUS/Standard's default); exact stick chattered on the lug
-#: (docs/solver-3d.md, "The corners of the calibration's search space")
-ELASTIC_SLIP = 0.005
 #: keys of a prismatic case
 PRISM_KEYS = ("geometry", "material", "outline", "holes", "regions", "mirror", "columns", "friction", "mesh",
               "process", "steps", "increments", "time_limit_s")
@@ -97,7 +92,7 @@ def read_prism_case(v, data: dict) -> PrismCase:
         v.fail("columns", "must be a non-empty list of columns {fill, final}, one per region")
     columns = tuple(v.column(k, c, process, radial=False) for k, c in enumerate(value))
     geometry = read_geometry(data, len(columns), v.fail)
-    friction = v.friction(data["friction"], elastic_slip=ELASTIC_SLIP)
+    friction = v.friction(data["friction"])
     if not geometry.holes and "core_rod" in data["friction"]:
         v.fail("friction.core_rod", "given but the outline has no holes (core rods)")
     steps = data.get("steps", ["pressing"])
