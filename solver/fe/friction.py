@@ -15,6 +15,7 @@ nodes.
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 #: a trial elastic slip within this relative distance of gamma lies on the slip surface (round-off)
 SURFACE_TOL = 1.0e-9
@@ -49,10 +50,23 @@ def add_tangential_blocks(t, block, indptr, indices, data):
     valid = (t[:, :, None] >= 0) & (t[:, None, :] >= 0)
     rows = np.broadcast_to(t[:, :, None], block.shape)[valid]
     cols = np.broadcast_to(t[:, None, :], block.shape)[valid]
-    # the tangential dofs are one node's: its diagonal block, sorted columns in each CSR row
-    pos = indptr[rows] + np.array([np.searchsorted(indices[indptr[r]:indptr[r + 1]], c)
-                                   for r, c in zip(rows, cols)], dtype=np.int64)
-    np.add.at(data, pos, block[valid])
+    _csr_add(indptr, indices, data, rows.astype(np.int64), cols.astype(np.int64), block[valid])
+
+
+@njit(cache=True)
+def _csr_add(indptr, indices, data, rows, cols, vals):
+    """data[(rows[j], cols[j])] += vals[j] in a CSR matrix with sorted columns in each row (every
+    entry in the pattern; a binary search per entry)."""
+    for j in range(rows.shape[0]):
+        lo = indptr[rows[j]]
+        hi = indptr[rows[j] + 1]
+        while lo < hi:
+            mid = (lo + hi) // 2
+            if indices[mid] < cols[j]:
+                lo = mid + 1
+            else:
+                hi = mid
+        data[lo] += vals[j]
 
 
 def contact_length(mesh, nodes, edges):
