@@ -417,7 +417,8 @@ class Tooling:
         return fr.tdof[sl], fr.ndof[sl], fr.mu[sl] * fr.s[sl] * fr.side[sl]
 
     def update_active_set(self, f, x_n, x_1, t0, t1, force_scale, contact=True):
-        """Switch contact/release (if ``contact``) and stick/slip; True if anything changed.
+        """Switch contact/release (if ``contact``) and, with exact stick, stick/slip (elastic slip:
+        ``follow_slip``'s return mapping); True if anything changed.
 
         f: (n_dof,) internal force (= the tooling's reaction at constrained dofs), N.
         force_scale: N, forces below ``1e-9 * force_scale`` count as zero.  A released
