@@ -2,6 +2,7 @@
 cost, what they change, and how that converges.
 
     python bench/bench_steps.py [--sizes 0.49 0.245] [--maxima 0.1 0.05 0.025] [--frictionless] [--corners]
+        [--elastic-slip 0.005] [--against-stick]
 
 Prints, per mesh size: the solver wall time pressing only and with [pressing, unloading,
 ejection] (die top at the fill's top, 31 mm), the added fraction, the axial and radial
@@ -11,9 +12,11 @@ pressed vs ejected (RMS, max), the plastic loosening (the smallest and largest l
 strain of an element after pressing), and the mean element density change of unloading and of ejection
 (the push out of the die and the free part after it), and the increments and Newton iterations of each
 step; then the same on the default mesh for increasing increment maxima, with the observed order of the
-spring-back's increment convergence; with --corners, every corner of the default config's search box
+spring-back's increment convergence; with --against-stick, the pressed ring with the elastic slip
+against exact stick; with --corners, every corner of the default config's search box
 through all steps on the first size (converged, or the run's reason).
---frictionless sets the die and core-rod friction to 0 (the release is then elastic).
+--frictionless sets the die and core-rod friction to 0 (the release is then elastic); --elastic-slip
+sets friction.elastic_slip (0: exact stick).
 """
 from __future__ import annotations
 
@@ -92,6 +95,23 @@ def corners(size, walls):
               + ("" if sol.status == "converged" else f": {sol.message}"))
 
 
+def against_stick(sizes, walls):
+    """Pressing only, the case's elastic slip against exact stick: the map on the photo grid, the
+    element densities and the punch forces."""
+    r, z, w, h = photo_grid()
+    print("\npressing only, elastic slip - exact stick (elastic_slip 0): map max |d| (g/cm3), elements max |d|, "
+          "punch forces (kN) and their relative difference, increments/iterations")
+    for size in sizes:
+        out = []
+        for es in (walls["elastic_slip"], 0.0):
+            ds, _, per_step, sol = run(ring(size, **{**walls, "elastic_slip": es}))
+            out.append((area_average(ds, r, z, w, h), sol.density, sol.punch_force[-1], effort(per_step)))
+        (m, rho, F, e), (m0, rho0, F0, e0) = out
+        print(f"  {size:g} mm: map {np.abs(m - m0).max():.2e}, elements {np.abs(rho - rho0).max():.2e}, punch forces "
+              + ", ".join(f"{a:.4f} against {b:.4f} ({a / b - 1:+.1e})" for a, b in zip(F, F0))
+              + f"; {e} against {e0}")
+
+
 def photo_grid():
     nr = int(round((REGION["r"][1] - REGION["r"][0]) / PHOTO[0]))
     nz = int(round((REGION["z"][1] - REGION["z"][0]) / PHOTO[1]))
@@ -134,6 +154,8 @@ def main():
                     help="also run every corner of the config's search box on the first size")
     ap.add_argument("--elastic-slip", type=float, default=None,
                     help="friction.elastic_slip (default: the case's, i.e. the solver's default)")
+    ap.add_argument("--against-stick", action="store_true",
+                    help="also compare pressing with that elastic slip against exact stick, per size")
     args = ap.parse_args()
     walls = {"frictionless": args.frictionless, "elastic_slip": args.elastic_slip}
     print("size_mm elements press_s steps_s added  axial_% radial_% eject_kN crack  map_d_rms map_d_max map_d_mean"
@@ -162,6 +184,8 @@ def main():
     if len(rows) >= 3:
         for key in ("axial", "radial", "eject"):
             print(f"observed order of {key}: {order(*(r[key] for r in rows[-3:])):.2f}")
+    if args.against_stick:
+        against_stick(args.sizes, walls)
     if args.corners:
         corners(args.sizes[0], walls)
 
