@@ -32,7 +32,8 @@ def elastic_slip_return(e, P, gamma):
     en = np.sqrt((e * e).sum(axis=1))
     on = P < 0.0
     # on the slip surface (|e| = gamma: a node that slid in the last increment, at its first iterate)
-    # the sliding branch: continuing to slide takes no tangential stiffness
+    # takes the sliding branch, whose tangent has no stiffness along the slip (a node that goes on
+    # sliding is not held back at its first iterate as a sticking one would be)
     sliding = on & (en >= gamma * (1.0 - SURFACE_TOL))
     q = np.where(on[:, None], e / gamma, 0.0)
     q[sliding] = e[sliding] / en[sliding, None]
