@@ -9,7 +9,6 @@
   exact-stick run as gamma falls;
 - the option is read for axisymmetric cases, within its range, and kept by the case's dict.
 """
-import dataclasses
 from pathlib import Path
 
 import numpy as np
