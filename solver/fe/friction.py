@@ -57,7 +57,10 @@ def add_tangential_blocks(t, block, indptr, indices, data):
 @njit(cache=True)
 def _csr_add(indptr, indices, data, rows, cols, vals):
     """data[(rows[j], cols[j])] += vals[j] in a CSR matrix with sorted columns in each row (every
-    entry in the pattern; a binary search per entry)."""
+    entry in the pattern; a binary search per entry).
+
+    indptr (n_rows + 1,) int, indices (nnz,) int, data (nnz,) float: the tangent (N/mm), changed in
+    place; rows, cols (m,) int64 dof indices; vals (m,) float N/mm."""
     for j in range(rows.shape[0]):
         lo = indptr[rows[j]]
         hi = indptr[rows[j] + 1]
