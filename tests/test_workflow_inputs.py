@@ -179,3 +179,21 @@ def test_photos_outside_the_section_refused_at_start(tmp_path):
         out[-2000:]
     assert "Traceback" not in out
     assert not (wd / "results/coarse").exists()
+
+
+def test_an_overlay_config_replaces_the_verification_part(tmp_path):
+    """config/verify-lug.yaml after the default config: the default calibration, the 3-D lug as the
+    verification part (its truth run at the ring's truth and its mesh job in the plan), the hub's
+    truth field removed by the overlay's null."""
+    wd = workdir(tmp_path / "wd")
+    proc = subprocess.run([sys.executable, "-m", "snakemake", "--cores", "2", "-n", "--configfile",
+                           "config/config.yaml", "config/verify-lug.yaml"], cwd=wd, capture_output=True,
+                          text=True, timeout=300)
+    out = proc.stdout + proc.stderr
+    assert proc.returncode == 0, out[-3000:]
+    truth = re.findall(r"output: (results/runs/(\w+)/R=0\.88@alpha=0\.09@mu=0\.17/result\.nc)", out)
+    assert len(truth) == 1, out[-3000:]
+    case = yaml.safe_load((wd / RUNS / truth[0][1] / "case.yaml").read_text())
+    assert case["geometry"] == "prismatic" and case["mesh"]["size"] == 0.5
+    assert f"output: {RUNS}/{truth[0][1]}/mesh.nc" in out
+    assert "data/hub/truth.nc" not in out
