@@ -264,6 +264,12 @@ def compare(result: xr.Dataset, map_ds: xr.Dataset, variable: str = "density", n
         raise ValueError(f"the {at} configuration holds no {variable!r} (compare density there)")
     fp = photo_footprints(map_ds)
     sim = area_average(result, fp["r"], fp["z"], fp["width"], fp["height"], variable, n_sub, method)
+    return map_measures(sim, map_ds, fp, measured)
+
+
+def map_measures(sim, map_ds: xr.Dataset, fp: dict, measured: str = "density") -> dict:
+    """The measures of a simulated map ``sim`` at the photos ``fp`` (:func:`photo_footprints`)
+    against the map's ``measured`` variable and per specimen, with ``sim`` and ``photo``."""
     if measured not in map_ds:
         raise ValueError(f"measured map lacks {measured!r}")
     mean = np.asarray(map_ds[measured], dtype=float)[fp["index"]]
@@ -274,7 +280,7 @@ def compare(result: xr.Dataset, map_ds: xr.Dataset, variable: str = "density", n
     if "density_by_specimen" in map_ds:
         per = [measures(sim, row) for row in measurement_matrix(map_ds)]
         out["by_specimen"] = {k: [p[k] for p in per] for k in ("r", "ssr", "rmse", "bias", "n")}
-    out["sim"] = sim.tolist()
+    out["sim"] = np.asarray(sim, dtype=float).tolist()
     out["photo"] = fp["index"].tolist()
     return out
 

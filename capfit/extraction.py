@@ -29,7 +29,7 @@ import json
 import numpy as np
 import xarray as xr
 
-from .compare import area_average, at_step, measures, measurement_matrix, on_section, photo_footprints
+from .compare import area_average, at_step, map_measures, measures, on_section, photo_footprints
 
 #: the comparison settings a plan carries, with their defaults (capfit.compare.compare)
 SETTINGS = {"variable": "density", "n_sub": 10, "at": "final", "section": None}
@@ -149,20 +149,7 @@ def correlate(extraction: xr.Dataset, map_ds: xr.Dataset, *, press_record=None, 
         return {"status": "failed", "reason": f"FE run failed: {ex['message']}", "fe": fe}
     fp = photo_footprints(map_ds)
     _check_same_photos(extraction, fp)
-    sim = np.asarray(extraction["sim"], float)
-    measured = "density"
-    if measured not in map_ds:
-        raise ValueError(f"measured map lacks {measured!r}")
-    mean = np.asarray(map_ds[measured], dtype=float)[fp["index"]]
-    if not np.all(np.isfinite(mean)):
-        i = fp["index"][np.flatnonzero(~np.isfinite(mean))[0]]
-        raise ValueError(f"measured map: photo {i} is not excluded but its {measured!r} is not finite")
-    out = {"status": "ok", **measures(sim, mean)}
-    if "density_by_specimen" in map_ds:
-        per = [measures(sim, row) for row in measurement_matrix(map_ds)]
-        out["by_specimen"] = {k: [p[k] for p in per] for k in ("r", "ssr", "rmse", "bias", "n")}
-    out["sim"] = sim.tolist()
-    out["photo"] = fp["index"].tolist()
+    out = map_measures(np.asarray(extraction["sim"], float), map_ds, fp)
     if press_record is not None:
         from .press import read_press_record, simulate_press
 
