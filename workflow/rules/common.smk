@@ -10,7 +10,7 @@ import yaml
 from snakemake.utils import validate
 
 from capfit.config_check import ConfigError, check_config, schema_error
-from capfit.workflow_io import point_string, sha256_of
+from capfit.workflow_io import point_string, sha256_of, write_json
 from solver.atomic_io import write_text_atomic
 
 
@@ -255,9 +255,9 @@ def measurement_plan(role):
 @functools.lru_cache(maxsize=None)
 def _measurement_plan(role, stamps):
     """measurement_plan, computed once per role and (with real photos) the manifest's and plan's mtimes."""
-    from capfit.extraction import make_plan, plan_from_manifest, plan_key
+    from capfit.extraction import SETTINGS, plan_from_manifest, plan_key
 
-    settings = {k: v for k, v in comparison_settings(role).items() if k in ("variable", "n_sub", "at", "section")}
+    settings = {k: v for k, v in comparison_settings(role).items() if k in SETTINGS}
     m = measurement(role)
     if "manifest" in m:
         from capfit.measure.manifest import ManifestError
@@ -279,7 +279,7 @@ def _measurement_plan(role, stamps):
     key = plan_key(plan)
     path = Path(PLANS) / key / "plan.json"
     if not path.exists():
-        write_text_atomic(path, json.dumps(plan, indent=1, sort_keys=True) + "\n")
+        write_json(path, plan)
     return key, str(path)
 
 
