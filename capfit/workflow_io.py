@@ -58,6 +58,15 @@ def sha256_of(paths, root=None, names: bool = True) -> str:
     return h.hexdigest()
 
 
+def solver_build() -> str:
+    """Version and source hash of the solver package: part of every FE run key, and the folder of
+    the numba cache under ``.numba_cache/`` (the workflow's, which the test suite shares)."""
+    import solver
+
+    root = Path(solver.__file__).parent
+    return f"{solver.__version__}-{sha256_of(sorted(root.rglob('*.py')), root)[:10]}"
+
+
 def write_json(path, obj) -> None:
     """Write ``obj`` (JSON-plain, finite) to ``path`` as strict JSON, atomically."""
     write_text_atomic(path, json.dumps(obj, indent=1, sort_keys=True, allow_nan=False) + "\n")

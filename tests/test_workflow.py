@@ -31,7 +31,25 @@ def coarse(tmp_path_factory):
     seconds = time.perf_counter() - t0
     # kept aside: later tests change this workdir's micrographs
     shutil.copy2(wd / "results/coarse/calibration.yaml", wd / "first-calibration.yaml")
+    measured_only(wd, wd.parent / f"{wd.name}-measured")
     return wd, log, seconds
+
+
+def measured_only(wd: Path, copy: Path):
+    """A copy of a finished workdir as it stood before its first FE run: the virtual experiments'
+    photos and measured maps, the frozen cases, their meshes and measurement plans, with
+    Snakemake's records of them; no FE run, extraction, comparison, optimiser step or report."""
+    shutil.copytree(wd, copy, symlinks=True)
+    out = copy / "results"
+    doomed = [*(d for d in out.glob("runs/*/*") if d.is_dir()), *(d for d in out.glob("plans/*/*") if d.is_dir()),
+              *(out / "coarse" / d for d in ("plots", "report")), *(out / "coarse").glob("*.*"),
+              *(out / "coarse" / role / d for role in ("calibration", "verification") for d in ("compare", "steps", "mesh_check")),
+              copy / "first-calibration.yaml"]
+    for path in doomed:
+        if path.is_dir():
+            shutil.rmtree(path)
+        elif path.exists():
+            path.unlink()
 
 
 def test_end_to_end_recovers_R(coarse):
@@ -298,10 +316,13 @@ def interrupt(wd: Path, sig: int, finished_before: int) -> dict:
 
 
 def test_interrupted_run_restarts_with_nothing_lost(coarse, tmp_path):
-    """The coarse run stopped with SIGINT once two FE runs have finished, restarted with the documented
-    command and killed (SIGKILL, as an OOM kill would) once two more have, then restarted to the end:
-    no finished run is recomputed, and the calibration is that of the uninterrupted run."""
-    wd = workdir(tmp_path / "wd")
+    """The coarse run, from its measured maps on, stopped with SIGINT once two FE runs have finished,
+    restarted with the documented command and killed (SIGKILL, as an OOM kill would) once two more
+    have, then restarted to the end: no finished run is recomputed, and the calibration is that of
+    the uninterrupted run.  (The virtual experiments are not rerun: they are not what is tested.)"""
+    wd = tmp_path / "wd"
+    shutil.copytree(coarse[0].parent / f"{coarse[0].name}-measured", wd, symlinks=True)
+    assert not results(wd) and not (wd / "results/coarse/calibration.yaml").exists()
     finished = interrupt(wd, signal.SIGINT, 2)
     finished.update(interrupt(wd, signal.SIGKILL, len(finished) + 2))
     snakemake(wd, "--rerun-incomplete")

@@ -10,7 +10,7 @@ import yaml
 from snakemake.utils import validate
 
 from capfit.config_check import ConfigError, check_config, schema_error
-from capfit.workflow_io import point_string, sha256_of, write_json
+from capfit.workflow_io import point_string, sha256_of, solver_build, write_json
 from solver.atomic_io import write_text_atomic
 
 
@@ -76,14 +76,6 @@ def photos_priority(wc):
     """The calibration's virtual experiment and image analysis ahead of the verification's: its first
     optimiser step waits for them, the verification's are only needed at the end."""
     return 30 if wc.role == "calibration" else 0
-
-
-def solver_build():
-    """Version and source hash of the solver package: part of every run key and of the numba cache path."""
-    import solver
-
-    root = Path(solver.__file__).parent
-    return f"{solver.__version__}-{sha256_of(sorted(root.rglob('*.py')), root)[:10]}"
 
 
 SOLVER_BUILD = solver_build()
