@@ -7,7 +7,10 @@
   within gamma exactly k_t x elastic slip, and some stick within gamma;
 - elastic_slip -> 0 is exact stick: in the same increments the pressed ring approaches the
   exact-stick run as gamma falls;
-- the option is read for axisymmetric cases, within its range, and kept by the case's dict.
+- the option is read for axisymmetric cases, within its range, and kept by the case's dict;
+- iterations that change a node's stick/slip state are severe discontinuities outside the Newton
+  budget: the first increment from the fill at a corner of the search box converges at its initial
+  size in more iterations than max_newton, where it used to be cut back.
 """
 from pathlib import Path
 
@@ -16,10 +19,11 @@ import pytest
 import yaml
 
 from solver.fe.assembly import pattern
-from solver.fe.case import ELASTIC_SLIP, CaseError, load_case
+from solver.fe.case import ELASTIC_SLIP, CaseError, load_case, with_design_values
 from solver.fe.contact import Tooling, constrain
+from solver.fe.friction import slip_state
 from solver.fe.mesh import build_mesh
-from solver.fe.solve import solve
+from solver.fe.solve import _no_convergence, solve
 
 ROOT = Path(__file__).resolve().parents[1]
 MU, N = 0.17, 1000.0
@@ -178,3 +182,38 @@ def test_elastic_slip_option_is_read_for_axisymmetric_cases():
         with pytest.raises(CaseError, match=r"key 'friction.elastic_slip': must (lie in|be a finite number in) "
                                             r"\[0, 0.1\]"):
             load_case(ring_data(elastic_slip=bad))
+
+
+def test_slip_state_codes():
+    """0 no friction, 1 stick, 2 / 3 sliding forwards / backwards on a one-dimensional wall tangent;
+    2 sliding in a tangent plane, whatever the direction."""
+    q1 = np.array([[0.3], [1.0], [-1.0], [-0.2], [1.0]])
+    on = np.array([True, True, True, True, False])
+    assert slip_state(q1, on).tolist() == [1, 2, 3, 1, 0]
+    q2 = np.array([[0.6, 0.8], [-0.6, -0.8], [0.3, 0.4]])
+    assert slip_state(q2, np.ones(3, bool)).tolist() == [2, 2, 1]
+    assert slip_state(q2, np.ones(3, bool)).dtype == np.int8
+
+
+def test_stick_slip_changes_extend_the_newton_budget():
+    """The coarse ring at the search box's corner R 1.5, alpha 0.01, mu 0.35: the first increment from
+    the stress-free fill needs 16 iterations, most of them turning wall nodes between stick and slip.
+    Counted as severe discontinuities (as ABAQUS/Standard counts stick/slip changes), it converges at
+    the case's initial increment instead of being cut back to a quarter, and the run completes."""
+    data = yaml.safe_load((ROOT / "config" / "tests" / "ring-coarse.yaml").read_text())
+    data["material"] = str(ROOT / "config" / "ring-material.yaml")
+    case = with_design_values(load_case(data), {"R": 1.5, "alpha": 0.01, "mu": 0.35})
+    seen = []
+    sol = solve(case, build_mesh(case), progress=seen.append)
+    assert sol.status == "converged", sol.message
+    first = seen[0]
+    assert first["time_fraction"] == pytest.approx(case.increments.of_step("pressing").initial)
+    assert first["newton_iterations"] > case.increments.max_newton
+
+
+def test_budget_message_names_the_stick_slip_iterations():
+    msg = _no_convergence(20, 12, 0, 0, 0.5, slip_changes=8)
+    assert "max_newton 12 plus one per iteration that changed the stick/slip state" in msg and "were 8" in msg
+    msg = _no_convergence(22, 12, 2, 0, 0.5, slip_changes=8)
+    assert "of which there were 2 plus one per iteration" in msg
+    assert "stick/slip" not in _no_convergence(12, 12, 0, 0, 0.5)

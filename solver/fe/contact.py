@@ -62,7 +62,7 @@ from dataclasses import dataclass, field, fields
 import numpy as np
 from numba import njit
 
-from .friction import add_tangential_blocks, contact_length, elastic_slip_return
+from .friction import add_tangential_blocks, contact_length, elastic_slip_return, slip_state
 
 #: a stuck node slips when its tangential reaction exceeds mu N by this relative amount
 STICK_TOL = 1.0e-9
@@ -390,6 +390,7 @@ class Tooling:
             return
         fr = self.fr
         fr.e_1[:] = 0.0                 # out of contact: no elastic slip to keep
+        self.slip_state = np.zeros(fr.node.size, dtype=np.int8)
         el = self._elastic() & fr.active
         if not el.any():
             return
@@ -408,6 +409,7 @@ class Tooling:
         block[still] = 0.0
         fr.s[el] = q[:, 0]
         fr.e_1[el] = self.gamma * q[:, 0]
+        self.slip_state[el] = slip_state(q, on & ~still)
         add_tangential_blocks(fr.tdof[el][on, None], block[on], indptr, indices, data)
 
     def slip_rows(self):

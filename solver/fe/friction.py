@@ -45,6 +45,18 @@ def elastic_slip_return(e, P, gamma):
     return q, on, block
 
 
+def slip_state(q, on):
+    """The stick/slip state of each node from the return mapping's q (m, k) and on (m,): 0 carries
+    no friction, 1 sticks (|q| < 1), 2 slides (k = 1: forwards; 3 backwards), as int8 (m,).
+    Newton iterates between which any node's state changed are severe-discontinuity iterations
+    (``solver.fe.solve``), as stick/slip changes are for ABAQUS/Standard."""
+    qn = np.sqrt((q * q).sum(axis=1))
+    state = np.where(on, np.where(qn >= 1.0 - SURFACE_TOL, 2, 1), 0).astype(np.int8)
+    if q.shape[1] == 1:
+        state[(state == 2) & (q[:, 0] < 0.0)] = 3
+    return state
+
+
 def add_tangential_blocks(t, block, indptr, indices, data):
     """Add block (m, k, k) to the tangent's CSR data at the tangential dofs t (m, k) of m nodes
     (-1: padding)."""

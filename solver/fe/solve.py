@@ -16,7 +16,8 @@ Per increment (step time t0 -> t1, pressing is 0 -> 1):
   (or a residual below 1e-8 of the force scale); then the contact active set
   is updated and, if it changed, the iterations go on;
 - automatic incrementation: a failed attempt (no convergence in
-  ``max_newton`` iterations plus one per contact-set change, a material
+  ``max_newton`` iterations plus one per contact-set change and one per
+  iteration that changed an elastic-slip node's stick/slip state, a material
   point not converged or at theoretical density, NaN, an element whose
   jacobian ratio falls below ``JACOBIAN_RATIO_MIN``) is retried with
   ``dt * CUTBACK``; after two consecutive increments converging in at most
@@ -141,14 +142,19 @@ class _RunFailed(Exception):
     """The run cannot go on; the message is for the user."""
 
 
-def _no_convergence(iterations, max_newton, set_changes, converged_changes, rnorm) -> str:
+def _no_convergence(iterations, max_newton, set_changes, converged_changes, rnorm, slip_changes=0) -> str:
     """The reason of an increment whose Newton budget (max_newton plus one per contact/friction set
-    change) ran out; it says when the budget went on set changes at converged iterates, where the
-    equilibrium was found each time and the contact, not Newton, did not settle."""
+    change and one per iteration that changed an elastic-slip node's stick/slip state) ran out; it
+    says when the budget went on set changes at converged iterates, where the equilibrium was found
+    each time and the contact, not Newton, did not settle."""
     msg = f"Newton did not converge in {iterations} iterations (residual {rnorm:.2e} of the force scale"
     if set_changes:
         msg += (f"; the budget was max_newton {max_newton} plus one per contact/friction set change, "
                 f"of which there were {set_changes}")
+    if slip_changes:
+        msg += (f"{'' if set_changes else f'; the budget was max_newton {max_newton}'} plus one per "
+                f"iteration that changed the stick/slip state of an elastic-slip node, of which there "
+                f"were {slip_changes}")
     msg += ")"
     if converged_changes:
         msg += (f": {converged_changes} time(s) the iterate converged and the contact/friction set then "
@@ -356,6 +362,13 @@ class _Run:
         n_iter = 0
         set_changes = 0
         converged_changes = 0   # set changes made at an iterate that had converged
+        # iterations that changed the stick/slip state of an elastic-slip node: severe discontinuities
+        # as for ABAQUS/Standard, outside the budget (up to MAX_SET_CHANGES).  The first increments
+        # from the stress-free fill need them: rate-independent plasticity and Coulomb friction are
+        # both positively homogeneous in the increment, so a cutback does not make those increments
+        # easier (the ring at R 1.5, mu 0.35: 40 iterations at dt 0.01, 21 at 0.0025, then 11, 6, 5, 4)
+        slip_changes = 0
+        slip_ref = None
         ls = 0
         reuse = False
         while True:
@@ -420,6 +433,11 @@ class _Run:
                 n_iter -= 1
                 continue
             ls = 0
+            state = getattr(tool, "slip_state", None)
+            if state is not None:
+                if slip_ref is not None and not np.array_equal(state, slip_ref):
+                    slip_changes = min(slip_changes + 1, MAX_SET_CHANGES)
+                slip_ref = state
             # an increment in which nothing moves (a part at rest after unloading) judges its corrections
             # against a millionth of the element size, not against a motion of round-off size
             incr = max(np.abs(x1 - self.x_n).max(), STILL * self.case.mesh.size)
@@ -440,8 +458,9 @@ class _Run:
                 du_prev = None
                 reuse = True
                 continue
-            if n_iter > max_newton + set_changes:
-                raise _IncrementFailed(_no_convergence(n_iter - 1, max_newton, set_changes, converged_changes, rnorm))
+            if n_iter > max_newton + set_changes + slip_changes:
+                raise _IncrementFailed(_no_convergence(n_iter - 1, max_newton, set_changes, converged_changes, rnorm,
+                                                       slip_changes))
             tl = _time.perf_counter()
             try:
                 self.linear.factor(self.indptr, self.indices, data, self.n_dof)

@@ -48,7 +48,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..fe.contact import node_average
-from ..fe.friction import add_tangential_blocks, contact_length, elastic_slip_return
+from ..fe.friction import add_tangential_blocks, contact_length, elastic_slip_return, slip_state
 from .assembly import rotate_blocks
 
 #: a stuck node slips when its tangential reaction exceeds mu N by this relative amount
@@ -365,6 +365,7 @@ class Tooling3D:
         q, on, block = elastic_slip_return(self.e_n + slip, P, self.gamma)
         self.s = q
         self.e_1 = self.gamma * q
+        self.slip_state = slip_state(q, on)
         add_tangential_blocks(self.rec_t[on], block[on], indptr, indices, data)
 
     def slip_rows(self):
