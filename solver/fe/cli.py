@@ -50,8 +50,6 @@ def add_parser(subparsers) -> None:
     warm = subparsers.add_parser("warm", help="compile the numba kernels into the cache (NUMBA_CACHE_DIR)",
                                  description="Press a tiny built-in ring so every kernel is compiled and cached; "
                                              "run once before FE jobs fan out.")
-    warm.add_argument("--prismatic", action="store_true",
-                      help="press a tiny prism instead: the 3-D discretisation's kernels (prismatic cases)")
     warm.set_defaults(func=_warm)
 
 
@@ -173,18 +171,6 @@ WARM_CASE = {
 }
 
 
-#: a 2 x 2 x 6-hexahedron prism with wall friction: the 3-D kernels (element, hourglass, wall contact)
-WARM_PRISM = {
-    "geometry": "prismatic",
-    "material": "__bundled__",
-    "outline": {"polygon": [[0.0, 0.0], [3.0, 0.0], [3.0, 3.0], [0.0, 3.0]]},
-    "columns": [{"fill": [0.0, 9.0], "final": [0.0, 4.5]}],
-    "friction": {"die": 0.17, "punch": "tied"},
-    "process": "single",
-    "mesh": {"size": 1.5},
-}
-
-
 def _warm(args) -> int:
     import time
     from importlib import resources
@@ -196,12 +182,11 @@ def _warm(args) -> int:
 
     t0 = time.perf_counter()
     card = load_material(str(resources.files("solver") / "examples" / "ring-material.yaml"))
-    case = load_case({**(WARM_PRISM if args.prismatic else WARM_CASE), "material": card.to_dict()})
+    case = load_case({**WARM_CASE, "material": card.to_dict()})
     sol = solve(case, build_mesh(case))
-    if not args.prismatic:
-        # the material-point driver's specialisations (lab tests are simulated in the optimiser steps)
-        from ..driver import run_path
-        run_path(card, [{"steps": 4, "stress": {"xx": -60.0, "yy": -60.0, "zz": -60.0}},
-                        {"steps": 4, "strain": {"xy": 0.002}, "stress": {"xx": -20.0, "yy": -20.0, "zz": -20.0}}])
+    # the material-point driver's specialisations (lab tests are simulated in the optimiser steps)
+    from ..driver import run_path
+    run_path(card, [{"steps": 4, "stress": {"xx": -60.0, "yy": -60.0, "zz": -60.0}},
+                    {"steps": 4, "strain": {"xy": 0.002}, "stress": {"xx": -20.0, "yy": -20.0, "zz": -20.0}}])
     print(f"numba kernels ready in {time.perf_counter() - t0:.1f} s (warm-up run {sol.status})", flush=True)
     return 0 if sol.status == "converged" else 1
