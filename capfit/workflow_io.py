@@ -59,8 +59,8 @@ def sha256_of(paths, root=None, names: bool = True) -> str:
 
 
 def solver_build() -> str:
-    """Version and source hash of the solver package: part of every FE run key, and the folder of
-    the numba cache under ``.numba_cache/`` (the workflow's, which the test suite shares)."""
+    """Version and source hash of the solver package: part of every FE run key and the workflow's
+    numba cache folder (``.numba_cache/<build>``)."""
     import solver
 
     root = Path(solver.__file__).parent

@@ -145,6 +145,10 @@ class Frictional:
 class Tooling:
     """The constraints of one mesh and case; targets are updated per increment by ``targets``."""
 
+    #: (n_records,) int8 stick/slip state of each elastic-slip record at the last iterate
+    #: (``solver.fe.friction.slip_state``); None with exact stick or before the first iterate
+    slip_state = None
+
     def __init__(self, case, mesh):
         nodes = np.asarray(mesh.nodes, dtype=float)
         self.n_nodes = nodes.shape[0]

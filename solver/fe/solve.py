@@ -148,13 +148,11 @@ def _no_convergence(iterations, max_newton, set_changes, converged_changes, rnor
     says when the budget went on set changes at converged iterates, where the equilibrium was found
     each time and the contact, not Newton, did not settle."""
     msg = f"Newton did not converge in {iterations} iterations (residual {rnorm:.2e} of the force scale"
-    if set_changes:
-        msg += (f"; the budget was max_newton {max_newton} plus one per contact/friction set change, "
-                f"of which there were {set_changes}")
-    if slip_changes:
-        msg += (f"{'' if set_changes else f'; the budget was max_newton {max_newton}'} plus one per "
-                f"iteration that changed the stick/slip state of an elastic-slip node, of which there "
-                f"were {slip_changes}")
+    extra = [f"one per {what}, of which there were {n}" for what, n in (
+        ("contact/friction set change", set_changes),
+        ("iteration that changed the stick/slip state of an elastic-slip node", slip_changes)) if n]
+    if extra:
+        msg += f"; the budget was max_newton {max_newton} plus " + " plus ".join(extra)
     msg += ")"
     if converged_changes:
         msg += (f": {converged_changes} time(s) the iterate converged and the contact/friction set then "
@@ -433,7 +431,7 @@ class _Run:
                 n_iter -= 1
                 continue
             ls = 0
-            state = getattr(tool, "slip_state", None)
+            state = tool.slip_state
             if state is not None:
                 if slip_ref is not None and not np.array_equal(state, slip_ref):
                     slip_changes = min(slip_changes + 1, MAX_SET_CHANGES)

@@ -95,6 +95,10 @@ class _Wall:
 class Tooling3D:
     """The constraints of one prismatic mesh and case (same methods as ``solver.fe.contact.Tooling``)."""
 
+    #: (n_records,) int8 stick/slip state of each elastic-slip record at the last iterate
+    #: (``solver.fe.friction.slip_state``); None with exact stick or before the first iterate
+    slip_state = None
+
     def __init__(self, case, mesh):
         nodes = np.asarray(mesh.nodes, dtype=float)
         self.n_nodes = n = nodes.shape[0]
