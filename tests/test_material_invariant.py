@@ -78,7 +78,7 @@ def card():
 def test_root_solves_the_four_equations(card):
     s = setting(card)
     for regime, sig_tr in trial_states(card):
-        (code, ev, p, t, dlam, f, pa, dpa), (p_tr, t_tr), scale = solve(card, s, regime, sig_tr)
+        (code, ev, p, t, dlam, f, pa, dpa, _), (p_tr, t_tr), scale = solve(card, s, regime, sig_tr)
         # every one of these returns takes the invariant-space path, not the tensor fallback
         assert code == ROOT_FOUND, regime
         assert abs(f) <= REL_TOL * scale, (regime, f)
@@ -94,7 +94,7 @@ def test_reduced_tangent_equals_4x4_solve_and_finite_differences(card):
     s = setting(card)
     D = s["D"]
     for regime, sig_tr in trial_states(card):
-        (code, ev, p, t, dlam, f, pa, dpa), (p_tr, t_tr), scale = solve(card, s, regime, sig_tr)
+        (code, ev, p, t, dlam, f, pa, dpa, _), (p_tr, t_tr), scale = solve(card, s, regime, sig_tr)
         assert code == ROOT_FOUND, regime
         M = np.zeros((7, 6))
         assert chain_tangent(regime, p, t, dlam, pa, dpa, sig_tr, p_tr, t_tr, s["Kb"], s["G"], s["d"],

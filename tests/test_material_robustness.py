@@ -55,15 +55,19 @@ def f_yield(card, sig, ev, rho):
     return f, np.maximum.reduce([np.abs(sig).sum(axis=1), pb, d, np.ones_like(p)])
 
 
-def admissible_states(card, rng, n):
-    """n random (stress (n, 6), ev_pl (n,), density (n,)) inside the elastic domain."""
-    ev_top = min(card.ev_pl_max, getattr(card.hardening, "W", np.inf))
-    ev = card.ev_pl0 + rng.uniform(0.0, 0.9, n) * (ev_top - card.ev_pl0)
+def admissible_states(card, rng, n, ev=None, cap_side=False):
+    """n random (stress (n, 6), ev_pl (n,), density (n,)) inside the elastic domain; ev_pl drawn
+    from the lower 90 % of its range unless given; p from the apex to pb, or with cap_side from
+    the cap's junction pa to pb."""
+    if ev is None:
+        ev_top = min(card.ev_pl_max, getattr(card.hardening, "W", np.inf))
+        ev = card.ev_pl0 + rng.uniform(0.0, 0.9, n) * (ev_top - card.ev_pl0)
     rho = rng.uniform(card.fill_density, card.theoretical_density, n)
     d = np.array([card.parameter("d", r) for r in rho])
     tanb = np.tan(np.radians([card.parameter("beta", r) for r in rho]))
     pb = np.array([card.pb(e) for e in ev])
-    p = rng.uniform(-d / tanb, pb)
+    R = np.array([card.parameter("R", r) for r in rho])
+    p = rng.uniform((pb - R * d) / (1.0 + R * tanb) if cap_side else -d / tanb, pb)
     direction = rng.standard_normal((n, 6))
     direction[:, :3] -= direction[:, :3].mean(axis=1, keepdims=True)
     direction /= np.linalg.norm(direction, axis=1, keepdims=True)
@@ -90,16 +94,19 @@ def genuine_refusal(card, sig, ev, rho, de):
     return ev - card.ev_pl0 + max(-de[:3].sum(), 0.0) > card.ev_pl_max - card.ev_pl0 - 1e-12
 
 
-@pytest.mark.parametrize("law", ["table", "exponential"])
-def test_random_increments(law):
-    rng = np.random.default_rng(20261213 + (law == "table"))
+def check_increments(rng, cards, draw_ev=None, max_component=MAX_COMPONENT, cap_side=False, compaction=0.0):
+    """Random increments from N_POINTS admissible states of each card: every update converges
+    or is a genuine refusal at theoretical density, and every state returned is admissible.
+    draw_ev(card, rng, n): the states' ev_pl (None: the lower 90 % of the range); cap_side: the
+    states right of the cap's junction; compaction: subtracted from each normal strain."""
     counts = {s.name: 0 for s in Status}
     worst = 0.0
     refused = []
-    for _ in range(N_CARDS):
-        card = random_card(rng, law)
-        sig_n, ev_n, rho_n = admissible_states(card, rng, N_POINTS)
-        de = rng.uniform(-MAX_COMPONENT, MAX_COMPONENT, (N_POINTS, 6))
+    for card in cards:
+        ev = None if draw_ev is None else draw_ev(card, rng, N_POINTS)
+        sig_n, ev_n, rho_n = admissible_states(card, rng, N_POINTS, ev, cap_side)
+        de = rng.uniform(-max_component, max_component, (N_POINTS, 6))
+        de[:, :3] -= compaction
         res = update(pack(card), de, sig_n, ev_n, np.zeros((N_POINTS, 6)), rho_n)
         for code in res.status:
             counts[Status(code).name] += 1
@@ -118,9 +125,38 @@ def test_random_increments(law):
         # cap position at the law's representable limit W (1 - 1e-12), or ev_pl passes ev_pl_max
         for i in np.nonzero(res.status == Status.THEORETICAL_DENSITY)[0]:
             refused.append(genuine_refusal(card, sig_n[i], ev_n[i], rho_n[i], de[i]))
-    print(f"{law}: {counts}, worst F/scale = {worst:.2e}")
+    print(f"{counts}, worst F/scale = {worst:.2e}")
     assert counts["NOT_CONVERGED"] == 0 and counts["INVALID_INPUT"] == 0, counts
     assert all(refused), refused
+    return counts
+
+
+@pytest.mark.parametrize("law", ["table", "exponential"])
+def test_random_increments(law):
+    rng = np.random.default_rng(20261213 + (law == "table"))
+    check_increments(rng, (random_card(rng, law) for _ in range(N_CARDS)))
+
+
+@pytest.mark.parametrize("R, alpha", [(0.01, 0.01), (0.01, 0.22), (0.88, 0.09), (1.5, 0.01), (1.5, 0.22)])
+def test_increments_next_to_the_exponential_laws_asymptote(R, alpha):
+    """Compaction next to full density: the ring card (K = 1) at the corners of the calibration's
+    box, from states right of the cap's junction within 1e-10 to 1e-3 (relative) of W, where the
+    cap hardens so steeply that the return's F moves by more than its tolerance per double of
+    ev_pl (a re-entrant punch corner of a fine mesh gets there), compacting increments: every
+    update converges or is refused at theoretical density, and returns an admissible state.
+    Before the return accepted a bracket resolved to round-off, 25 to 78 of each 4000 failed to
+    converge.  (Left of the junction, where shear dilates and the cap's retreat is as steep, about
+    3 % still fail: docs/return-mapping.md.)"""
+    from importlib import resources
+
+    card = load_material(str(resources.files("solver") / "examples" / "ring-material.yaml"))
+    card = card.with_values(R=R, alpha=alpha)
+
+    def near_w(card, rng, n):
+        return card.hardening.W * (1.0 - 10.0 ** rng.uniform(-10.0, -3.0, n))
+
+    counts = check_increments(np.random.default_rng(20261217), [card] * 40, near_w, 0.002, True, 0.005)
+    assert counts["OK"] > 40 * N_POINTS // 2, counts
 
 
 def test_invalid_input_returns_the_committed_state_of_that_point_only():

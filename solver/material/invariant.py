@@ -32,6 +32,7 @@ TRANSITION = int(Surface.TRANSITION)
 #: the exponential law is refused within this relative distance of W (pb = 27.6 / D there)
 EV_W_MARGIN = 1.0e-12
 MAX_ROOT_ITERATIONS = 200
+ROUND_OFF_WIDTH = 1.0e-15       # a bracket this narrow (relative to ev_pl) is resolved
 
 ROOT_FOUND, NO_BRACKET, PAST_THEORETICAL = 0, 1, 2
 
@@ -104,15 +105,16 @@ def reduced_root(regime, ev_n, pa_n, dpa_n, p_tr, t_tr, Kb, G, d, tanb, cosb, R,
     the cap and the shear line (x = p - pa has changed sign, f = x - R Y or -Y
     with Y = d + pa tan beta > 0), so only the transition and the cap at W are
     evaluated.  The root is located to |f| <= f_tol (MPa) or to a bracket of
-    round-off width.  Returns (code, ev_pl, p, t, dlam, f, pa, dpa): code
+    round-off width.  Returns (code, ev_pl, p, t, dlam, f, pa, dpa, ev_inside): code
     ROOT_FOUND, NO_BRACKET (no return with dlam >= 0) or PAST_THEORETICAL (the
     cap would have to pass theoretical density); f the residual left at the
     root, which a bracket of round-off width can leave large (a trial state
     within round-off of pa, or the exponential law's near-vertical end); pa,
-    dpa at the root.
+    dpa at the root; ev_inside the bracket's end where f <= 0 (the root itself
+    or its neighbour in the bracket).
     """
     G3 = 3.0 * G
-    failed = (NO_BRACKET, ev_n, p_tr, t_tr, 0.0, np.inf, pa_n, dpa_n)
+    failed = (NO_BRACKET, ev_n, p_tr, t_tr, 0.0, np.inf, pa_n, dpa_n, ev_n)
     if t_tr <= 0.0 and regime != CAP:
         return failed
     a = ev_n
@@ -125,7 +127,7 @@ def reduced_root(regime, ev_n, pa_n, dpa_n, p_tr, t_tr, Kb, G, d, tanb, cosb, R,
             pb, pa, dpa = cap_position(b, d, tanb, R, scalars, hard_x, hard_y)
             if reduced_residual(regime, b, pa, dpa, ev_n, p_tr, t_tr, Kb, G3, d, tanb, cosb, R,
                                 alpha)[0] > 0.0:
-                return (PAST_THEORETICAL, ev_n, p_tr, t_tr, 0.0, np.inf, pa_n, dpa_n)
+                return (PAST_THEORETICAL, ev_n, p_tr, t_tr, 0.0, np.inf, pa_n, dpa_n, ev_n)
     elif regime == TRANSITION:
         pb, pa, dpa = cap_position(b, d, tanb, R, scalars, hard_x, hard_y)
         fb = reduced_residual(regime, b, pa, dpa, ev_n, p_tr, t_tr, Kb, G3, d, tanb, cosb, R, alpha)[0]
@@ -151,9 +153,9 @@ def reduced_root(regime, ev_n, pa_n, dpa_n, p_tr, t_tr, Kb, G, d, tanb, cosb, R,
             a = ev
         else:
             b = ev
-        if abs(f) <= f_tol or abs(b - a) <= 1.0e-15 * (abs(ev) + 1.0e-3):
+        if abs(f) <= f_tol or abs(b - a) <= ROUND_OFF_WIDTH * (abs(ev) + 1.0e-3):
             break
-    return (ROOT_FOUND, ev, p, t, dlam, f, pa, dpa)
+    return (ROOT_FOUND, ev, p, t, dlam, f, pa, dpa, b)
 
 
 @njit(cache=True)

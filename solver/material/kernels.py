@@ -36,7 +36,8 @@ from numba import njit
 
 from .arrays import HARD_EXPONENTIAL, S_ALPHA, S_EV_MAX, S_HARD_KIND, S_K, S_W
 from .codes import Status, Surface
-from .invariant import PAST_THEORETICAL, ROOT_FOUND, chain_tangent, reduced_root
+from .invariant import (PAST_THEORETICAL, ROOT_FOUND, ROUND_OFF_WIDTH, chain_tangent, reduced_residual,
+                        reduced_root)
 from .linalg import lu_factor, lu_solve
 from .surfaces import (Q_TINY, cap_position, elastic_stiffness, invariants, point_parameters,
                        stress_invariants, surface_terms, yield_value)
@@ -251,7 +252,7 @@ def substep(sig, ev, de, D, Kb, d, tanb, sinb, cosb, R, alpha, K, scalars, hard_
         regime = first if attempt == 0 else second
         if regime < 0:
             break
-        code, ev_r, p_r, t_r, dlam_r, f_r, pa_r, dpa_r = reduced_root(
+        code, ev_r, p_r, t_r, dlam_r, f_r, pa_r, dpa_r, ev_in = reduced_root(
             regime, ev, pa, dpa, ptr, t, Kb, G, d, tanb, cosb, R, alpha, scalars, hard_x, hard_y,
             0.01 * tol)
         if code == PAST_THEORETICAL:
@@ -263,7 +264,22 @@ def substep(sig, ev, de, D, Kb, d, tanb, sinb, cosb, R, alpha, K, scalars, hard_
         exact = K == 1.0 and code == ROOT_FOUND and abs(f_r) <= tol
         if not exact and not newton(regime, y, sig_tr, ev, D, Kb, d, tanb, cosb, R, alpha, K,
                                     scalars, hard_x, hard_y, tol, r, J, piv, dy, ytry, ws):
-            continue
+            # near the exponential law's asymptote the return's F moves by more than tol per
+            # double of ev_pl (1 - ev_pl/W below about 1e-6 on the ring card), so no stored state
+            # meets tol: a bracket resolved to round-off is the return, taken at its end inside
+            # the surface (F <= 0, the state stays admissible), provided F's own slope puts the
+            # root within that round-off (not a jump, as where the cap's x = p - pa turns 0)
+            width = ROUND_OFF_WIDTH * (abs(ev_r) + 1.0e-3)
+            if not (K == 1.0 and code == ROOT_FOUND and abs(ev_in - ev_r) <= width):
+                continue
+            pb_r, pa_r, dpa_r = cap_position(ev_in, d, tanb, R, scalars, hard_x, hard_y)
+            f_r, df_r, p_r, t_r, dlam_r = reduced_residual(regime, ev_in, pa_r, dpa_r, ev, ptr, t, Kb,
+                                                           3.0 * G, d, tanb, cosb, R, alpha)
+            if not (f_r <= 0.0 and -f_r <= abs(df_r) * width):
+                continue
+            ev_r = ev_in
+            exact = True
+            radial_return(y, sig_tr, ptr, t, p_r, t_r, dlam_r, ev_r)
         if exact:
             pa1, p1, t1 = pa_r, p_r, t_r
         else:
