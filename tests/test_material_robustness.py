@@ -94,11 +94,15 @@ def genuine_refusal(card, sig, ev, rho, de):
     return ev - card.ev_pl0 + max(-de[:3].sum(), 0.0) > card.ev_pl_max - card.ev_pl0 - 1e-12
 
 
-def check_increments(rng, cards, draw_ev=None, max_component=MAX_COMPONENT, cap_side=False, compaction=0.0):
+def check_increments(rng, cards, draw_ev=None, max_component=MAX_COMPONENT, cap_side=False, compaction=0.0,
+                     allow_failures=False):
     """Random increments from N_POINTS admissible states of each card: every update converges
     or is a genuine refusal at theoretical density, and every state returned is admissible.
     draw_ev(card, rng, n): the states' ev_pl (None: the lower 90 % of the range); cap_side: the
-    states right of the cap's junction; compaction: subtracted from each normal strain."""
+    states right of the cap's junction; compaction: subtracted from each normal strain;
+    allow_failures: not_converged points are counted, not refused, and must keep their state, and
+    refusals at theoretical density are counted without the check against the increment's trial
+    pressure (a dilating substep raises p above it)."""
     counts = {s.name: 0 for s in Status}
     worst = 0.0
     refused = []
@@ -125,9 +129,12 @@ def check_increments(rng, cards, draw_ev=None, max_component=MAX_COMPONENT, cap_
         # cap position at the law's representable limit W (1 - 1e-12), or ev_pl passes ev_pl_max
         for i in np.nonzero(res.status == Status.THEORETICAL_DENSITY)[0]:
             refused.append(genuine_refusal(card, sig_n[i], ev_n[i], rho_n[i], de[i]))
+        failed = res.status == Status.NOT_CONVERGED
+        assert np.array_equal(res.stress[failed], sig_n[failed]) and np.array_equal(res.ev_pl[failed], ev_n[failed])
     print(f"{counts}, worst F/scale = {worst:.2e}")
-    assert counts["NOT_CONVERGED"] == 0 and counts["INVALID_INPUT"] == 0, counts
-    assert all(refused), refused
+    assert counts["INVALID_INPUT"] == 0, counts
+    assert counts["NOT_CONVERGED"] == 0 or allow_failures, counts
+    assert all(refused) or allow_failures, refused
     return counts
 
 
@@ -156,6 +163,27 @@ def test_increments_next_to_the_exponential_laws_asymptote(R, alpha):
         return card.hardening.W * (1.0 - 10.0 ** rng.uniform(-10.0, -3.0, n))
 
     counts = check_increments(np.random.default_rng(20261217), [card] * 40, near_w, 0.002, True, 0.005)
+    assert counts["OK"] > 40 * N_POINTS // 2, counts
+
+
+@pytest.mark.parametrize("R, alpha", [(0.01, 0.01), (0.88, 0.09), (1.5, 0.22)])
+def test_shear_next_to_full_density_is_recorded(R, alpha):
+    """The known gap next to W: from states anywhere in the elastic domain, increments that
+    shear the point left of the cap's junction dilate it, and the cap retreats by dpa/dev_pl
+    (about 1e6-1e12 MPa there) per unit: the backward-Euler system has no solution on the shear
+    line's or the arc's own segment.  Those points must report not_converged with their state
+    kept, never an inadmissible state; the count is printed (docs/return-mapping.md)."""
+    from importlib import resources
+
+    card = load_material(str(resources.files("solver") / "examples" / "ring-material.yaml"))
+    card = card.with_values(R=R, alpha=alpha)
+
+    def near_w(card, rng, n):
+        return card.hardening.W * (1.0 - 10.0 ** rng.uniform(-10.0, -3.0, n))
+
+    counts = check_increments(np.random.default_rng(20261218), [card] * 40, near_w, 0.01, allow_failures=True)
+    print(f"R {R}, alpha {alpha}: {counts['NOT_CONVERGED']} of {40 * N_POINTS} not converged, "
+          f"{counts['THEORETICAL_DENSITY']} refused at theoretical density")
     assert counts["OK"] > 40 * N_POINTS // 2, counts
 
 
