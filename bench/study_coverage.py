@@ -1,7 +1,7 @@
 """Coverage of the Gauss-Newton 95 % intervals over seeded virtual-lab replicates.
 
     python bench/study_coverage.py [--replicates 40] [--joint] [--lab] [--press] [--mu] [--no-mesh-check]
-        [--wide-truths] [--random-starts] [--workers 2] [--skip I] [--stop J]
+        [--wide-truths] [--random-starts | --from-truth] [--workers 2] [--skip I] [--stop J]
 
 Truth run on a finer mesh (--truth-mesh, 0.175 mm) than the calibration (the coarse ring,
 0.7 mm, with the mesh check at 0.35 mm unless --no-mesh-check);
@@ -14,8 +14,9 @@ press record of data/ring/press_plan.csv read off each truth run (sigma 2 %); wi
 friction mu is drawn per replicate from 0.08-0.2 and calibrated too (start 0.12).  With
 --wide-truths, R is drawn from 0.4-1.3 and alpha from 0.02-0.15 (the whole range the calibration
 must handle); with --random-starts, each replicate's search starts from a point drawn uniformly
-from the inner 90 % of the parameter box instead of the config's start (0.3, 0.05, 0.12).
-Prints each replicate and the coverage with its binomial 95 % range.
+from the inner 90 % of the parameter box instead of the config's start (0.3, 0.05, 0.12); with
+--from-truth, at its truth (a miss that remains is no search failure).
+Prints each replicate (with the chi2 of its estimate) and the coverage with its binomial 95 % range.
 """
 from __future__ import annotations
 
@@ -50,6 +51,7 @@ def main() -> None:
     ap.add_argument("--wide-truths", action="store_true", help="truths R 0.4-1.3, alpha 0.02-0.15")
     ap.add_argument("--random-starts", action="store_true",
                     help="start each search at a point drawn from the inner 90 %% of the box (seeded)")
+    ap.add_argument("--from-truth", action="store_true", help="start each search at its truth")
     ap.add_argument("--workers", type=int, default=1, help="replicates run in parallel processes")
     ap.add_argument("--skip", type=int, default=0,
                     help="run only the replicates from this index on (the same draws; to extend a study)")
@@ -69,6 +71,8 @@ def main() -> None:
     start_rng = np.random.default_rng(2027)
     starts = [{n: round(float(lo + (hi - lo) * start_rng.uniform(0.05, 0.95)), 3) for n, (lo, hi) in BOUNDS.items()}
               if args.random_starts else dict(START) for _ in range(args.replicates)]
+    if args.from_truth:
+        starts = [dict(t) for t in truths]
     t0 = time.perf_counter()
     jobs = [(i, truths[i], starts[i], names, args) for i in range(args.skip, min(args.stop or args.replicates, args.replicates))]
     if args.workers > 1:
@@ -120,7 +124,7 @@ def replicate(job) -> dict:
                    f"{'covered' if hit else 'MISSED'}{'' if out['identifiable'][n] else ' (not identifiable)'}")
     why = sorted({out["reason"][n] for n in names if out.get("reason", {}).get(n)})
     print(f"{i:3d}  " + ("start " + ", ".join(f"{n} {start[n]:g}" for n in names) + "; " if start != START else "")
-          + "; ".join(row) + f"; {out['evaluations']} FE runs + {out['refined_evaluations']} refined"
+          + "; ".join(row) + f"; chi2 {out['chi2']:.4f}; {out['evaluations']} FE runs + {out['refined_evaluations']} refined"
           + "".join(f"\n       not identifiable: {w}" for w in why), flush=True)
     return res
 
