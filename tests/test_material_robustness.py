@@ -166,13 +166,16 @@ def test_increments_next_to_the_exponential_laws_asymptote(R, alpha):
     assert counts["OK"] > 40 * N_POINTS // 2, counts
 
 
-@pytest.mark.parametrize("R, alpha", [(0.01, 0.01), (0.88, 0.09), (1.5, 0.22)])
-def test_shear_next_to_full_density_is_recorded(R, alpha):
+@pytest.mark.parametrize("R, alpha, most", [(0.01, 0.01, 70), (0.88, 0.09, 34), (1.5, 0.22, 20)])
+def test_shear_next_to_full_density_is_recorded(R, alpha, most):
     """The known gap next to W: from states anywhere in the elastic domain, increments that
     shear the point left of the cap's junction dilate it, and the cap retreats by dpa/dev_pl
-    (about 1e6-1e12 MPa there) per unit: the backward-Euler system has no solution on the shear
-    line's or the arc's own segment.  Those points must report not_converged with their state
-    kept, never an inadmissible state; the count is printed (docs/return-mapping.md)."""
+    (about 1e6-1e12 MPa there) per unit.  Where the retreat outruns the stress the transition's
+    root hides from reduced_root's bracket (junction_root finds it); where it outruns every
+    multiplier the backward-Euler system has no solution on any segment.  Those points must
+    report not_converged with their state kept, never an inadmissible state; the count is
+    printed (docs/return-mapping.md) and may not grow past `most`, its value when junction_root
+    was added (81, 166 and more before either fallback; 80, 150, 235 with the round-off one)."""
     from importlib import resources
 
     card = load_material(str(resources.files("solver") / "examples" / "ring-material.yaml"))
@@ -185,6 +188,7 @@ def test_shear_next_to_full_density_is_recorded(R, alpha):
     print(f"R {R}, alpha {alpha}: {counts['NOT_CONVERGED']} of {40 * N_POINTS} not converged, "
           f"{counts['THEORETICAL_DENSITY']} refused at theoretical density")
     assert counts["OK"] > 40 * N_POINTS // 2, counts
+    assert counts["NOT_CONVERGED"] <= most, counts
 
 
 def test_invalid_input_returns_the_committed_state_of_that_point_only():

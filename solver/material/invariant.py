@@ -131,12 +131,20 @@ def reduced_root(regime, ev_n, pa_n, dpa_n, p_tr, t_tr, Kb, G, d, tanb, cosb, R,
     elif regime == TRANSITION:
         pb, pa, dpa = cap_position(b, d, tanb, R, scalars, hard_x, hard_y)
         fb = reduced_residual(regime, b, pa, dpa, ev_n, p_tr, t_tr, Kb, G3, d, tanb, cosb, R, alpha)[0]
-    pa = pa_n
-    dpa = dpa_n
-    f, df, p, t, dlam = reduced_residual(regime, a, pa, dpa, ev_n, p_tr, t_tr, Kb, G3, d, tanb, cosb,
+    f, df, p, t, dlam = reduced_residual(regime, a, pa_n, dpa_n, ev_n, p_tr, t_tr, Kb, G3, d, tanb, cosb,
                                          R, alpha)
     if not (f > 0.0 and fb <= 0.0):
         return failed
+    return bracketed_root(regime, a, b, f, df, p, t, dlam, pa_n, dpa_n, ev_n, p_tr, t_tr, Kb, G3, d,
+                          tanb, cosb, R, alpha, scalars, hard_x, hard_y, f_tol)
+
+
+@njit(cache=True)
+def bracketed_root(regime, a, b, f, df, p, t, dlam, pa, dpa, ev_n, p_tr, t_tr, Kb, G3, d, tanb, cosb,
+                   R, alpha, scalars, hard_x, hard_y, f_tol):
+    """The root of ``reduced_residual`` in the bracket from a (f > 0 there, with its df, p, t,
+    dlam, pa, dpa) to b (f <= 0), by Newton safeguarded with bisection; returns as
+    ``reduced_root``."""
     ev = a
     f_last = np.inf
     for _ in range(MAX_ROOT_ITERATIONS):
@@ -156,6 +164,68 @@ def reduced_root(regime, ev_n, pa_n, dpa_n, p_tr, t_tr, Kb, G, d, tanb, cosb, R,
         if abs(f) <= f_tol or abs(b - a) <= ROUND_OFF_WIDTH * (abs(ev) + 1.0e-3):
             break
     return (ROOT_FOUND, ev, p, t, dlam, f, pa, dpa, b)
+
+
+@njit(cache=True)
+def junction_root(ev_n, pa_n, dpa_n, p_tr, t_tr, Kb, G, d, tanb, cosb, R, alpha, scalars, hard_x,
+                  hard_y, f_tol):
+    """The transition's root where its dilation moves the cap's junction faster than the stress.
+
+    Next to the exponential law's W, dpa/d ev_pl is 1e6-1e12 MPa: a trial state left of pa_n
+    dilates, the cap retreats, and x = p - pa reaches 0 at an ev_j only just below ev_pl_n
+    (``reduced_root``'s bracket end, where p returns to pa_n, lies beyond it, with f > 0).  On
+    [ev_j, ev_pl_n] f is positive at both ends (the trial state; (1 - alpha/cos beta - alpha) Y
+    at x = 0) and dips between: a golden-section search for its minimum gives the bracket's
+    second end where f <= 0.  Returns as ``reduced_root`` (NO_BRACKET where f stays positive).
+    """
+    G3 = 3.0 * G
+    failed = (NO_BRACKET, ev_n, p_tr, t_tr, 0.0, np.inf, pa_n, dpa_n, ev_n)
+    if t_tr <= 0.0 or p_tr >= pa_n:
+        return failed
+    # ev_j by bisection: x decreases with ev_pl, x(ev_n) < 0, and x > 0 where p returns to pa_n
+    lo, hi = ev_n + (p_tr - pa_n) / Kb, ev_n
+    for _ in range(MAX_ROOT_ITERATIONS):
+        mid = 0.5 * (lo + hi)
+        if mid <= lo or mid >= hi:
+            break
+        if p_tr - Kb * (mid - ev_n) - cap_position(mid, d, tanb, R, scalars, hard_x, hard_y)[1] > 0.0:
+            lo = mid
+        else:
+            hi = mid
+    u, v = hi, ev_n
+    g = 0.5 * (math.sqrt(5.0) - 1.0)
+    c, e = v - g * (v - u), u + g * (v - u)
+    fc = _transition_value(c, ev_n, p_tr, t_tr, Kb, G3, d, tanb, cosb, R, alpha, scalars, hard_x, hard_y)
+    fe = _transition_value(e, ev_n, p_tr, t_tr, Kb, G3, d, tanb, cosb, R, alpha, scalars, hard_x, hard_y)
+    for _ in range(MAX_ROOT_ITERATIONS):
+        if fc <= 0.0 or fe <= 0.0 or v - u <= ROUND_OFF_WIDTH * (abs(v) + 1.0e-3):
+            break
+        if fc < fe:
+            v, e, fe = e, c, fc
+            c = v - g * (v - u)
+            fc = _transition_value(c, ev_n, p_tr, t_tr, Kb, G3, d, tanb, cosb, R, alpha, scalars, hard_x,
+                                   hard_y)
+        else:
+            u, c, fc = c, e, fe
+            e = u + g * (v - u)
+            fe = _transition_value(e, ev_n, p_tr, t_tr, Kb, G3, d, tanb, cosb, R, alpha, scalars, hard_x,
+                                   hard_y)
+    if fe > 0.0 and fc > 0.0:
+        return failed
+    b = e if fe <= 0.0 else c      # e lies nearer ev_n: one crossing between it and ev_n
+    f, df, p, t, dlam = reduced_residual(TRANSITION, ev_n, pa_n, dpa_n, ev_n, p_tr, t_tr, Kb, G3, d, tanb,
+                                         cosb, R, alpha)
+    if not f > 0.0:
+        return failed
+    return bracketed_root(TRANSITION, ev_n, b, f, df, p, t, dlam, pa_n, dpa_n, ev_n, p_tr, t_tr, Kb, G3,
+                          d, tanb, cosb, R, alpha, scalars, hard_x, hard_y, f_tol)
+
+
+@njit(cache=True)
+def _transition_value(ev, ev_n, p_tr, t_tr, Kb, G3, d, tanb, cosb, R, alpha, scalars, hard_x, hard_y):
+    """The transition's reduced residual f (MPa) at ev_pl."""
+    pb, pa, dpa = cap_position(ev, d, tanb, R, scalars, hard_x, hard_y)
+    return reduced_residual(TRANSITION, ev, pa, dpa, ev_n, p_tr, t_tr, Kb, G3, d, tanb, cosb, R, alpha)[0]
 
 
 @njit(cache=True)

@@ -36,8 +36,8 @@ from numba import njit
 
 from .arrays import HARD_EXPONENTIAL, S_ALPHA, S_EV_MAX, S_HARD_KIND, S_K, S_W
 from .codes import Status, Surface
-from .invariant import (PAST_THEORETICAL, ROOT_FOUND, ROUND_OFF_WIDTH, chain_tangent, reduced_residual,
-                        reduced_root)
+from .invariant import (PAST_THEORETICAL, ROOT_FOUND, ROUND_OFF_WIDTH, chain_tangent, junction_root,
+                        reduced_residual, reduced_root)
 from .linalg import lu_factor, lu_solve
 from .surfaces import (Q_TINY, cap_position, elastic_stiffness, invariants, point_parameters,
                        stress_invariants, surface_terms, yield_value)
@@ -248,13 +248,21 @@ def substep(sig, ev, de, D, Kb, d, tanb, sinb, cosb, R, alpha, K, scalars, hard_
         first, second = TRANSITION, SHEAR
     else:
         first, second = SHEAR, (TRANSITION if alpha > 0.0 else -1)
-    for attempt in range(2):
-        regime = first if attempt == 0 else second
+    # a third attempt, after both regimes failed, for K = 1 next to the exponential law's W
+    # (1 - ev_pl/W below about 1e-3): the transition's dilation can move the cap's junction faster
+    # than the stress, which hides the root from reduced_root's bracket (junction_root finds it)
+    third = TRANSITION if K == 1.0 and alpha > 0.0 and p < pa else -1
+    for attempt in range(3):
+        regime = first if attempt == 0 else second if attempt == 1 else third
         if regime < 0:
             break
-        code, ev_r, p_r, t_r, dlam_r, f_r, pa_r, dpa_r, ev_in = reduced_root(
-            regime, ev, pa, dpa, ptr, t, Kb, G, d, tanb, cosb, R, alpha, scalars, hard_x, hard_y,
-            0.01 * tol)
+        if attempt < 2:
+            code, ev_r, p_r, t_r, dlam_r, f_r, pa_r, dpa_r, ev_in = reduced_root(
+                regime, ev, pa, dpa, ptr, t, Kb, G, d, tanb, cosb, R, alpha, scalars, hard_x, hard_y,
+                0.01 * tol)
+        else:
+            code, ev_r, p_r, t_r, dlam_r, f_r, pa_r, dpa_r, ev_in = junction_root(
+                ev, pa, dpa, ptr, t, Kb, G, d, tanb, cosb, R, alpha, scalars, hard_x, hard_y, 0.01 * tol)
         if code == PAST_THEORETICAL:
             return PAST_DENSITY, ev
         radial_return(y, sig_tr, ptr, t, p_r, t_r, dlam_r, ev_r)
@@ -262,13 +270,13 @@ def substep(sig, ev, de, D, Kb, d, tanb, sinb, cosb, R, alpha, K, scalars, hard_
         # on the transition arc, or a root the bracket could not resolve) the tensor-space
         # Newton starts from it
         exact = K == 1.0 and code == ROOT_FOUND and abs(f_r) <= tol
-        if not exact and not newton(regime, y, sig_tr, ev, D, Kb, d, tanb, cosb, R, alpha, K,
-                                    scalars, hard_x, hard_y, tol, r, J, piv, dy, ytry, ws):
-            # near the exponential law's asymptote the return's F moves by more than tol per
-            # double of ev_pl (1 - ev_pl/W below about 1e-6 on the ring card), so no stored state
-            # meets tol: a bracket resolved to round-off is the return, taken at its end inside
-            # the surface (F <= 0, the state stays admissible), provided F's own slope puts the
-            # root within that round-off (not a jump, as where the cap's x = p - pa turns 0)
+        if not exact and (attempt == 2 or not newton(regime, y, sig_tr, ev, D, Kb, d, tanb, cosb, R, alpha,
+                                                     K, scalars, hard_x, hard_y, tol, r, J, piv, dy, ytry, ws)):
+            # next to W F moves by more than tol per double of ev_pl (1 - ev_pl/W below about 1e-6
+            # on the ring card), so no stored state meets tol: for K = 1 a bracket resolved to
+            # round-off is the return, taken at its end inside the surface (F <= 0, the state
+            # stays admissible), provided F's own slope puts the root within that round-off (not
+            # a jump, as where the cap's x = p - pa turns 0)
             width = ROUND_OFF_WIDTH * (abs(ev_r) + 1.0e-3)
             if not (K == 1.0 and code == ROOT_FOUND and abs(ev_in - ev_r) <= width):
                 continue
