@@ -306,7 +306,14 @@ properties:
         description: Scheduler runtime request of one FE job, minutes (above the time limit).
       mem_mb: {type: integer, minimum: 100, default: 1000,
                description: "memory request of one FE job, MB (a default-mesh ring run peaks at 245 MB)"}
-    default: {time_limit_s: 600, runtime_min: 15, mem_mb: 1000}
+      server:
+        type: boolean
+        default: true
+        description: >-
+          Run local FE jobs in a warm solver process (solver/server.py, docs/solver-server.md): each
+          job forks it instead of importing the solver and loading the numba kernels anew, about 3 s
+          each; results are bit-identical.  Never used inside SLURM jobs.  Changing it reruns nothing.
+    default: {time_limit_s: 600, runtime_min: 15, mem_mb: 1000, server: true}
     additionalProperties: false
   search_space:
     type: object

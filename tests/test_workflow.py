@@ -15,6 +15,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 from report_browser import BrowserUnavailable, ensure_browser, headless_chromium
@@ -97,6 +98,93 @@ def test_second_invocation_runs_nothing(coarse):
     log = snakemake(wd)
     assert "Nothing to be done" in log
     assert executed(log, "fe_run") == []
+
+
+def test_fe_jobs_fork_the_warm_solver_process_bit_identical(coarse, tmp_path):
+    """Local FE jobs after the first fork the warm solver process (solver/server.py, config
+    fe.server): their logs say so, and a served job's command run in a process of its own
+    (CAPFIT_SOLVER_SERVER=0) writes the same result, every float variable equal."""
+    import xarray as xr
+
+    from capfit.workflow_io import solver_build
+    from solver.server import SERVED
+
+    wd, _, _ = coarse
+    runs = sorted(wd.glob("results/runs/*/*/result.nc"))
+    served = [r for r in runs if SERVED in (r.parent / "run.log").read_text()]
+    assert len(served) >= len(runs) // 2, (len(served), len(runs))
+    result = served[-1]
+    case, mesh = result.parent.parent / "case.yaml", result.parent.parent / "mesh.nc"
+    sets = [w for kv in result.parent.name.split("@") for w in ("--set", kv)]
+    env = {**os.environ, "CAPFIT_SOLVER_SERVER": "0", "NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1",
+           "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
+           "NUMBA_CACHE_DIR": str(wd / ".numba_cache" / solver_build())}
+    out = tmp_path / "own.nc"
+    proc = subprocess.run([sys.executable, "-m", "solver", "run", str(case), "--mesh", str(mesh), *sets, "--quiet",
+                           "-o", str(out)], cwd=wd, env=env, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0 and SERVED not in proc.stderr, proc.stderr
+    with xr.open_dataset(result) as a, xr.open_dataset(out) as b:
+        floats = [v for v in a.data_vars if a[v].dtype.kind == "f"]
+        assert floats and all(np.array_equal(a[v].values, b[v].values, equal_nan=True) for v in floats)
+        assert a.attrs["n_newton_iterations"] == b.attrs["n_newton_iterations"]
+
+
+def _server_children(server_pid: int) -> list[int]:
+    kids = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == server_pid:
+            kids.append(int(stat.parent.name))
+    return kids
+
+
+def test_warm_solver_process_kills_an_abandoned_run_and_refuses_another_environment(coarse, tmp_path):
+    """A served job killed mid-run (as by a Snakemake timeout) takes its run with it: the child
+    is gone and no result written.  A job whose thread settings differ from the server's runs in
+    a process of its own."""
+    from capfit.workflow_io import solver_build
+    from solver.server import REFUSED, SERVED
+
+    wd, _, _ = coarse
+    env = {**os.environ, "CAPFIT_SOLVER_SERVER": "1", "NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1",
+           "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "NUMBA_CACHE_DIR": str(wd / ".numba_cache" / solver_build())}
+    quick = [sys.executable, "-m", "solver", "run", "config/tests/ring-coarse.yaml", "--quiet"]
+    for attempt in range(30):     # the first run may start the server and run itself
+        proc = subprocess.run([*quick, "-o", str(tmp_path / f"quick{attempt}.nc")], cwd=wd, env=env,
+                              capture_output=True, text=True, timeout=300)
+        assert proc.returncode == 0, proc.stderr
+        if SERVED in proc.stderr:
+            break
+        time.sleep(1.0)
+    assert SERVED in proc.stderr, proc.stderr
+    server = int(re.search(r"\(pid (\d+)", proc.stderr).group(1))
+    # a run of some seconds (the default ring), abandoned after its first increments
+    out, err = tmp_path / "abandoned.nc", tmp_path / "abandoned.err"
+    with open(err, "w") as stream:
+        client = subprocess.Popen([sys.executable, "-m", "solver", "run", "config/cases/ring.yaml", "-o", str(out)],
+                                  cwd=wd, env=env, stdout=stream, stderr=subprocess.STDOUT)
+        deadline = time.monotonic() + 120
+        while (not re.search(r"^increment +3 ", err.read_text(), re.M) and time.monotonic() < deadline
+               and client.poll() is None):
+            time.sleep(0.05)
+        assert SERVED in err.read_text() and client.poll() is None, err.read_text()
+        assert _server_children(server), "the served run is not the server's child"
+        client.send_signal(signal.SIGTERM)
+        client.wait(timeout=30)
+    deadline = time.monotonic() + 10
+    while _server_children(server) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not _server_children(server)
+    time.sleep(1.0)
+    assert not out.exists()
+    # other thread settings: run in a process of its own, to the same result
+    proc = subprocess.run([*quick, "-o", str(tmp_path / "own.nc")], cwd=wd, env={**env, "MKL_NUM_THREADS": "2"},
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0 and SERVED not in proc.stderr, proc.stderr
+    assert f"{REFUSED} in MKL_NUM_THREADS:" in proc.stderr, proc.stderr
 
 
 @pytest.fixture(scope="module")

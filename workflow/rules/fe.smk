@@ -49,7 +49,8 @@ rule mesh:
 rule fe_run:
     # A finished run is never recomputed: its inputs are content-addressed (the frozen case and its
     # mesh) or irrelevant to the result once present (the numba cache), hence ancient(); the time
-    # limit is a resource, not a param, so changing it reruns nothing already computed.
+    # limit and the warm solver server (fe.server) are resources, not params, so changing them
+    # reruns nothing already computed.
     input:
         case=ancient(f"{RUNS}/{{fekey}}/case.yaml"),
         mesh=ancient(f"{RUNS}/{{fekey}}/mesh.nc"),
@@ -64,6 +65,7 @@ rule fe_run:
         mem_mb=config["fe"]["mem_mb"],
         cpus_per_task=1,
         fe_time_limit_s=config["fe"]["time_limit_s"],
+        fe_server=int(config["fe"]["server"]),
     priority: 10  # ahead of the verification part's image analysis, which waits for a free core
     log:
         f"{RUNS}/{{fekey}}/{{point}}/run.log",
@@ -73,7 +75,7 @@ rule fe_run:
         "../../envs/capfit.yaml"
     shell:
         "export NUMBA_CACHE_DIR=$(dirname {input.numba}) NUMBA_NUM_THREADS=1 OMP_NUM_THREADS=1"
-        " OPENBLAS_NUM_THREADS=1 MKL_NUM_THREADS=1;"
+        " OPENBLAS_NUM_THREADS=1 MKL_NUM_THREADS=1 CAPFIT_SOLVER_SERVER={resources.fe_server};"
         " python -m solver run {input.case} --mesh {input.mesh} {params.sets} --time-limit {resources.fe_time_limit_s} --quiet"
         " -o {output} > {log} 2>&1"
 
