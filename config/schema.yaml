@@ -311,7 +311,7 @@ properties:
         default: true
         description: >-
           Run local FE jobs in a warm solver process (solver/server.py, docs/solver-server.md): each
-          job forks it instead of importing the solver and loading the numba kernels anew, about 3 s
+          job forks it instead of importing the solver and loading the numba kernels anew, 1.5 s or more
           each; results are bit-identical.  Never used inside SLURM jobs.  Changing it reruns nothing.
     default: {time_limit_s: 600, runtime_min: 15, mem_mb: 1000, server: true}
     additionalProperties: false

@@ -1,6 +1,6 @@
 """A warm solver process for FE runs: ``python -m solver run`` without its start-up.
 
-Started in its own process, an FE run spends about 3 s before its first increment, most of it
+Started in its own process, an FE run spends 1.5 s or more before its first increment, most of it
 on imports (numba, xarray with pandas, SciPy's sparse) and on loading the numba kernels from
 their cache.  The server pays that once:
 
