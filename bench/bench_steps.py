@@ -1,7 +1,8 @@
 """Unloading and ejection of the ring (config/cases/ring.yaml at R 0.88, alpha 0.09): what the steps
 cost, what they change, and how that converges.
 
-    python bench/bench_steps.py [--sizes 0.49 0.245] [--maxima 0.1 0.05 0.025] [--frictionless] [--corners]
+    python bench/bench_steps.py [--sizes 0.49 0.245] [--maxima 0.1 0.05 0.025] [--increment-size MM]
+        [--ejection-only] [--frictionless] [--corners]
         [--elastic-slip 0.005] [--against-stick]
 
 Prints, per mesh size: the solver wall time pressing only and with [pressing, unloading,
@@ -12,7 +13,9 @@ pressed vs ejected (RMS, max), the plastic loosening (the smallest and largest l
 strain of an element after pressing), and the mean element density change of unloading and of ejection
 (the push out of the die and the free part after it), and the increments and Newton iterations of each
 step; then the same on the default mesh for increasing increment maxima, with the observed order of the
-spring-back's increment convergence; with --against-stick, the pressed ring with the elastic slip
+spring-back's increment convergence (for every three successive maxima; on the mesh of
+--increment-size, default the case's own; with --ejection-only the maxima are the ejection's alone);
+with --against-stick, the pressed ring with the elastic slip
 against exact stick; with --corners, every corner of the default config's search box
 through all steps on the first size (converged, or the run's reason).
 --frictionless sets the die and core-rod friction to 0 (the release is then elastic); --elastic-slip
@@ -41,7 +44,7 @@ PHOTO = (0.50, 0.65)
 STEPS = ("pressing", "unloading", "ejection")
 
 
-def ring(size=None, maximum=None, steps=("pressing",), frictionless=False, elastic_slip=None):
+def ring(size=None, maximum=None, steps=("pressing",), frictionless=False, elastic_slip=None, ejection_only=False):
     data = yaml.safe_load((ROOT / "config/cases/ring.yaml").read_text())
     if frictionless:
         data["friction"] = {**data["friction"], "die": 0.0, "core_rod": 0.0}
@@ -54,7 +57,9 @@ def ring(size=None, maximum=None, steps=("pressing",), frictionless=False, elast
         data["die_top"] = max(c["fill"][1] for c in data["columns"])
     if size is not None:
         data["mesh"]["size"] = size
-    if maximum is not None:
+    if maximum is not None and ejection_only:
+        data.setdefault("increments", {})["ejection"] = {"maximum": maximum}
+    elif maximum is not None:
         data.setdefault("increments", {})["maximum"] = maximum
         data["increments"]["initial"] = min(data["increments"].get("initial", 0.01), maximum)
     return load_case(data)
@@ -149,6 +154,10 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", type=float, nargs="+", default=[0.49, 0.245])
     ap.add_argument("--maxima", type=float, nargs="+", default=[0.1, 0.05, 0.025])
+    ap.add_argument("--increment-size", type=float, default=None,
+                    help="mesh size (mm) of the increment study (default: the case's own mesh)")
+    ap.add_argument("--ejection-only", action="store_true",
+                    help="the increment study's maxima for the ejection step only (the others keep the case's)")
     ap.add_argument("--frictionless", action="store_true", help="die and core-rod friction 0")
     ap.add_argument("--corners", action="store_true",
                     help="also run every corner of the config's search box on the first size")
@@ -174,16 +183,17 @@ def main():
     print("increments/Newton iterations per step (the ejection's include the free part):")
     for line in efforts:
         print("  " + line)
-    print("\nincrement convergence on the default mesh")
+    print(f"\nincrement convergence on the {'default mesh' if args.increment_size is None else f'{args.increment_size:g} mm mesh'}")
     print("maximum  axial_%  radial_%  eject_kN  map_d_rms")
     rows = []
     for m in args.maxima:
-        ds, _, _, _ = run(ring(maximum=m, steps=STEPS, **walls))
+        ds, _, _, _ = run(ring(args.increment_size, maximum=m, steps=STEPS, ejection_only=args.ejection_only, **walls))
         rows.append(summary(ds))
         print(f"{m:7.4f} {rows[-1]['axial']:8.4f} {rows[-1]['radial']:9.4f} {rows[-1]['eject']:9.3f} {rows[-1]['rms']:10.4f}")
-    if len(rows) >= 3:
+    if len(rows) >= 3:     # every three successive maxima (halvings): the order as the increments shrink
         for key in ("axial", "radial", "eject"):
-            print(f"observed order of {key}: {order(*(r[key] for r in rows[-3:])):.2f}")
+            orders = [order(*(r[key] for r in rows[i:i + 3])) for i in range(len(rows) - 2)]
+            print(f"observed order of {key}: {', '.join(f'{o:.2f}' for o in orders)}")
     if args.against_stick:
         against_stick(args.sizes, walls)
     if args.corners:
