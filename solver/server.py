@@ -5,7 +5,8 @@ on imports (numba, xarray with pandas, SciPy's sparse) and on loading the numba 
 their cache.  The server pays that once:
 
 - it imports the solver, loads the kernels (the ``solver warm`` run), and listens on an
-  abstract unix socket named after its ``NUMBA_CACHE_DIR``;
+  abstract unix socket named after its ``NUMBA_CACHE_DIR`` and its identity: the variables read
+  when a library loads (``KERNEL_ENV``), the Python executable and the solver's source;
 - a ``python -m solver run`` that finds it sends its arguments, working directory,
   environment and standard streams (their file descriptors);
 - the server forks a child, which runs the command as the client would have, in the client's
@@ -21,13 +22,10 @@ no server starts one in the background and runs the command itself.  The server 
 ``CAPFIT_SOLVER_SERVER_IDLE`` seconds (default 30) without a run, or when its cache folder is
 gone.
 
-Every run takes its own process instead in these cases:
-- ``CAPFIT_SOLVER_SERVER=0``;
-- inside a SLURM job;
-- off Linux;
-- the client's environment differs from the server's in a variable that is read when a
-  library loads (``KERNEL_ENV``);
-- the solver's source has changed since the server started.
+Clients of another identity (other thread counts, another ``PYTHONPATH``, a changed solver)
+find, or start, a server of their own; the server still compares each request's identity with
+its own and refuses one that differs.  Every run takes its own process instead when
+``CAPFIT_SOLVER_SERVER=0``, inside a SLURM job, and off Linux.
 
 This module imports only the standard library until the server itself starts: the client
 runs it before anything else.
@@ -54,10 +52,11 @@ _HEADER = struct.Struct("!I")
 _STATUS = struct.Struct("!i")
 
 
-def address(cache_dir: str) -> str:
-    """The abstract socket's name for a numba cache folder (no file, no path-length limit)."""
-    digest = hashlib.sha1(os.path.realpath(cache_dir).encode()).hexdigest()[:20]
-    return f"\0capfit-solver-{os.getuid()}-{digest}"
+def address(cache_dir: str, identity: dict) -> str:
+    """The abstract socket's name (no file, no path-length limit) for a numba cache folder and an
+    identity (``_identity``): clients of another environment or source have a server of their own."""
+    key = json.dumps([os.path.realpath(cache_dir), identity], sort_keys=True)
+    return f"\0capfit-solver-{os.getuid()}-{hashlib.sha1(key.encode()).hexdigest()[:24]}"
 
 
 def fingerprint() -> str:
@@ -102,16 +101,16 @@ def run_remotely(argv) -> int | None:
     if not enabled(argv):
         return None
     cache = os.environ["NUMBA_CACHE_DIR"]
+    me = _identity(os.environ)
     sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
     try:
-        sock.connect(address(cache))
+        sock.connect(address(cache, me))
     except OSError:
         sock.close()
         _start_server(cache)
         return None
     try:
-        request = json.dumps({"argv": list(argv), "cwd": os.getcwd(), "environ": dict(os.environ),
-                              **_identity(os.environ)}).encode()
+        request = json.dumps({"argv": list(argv), "cwd": os.getcwd(), "environ": dict(os.environ), **me}).encode()
         socket.send_fds(sock, [_HEADER.pack(len(request)) + request], [0, 1, 2])
         answer = _recv_exactly(sock, 2)
         if answer != b"OK":
@@ -162,9 +161,10 @@ def serve(cache: str, idle_s: float) -> None:
     import signal
     import time
 
+    me = _identity(os.environ)
     listener = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
     try:
-        listener.bind(address(cache))          # the address is the lock: one server per cache
+        listener.bind(address(cache, me))      # the address is the lock: one server per cache and identity
     except OSError:
         return
     # warm before listening: a client that comes meanwhile finds no listener and runs itself
@@ -179,7 +179,6 @@ def serve(cache: str, idle_s: float) -> None:
             fe_cli._warm(None)
         finally:
             sys.stdout = stdout
-    me = _identity(os.environ)
     # a child's exit wakes the loop at once (its client waits for the status)
     wake_r, wake_w = socket.socketpair()
     wake_w.setblocking(False)

@@ -141,10 +141,10 @@ def _server_children(server_pid: int) -> list[int]:
     return kids
 
 
-def test_warm_solver_process_kills_an_abandoned_run_and_refuses_another_environment(coarse, tmp_path):
+def test_warm_solver_process_kills_an_abandoned_run_and_keeps_environments_apart(coarse, tmp_path):
     """A served job killed mid-run (as by a Snakemake timeout) takes its run with it: the child
-    is gone and no result written.  A job whose thread settings differ from the server's runs in
-    a process of its own."""
+    is gone and no result written.  Jobs whose thread settings differ from the server's are never
+    served by it: they get a server of their own."""
     from capfit.workflow_io import solver_build
     from solver.server import REFUSED, SERVED
 
@@ -161,6 +161,23 @@ def test_warm_solver_process_kills_an_abandoned_run_and_refuses_another_environm
         time.sleep(1.0)
     assert SERVED in proc.stderr, proc.stderr
     server = int(re.search(r"\(pid (\d+)", proc.stderr).group(1))
+    # the server's own check: a request at its address whose identity differs is refused, with the reason
+    import json
+    import socket
+
+    from solver import server as warm
+
+    me = json.loads(subprocess.run(    # as a client in the workflow's folder sees it
+        [sys.executable, "-c", "import json, os; from solver.server import _identity; print(json.dumps(_identity(os.environ)))"],
+        cwd=wd, env=env, capture_output=True, text=True, check=True).stdout)
+    forged = json.dumps({"argv": ["run"], "cwd": str(wd), "environ": env,
+                         **{**me, "env": {**me["env"], "MKL_NUM_THREADS": "3"}}}).encode()
+    with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as sock, open(os.devnull, "w") as null:
+        sock.connect(warm.address(env["NUMBA_CACHE_DIR"], me))
+        socket.send_fds(sock, [warm._HEADER.pack(len(forged)) + forged], [null.fileno()] * 3)
+        assert warm._recv_exactly(sock, 2) == b"NO"
+        size = warm._HEADER.unpack(warm._recv_exactly(sock, warm._HEADER.size))[0]
+        assert json.loads(warm._recv_exactly(sock, size)) == ["MKL_NUM_THREADS"]
     # a run of some seconds (the default ring), abandoned after its first increments
     out, err = tmp_path / "abandoned.nc", tmp_path / "abandoned.err"
     with open(err, "w") as stream:
@@ -180,11 +197,21 @@ def test_warm_solver_process_kills_an_abandoned_run_and_refuses_another_environm
     assert not _server_children(server)
     time.sleep(1.0)
     assert not out.exists()
-    # other thread settings: run in a process of its own, to the same result
-    proc = subprocess.run([*quick, "-o", str(tmp_path / "own.nc")], cwd=wd, env={**env, "MKL_NUM_THREADS": "2"},
+    # other thread settings: never served by that server; the first such run runs on its own and
+    # starts a server of their own
+    other = {**env, "MKL_NUM_THREADS": "2"}
+    proc = subprocess.run([*quick, "-o", str(tmp_path / "own.nc")], cwd=wd, env=other,
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0 and SERVED not in proc.stderr, proc.stderr
-    assert f"{REFUSED} in MKL_NUM_THREADS:" in proc.stderr, proc.stderr
+    for attempt in range(30):
+        proc = subprocess.run([*quick, "-o", str(tmp_path / f"other{attempt}.nc")], cwd=wd, env=other,
+                              capture_output=True, text=True, timeout=300)
+        assert proc.returncode == 0 and REFUSED not in proc.stderr, proc.stderr
+        if SERVED in proc.stderr:
+            break
+        time.sleep(1.0)
+    assert SERVED in proc.stderr, proc.stderr
+    assert int(re.search(r"\(pid (\d+)", proc.stderr).group(1)) != server
 
 
 @pytest.fixture(scope="module")
