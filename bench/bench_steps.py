@@ -7,7 +7,8 @@ cost, what they change, and how that converges.
 
 Prints, per mesh size: the solver wall time pressing only and with [pressing, unloading,
 ejection] (die top at the fill's top, 31 mm), the added fraction, the axial and radial
-spring-back, the largest ejection force, the elements at crack risk, and the difference of the
+spring-back, the largest ejection force (in the increment study also the force as the push starts,
+the sliding force, and the step time of the largest), the elements at crack risk, and the difference of the
 simulated map (the default config's photo grid, 0.50 x 0.65 mm over r 7.35-11.2, z 15.5-23.25)
 pressed vs ejected (RMS, max), the plastic loosening (the smallest and largest loss of plastic volume
 strain of an element after pressing), and the mean element density change of unloading and of ejection
@@ -138,7 +139,12 @@ def summary(ds):
     steps = {"unload": rho["unloaded"] - rho["pressed"], "eject": rho["ejected"] - rho["unloaded"]}
     # plastic loosening: the plastic volume strain each element lost after pressing
     loosening = np.asarray(ds["step_ev_pl"].sel(step="pressed"), float) - np.asarray(ds["ev_pl"], float)
-    return {"axial": a["springback_axial_percent"], "radial": a["springback_radial_percent"],
+    # the ejection's history: the force as the push starts (the sliding force) and where it peaks
+    t = np.asarray(ds["time"], float)
+    push = (t > 2.0) & (t <= 3.0)
+    lower = [k for k, n in enumerate(ds["punch"].values) if str(n).startswith("lower")]
+    force = np.asarray(ds["punch_force"], float)[push][:, lower].sum(axis=1)
+    return {"eject_start": float(force[0]), "eject_peak_t": float(t[push][np.argmax(force)]),"axial": a["springback_axial_percent"], "radial": a["springback_radial_percent"],
             "eject": a["ejection_force_max_kN"], "crack": a["crack_risk_elements"], "n_el": ds.sizes["element"],
             "rms": float(np.sqrt(np.mean(d ** 2))), "max": float(np.abs(d).max()), "mean": float(d.mean()),
             "loosen_min": float(loosening.min()), "loosen_max": float(loosening.max()),
@@ -184,14 +190,15 @@ def main():
     for line in efforts:
         print("  " + line)
     print(f"\nincrement convergence on the {'default mesh' if args.increment_size is None else f'{args.increment_size:g} mm mesh'}")
-    print("maximum  axial_%  radial_%  eject_kN  map_d_rms")
+    print("maximum  axial_%  radial_%  eject_kN  map_d_rms  eject_start_kN  peak_at")
     rows = []
     for m in args.maxima:
         ds, _, _, _ = run(ring(args.increment_size, maximum=m, steps=STEPS, ejection_only=args.ejection_only, **walls))
         rows.append(summary(ds))
-        print(f"{m:7.4f} {rows[-1]['axial']:8.4f} {rows[-1]['radial']:9.4f} {rows[-1]['eject']:9.3f} {rows[-1]['rms']:10.4f}")
+        print(f"{m:7.4f} {rows[-1]['axial']:8.4f} {rows[-1]['radial']:9.4f} {rows[-1]['eject']:9.3f} {rows[-1]['rms']:10.4f}"
+              f" {rows[-1]['eject_start']:15.3f} {rows[-1]['eject_peak_t']:8.4f}")
     if len(rows) >= 3:     # every three successive maxima (halvings): the order as the increments shrink
-        for key in ("axial", "radial", "eject"):
+        for key in ("axial", "radial", "eject", "eject_start"):
             orders = [order(*(r[key] for r in rows[i:i + 3])) for i in range(len(rows) - 2)]
             print(f"observed order of {key}: {', '.join(f'{o:.2f}' for o in orders)}")
     if args.against_stick:

@@ -46,7 +46,7 @@ def job_seconds(wd: Path) -> dict[str, float]:
 
 def run_workflow(wd: Path, server: bool) -> float:
     """Wall seconds of `snakemake --cores 2` in wd."""
-    extra = [] if server else ["--configfile", "config/no-server.yaml"]
+    extra = [] if server else ["--configfile", "config/config.yaml", "config/no-server.yaml"]
     if not server:
         (wd / "config/no-server.yaml").write_text("fe: {server: false}\n")
     t0 = time.perf_counter()
