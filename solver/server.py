@@ -10,7 +10,7 @@ their cache.  The server pays that once:
 - a ``python -m solver run`` that finds it sends its arguments, working directory,
   environment and standard streams (their file descriptors);
 - the server forks a child, which runs the command as the client would have, in the client's
-  directory, with the client's environment and streams;
+  directory, with the client's environment, umask and streams;
 - the client waits for the child's exit status and exits with it.
 
 Each run is a fresh fork of the warm process, so no state passes from one run to the next, and
@@ -110,7 +110,10 @@ def run_remotely(argv) -> int | None:
         _start_server(cache)
         return None
     try:
-        request = json.dumps({"argv": list(argv), "cwd": os.getcwd(), "environ": dict(os.environ), **me}).encode()
+        umask = os.umask(0o022)     # read it (there is no getter), then put it back
+        os.umask(umask)
+        request = json.dumps({"argv": list(argv), "cwd": os.getcwd(), "environ": dict(os.environ), "umask": umask,
+                              **me}).encode()
         socket.send_fds(sock, [_HEADER.pack(len(request)) + request], [0, 1, 2])
         answer = _recv_exactly(sock, 2)
         if answer != b"OK":
@@ -283,6 +286,7 @@ def _child(request, fds, sockets, solver_main) -> None:
             os.dup2(fd, target)
             os.close(fd)
         os.chdir(request["cwd"])
+        os.umask(int(request.get("umask", 0o022)))   # the files it writes get the job's permissions
         os.environ.clear()
         os.environ.update(request["environ"])
         signal.signal(signal.SIGTERM, signal.SIG_DFL)

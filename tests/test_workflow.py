@@ -143,7 +143,7 @@ def _server_children(server_pid: int) -> list[int]:
 
 def test_warm_solver_process_kills_an_abandoned_run_and_keeps_environments_apart(coarse, tmp_path):
     """A served job killed mid-run (as by a Snakemake timeout) takes its run with it: the child
-    is gone and no result written.  Jobs whose thread settings differ from the server's are never
+    is gone and no result written.  A served run writes with the job's umask.  Jobs whose thread settings differ from the server's are never
     served by it: they get a server of their own."""
     from capfit.workflow_io import solver_build
     from solver.server import REFUSED, SERVED
@@ -161,6 +161,12 @@ def test_warm_solver_process_kills_an_abandoned_run_and_keeps_environments_apart
         time.sleep(1.0)
     assert SERVED in proc.stderr, proc.stderr
     server = int(re.search(r"\(pid (\d+)", proc.stderr).group(1))
+    # the job's umask, not the server's, sets the result's permissions
+    private = tmp_path / "private.nc"
+    proc = subprocess.run([*quick, "-o", str(private)], cwd=wd, env=env, capture_output=True, text=True,
+                          timeout=300, preexec_fn=lambda: os.umask(0o077))
+    assert proc.returncode == 0 and SERVED in proc.stderr, proc.stderr
+    assert private.stat().st_mode & 0o777 == 0o600
     # the server's own check: a request at its address whose identity differs is refused, with the reason
     import json
     import socket
