@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from capfit.compare import compare
+from capfit.compare import compare, measurement_matrix
 from capfit.rsm import Optimizer
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -79,7 +79,7 @@ def main() -> None:
         print(f"truth run + map: {time.perf_counter() - t0:.1f} s; {use.sum()} photos used of {use.size}")
         kw = {"constraint": {"rmse": a.rmse_max}} if a.objective == "r" else {}
         opt = Optimizer.create({"R": (0.01, 1.5), "alpha": (0.01, 0.22)}, {"R": 0.3, "alpha": 0.05},
-                               measurement=mp["density_by_specimen"].values[:, use], objective=a.objective,
+                               measurement=measurement_matrix(mp), objective=a.objective,
                                maxdes=a.maxdes, **kw)
         t_fe = t_cmp = 0.0
         while not opt.done:

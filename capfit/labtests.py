@@ -279,14 +279,11 @@ def _closed_die(card, t, want_residual: bool) -> dict:
 def _unit_invariants(kind: str, K: float) -> tuple[float, float]:
     """(p, t) of the unit stress of a strength path (p compression positive; t of the model's
     deviatoric measure with flow-stress ratio K): the path is the ray (p, t) = s (p1, t1)."""
+    from solver.material.surfaces import stress_invariants
+
     u = STRENGTH_PATH[kind]
-    s = np.array([u["xx"], u["yy"], u["zz"]])
-    p = -s.sum() / 3.0
-    dev = s + p
-    q = math.sqrt(1.5 * float(dev @ dev))
-    r3_over_q3 = 27.0 * float(np.prod(dev)) / (2.0 * q ** 3)        # (r/q)^3 = 27 J3 / (2 q^3)
-    t = 0.5 * q * (1.0 + 1.0 / K - (1.0 - 1.0 / K) * r3_over_q3)
-    return p, t
+    p, _, t = stress_invariants(np.array([u["xx"], u["yy"], u["zz"], 0.0, 0.0, 0.0]), float(K))
+    return float(p), float(t)
 
 
 def shear_line_strength(card, kind: str, density: float) -> float:

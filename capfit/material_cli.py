@@ -21,6 +21,7 @@ from solver.atomic_io import write_text_atomic
 from .reductions.build import build_card, reduce_bars, reduce_strength
 from .reductions.elastic import EDITION, fit_modulus, fit_poisson
 from .reductions.sheets import read_sheet
+from .workflow_io import to_builtins, write_json
 
 
 def _elastic(args) -> int:
@@ -61,7 +62,7 @@ def _card(args) -> int:
     header = "# built by python -m capfit material card from " + ", ".join(sources.values()) + "\n"
     write_text_atomic(args.output, header + text)
     if args.report:
-        write_text_atomic(args.report, json.dumps(report, indent=1, default=float) + "\n")
+        write_json(args.report, to_builtins(report, nonfinite_to_none=True))
     print(f"wrote {args.output}")
     return 0
 

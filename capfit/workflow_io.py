@@ -2,7 +2,6 @@
 JSON files, figures written atomically, the run keys of design points and file checksums."""
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 from collections.abc import Mapping
@@ -10,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from solver.atomic_io import write_text_atomic
+from solver.atomic_io import sha256_of, write_text_atomic  # noqa: F401  (sha256_of: for the workflow)
 from solver.validation import name_value_pairs
 
 
@@ -42,20 +41,6 @@ def to_builtins(obj, *, nonfinite_to_none: bool):
         raise ValueError(f"value of type {type(v).__name__} cannot be stored (allowed: mappings, lists, "
                          "tuples, numpy arrays, str, bool, int, float, None and numpy scalars)")
     return convert(obj)
-
-
-def sha256_of(paths, root=None, names: bool = True) -> str:
-    """SHA-256 (hex) of the files' contents, in order, each preceded by its name (relative to
-    ``root`` if given, so that keys do not depend on where the checkout lies) unless ``names`` is
-    False; ``sha256_of([path], names=False)`` is what ``sha256sum path`` prints."""
-    h = hashlib.sha256()
-    for p in paths:
-        if names:
-            h.update(str(Path(p).relative_to(root) if root else p).encode() + b"\0")
-        with open(p, "rb") as fh:
-            for block in iter(lambda: fh.read(1 << 20), b""):
-                h.update(block)
-    return h.hexdigest()
 
 
 def solver_build() -> str:

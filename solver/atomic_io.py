@@ -4,9 +4,11 @@ A reader, or a rerun after a crash, finds the old file or the complete new one, 
 one.  The temporary file lives in the target's folder so that the rename stays on one file
 system (atomic), and it is created the way ``open(path, "w")`` creates a file, so the output
 gets the permissions of any new file under the umask (``tempfile.mkstemp`` would give 0600).
+Also the one content hash of files (``sha256_of``) that run keys and stored meshes use.
 """
 from __future__ import annotations
 
+import hashlib
 import os
 import secrets
 from contextlib import contextmanager
@@ -62,3 +64,17 @@ def save_figure(fig, path, close: bool = False, **options) -> None:
             import matplotlib.pyplot as plt
 
             plt.close(fig)
+
+
+def sha256_of(paths, root=None, names: bool = True) -> str:
+    """SHA-256 (hex) of the files' contents, in order, each preceded by its name (relative to
+    ``root`` if given, so that keys do not depend on where the checkout lies) unless ``names`` is
+    False; ``sha256_of([path], names=False)`` is what ``sha256sum path`` prints."""
+    h = hashlib.sha256()
+    for p in paths:
+        if names:
+            h.update(str(Path(p).relative_to(root) if root else p).encode() + b"\0")
+        with open(p, "rb") as fh:
+            for block in iter(lambda: fh.read(1 << 20), b""):
+                h.update(block)
+    return h.hexdigest()

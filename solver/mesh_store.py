@@ -16,11 +16,11 @@ prismatic wall entries ``wall_node``, ``wall_kind``, ``wall_normal``, ``wall_mov
 """
 from __future__ import annotations
 
-import hashlib
 import json
-from pathlib import Path
 
 import numpy as np
+
+from .atomic_io import sha256_of
 
 #: raised when the layout changes; a mesh file of another format is refused (and rebuilt by the workflow)
 MESH_FORMAT = 1
@@ -28,10 +28,6 @@ MESH_FORMAT = 1
 
 class MeshFileError(ValueError):
     """A mesh file that cannot be read, or one built from another case file."""
-
-
-def file_sha256(path) -> str:
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
 def mesh_dataset(mesh, case_sha256: str):
@@ -104,7 +100,7 @@ def write_mesh_file(mesh, case_file, path) -> None:
     from .atomic_io import atomic_output
 
     with atomic_output(path) as tmp:
-        mesh_dataset(mesh, file_sha256(case_file)).to_netcdf(tmp, engine="netcdf4")
+        mesh_dataset(mesh, sha256_of([case_file], names=False)).to_netcdf(tmp, engine="netcdf4")
 
 
 def read_mesh_file(path, case_file):
@@ -120,7 +116,7 @@ def read_mesh_file(path, case_file):
     if ds.attrs.get("format") != MESH_FORMAT or "case_sha256" not in ds.attrs:
         raise MeshFileError(f"{path}: not a mesh file of this version (format {ds.attrs.get('format')!r}, "
                             f"expected {MESH_FORMAT}); rebuild it with python -m solver mesh {case_file} -o {path}")
-    if ds.attrs["case_sha256"] != file_sha256(case_file):
+    if ds.attrs["case_sha256"] != sha256_of([case_file], names=False):
         raise MeshFileError(f"{path}: built from another case file than {case_file} (its SHA-256 differs); "
                             f"rebuild it with python -m solver mesh {case_file} -o {path}")
     return mesh_from_dataset(ds)
