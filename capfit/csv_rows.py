@@ -7,6 +7,7 @@ numbers only; these sheets allow empty cells in plans and zero where the quantit
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 
 from solver.validation import in_interval, interval
@@ -44,6 +45,11 @@ def read_rows(path, columns, what: str, error, units: str = "") -> list[tuple[in
     return rows
 
 
+#: a plain decimal number, as a spreadsheet writes it (sign, digits, point, exponent); also inf/nan,
+#: so that those get the range's message
+_DECIMAL = re.compile(r"[+-]?(?:(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?|inf|infinity|nan)", re.IGNORECASE)
+
+
 def number(rec: dict, col: str, where: str, error, lo: float = 0.0, hi: float = math.inf,
            lo_open: bool = False, empty_ok: bool = False) -> float:
     """The cell ``col`` of row ``rec`` as a finite number in [lo, hi] ((lo, hi] with lo_open); an
@@ -52,10 +58,10 @@ def number(rec: dict, col: str, where: str, error, lo: float = 0.0, hi: float = 
     s = rec[col]
     if s == "" and empty_ok:
         return math.nan
-    try:
-        v = float(s)
-    except ValueError:
+    # Python's float() also reads "1_5" as 15 and non-ASCII digits: a CSV number is plain decimal
+    if not _DECIMAL.fullmatch(s):
         raise error(f"{where}, column {col}: {s!r} is not a number") from None
+    v = float(s)
     if not math.isfinite(v) or not in_interval(v, lo, hi, lo_open):
         raise error(f"{where}, column {col}: {s} outside {interval(lo, hi, lo_open)}")
     return v

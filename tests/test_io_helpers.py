@@ -152,3 +152,20 @@ def test_sha256_of_files_and_of_one_file(tmp_path):
     assert digests == [expected, expected]          # names relative to root: the checkout's place is not hashed
     one = tmp_path / "one" / "sub" / "b.bin"
     assert sha256_of([one], names=False) == hashlib.sha256(one.read_bytes()).hexdigest()   # as sha256sum
+
+
+def test_csv_numbers_are_plain_decimals():
+    """A CSV cell is read as a spreadsheet writes numbers: Python's own literals ("1_5" is 15 to
+    float()) and non-ASCII digits are refused with the file, line and column."""
+    from capfit.csv_rows import number
+
+    class Bad(ValueError):
+        pass
+
+    for cell, value in (("1.5", 1.5), ("-2", -2.0), ("3e-3", 0.003), (".5", 0.5), ("5.", 5.0)):
+        assert number({"c": cell}, "c", "f.csv, line 2", Bad, lo=-10) == value
+    for cell in ("1_5", "\u0661\u0662", "0x10", "1e5x", "1,5"):
+        with pytest.raises(Bad, match=r"f\.csv, line 2, column c: .* is not a number"):
+            number({"c": cell}, "c", "f.csv, line 2", Bad, lo=-10)
+    with pytest.raises(Bad, match=r"column c: nan outside"):
+        number({"c": "nan"}, "c", "f.csv, line 2", Bad, lo=-10)
