@@ -10,7 +10,7 @@ import argparse
 import importlib
 import sys
 
-#: module (relative to capfit) -> provides add_parser(subparsers)
+#: the modules of the subcommands, each providing add_parser(subparsers)
 SUBCOMMANDS = ("capfit.measure_cli", "capfit.synth_cli", "capfit.material_cli", "capfit.abaqus_cli",
                "capfit.rsm_cli", "capfit.labtests_cli",
                "capfit.press_cli")
