@@ -1,0 +1,31 @@
+"""When `python -m solver` may go through the warm solver process (solver/server.py); the served
+runs themselves are tested on the coarse workflow in tests/test_workflow.py."""
+import os
+
+from solver.server import _identity, address, enabled
+
+BASE = {"NUMBA_CACHE_DIR": ".numba_cache/x", "PATH": "/usr/bin"}
+
+
+def test_only_local_runs_with_a_numba_cache_are_served():
+    assert enabled(["run", "case.yaml"], BASE)
+    assert not enabled(["run", "case.yaml"], {**BASE, "SLURM_JOB_ID": "17"})      # cluster jobs: their own
+    assert not enabled(["run", "case.yaml"], {**BASE, "CAPFIT_SOLVER_SERVER": "0"})
+    assert enabled(["run", "case.yaml"], {**BASE, "CAPFIT_SOLVER_SERVER": "1"})
+    assert not enabled(["run", "case.yaml"], {"PATH": "/usr/bin"})                  # no cache folder
+    assert not enabled(["mesh", "case.yaml"], BASE) and not enabled([], BASE)
+
+
+def test_the_address_carries_the_identity(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    env = {**BASE, "NUMBA_CACHE_DIR": "cache", "MKL_NUM_THREADS": "1"}
+    me = _identity(env)
+    # a relative cache folder and its absolute form are one server
+    assert me == _identity({**env, "NUMBA_CACHE_DIR": str(tmp_path / "cache")})
+    assert me["env"]["NUMBA_CACHE_DIR"] == os.path.realpath(tmp_path / "cache")
+    assert address("cache", me) == address(str(tmp_path / "cache"), me)
+    # other thread counts or PYTHONPATH: another server
+    for other in ({**env, "MKL_NUM_THREADS": "2"}, {**env, "PYTHONPATH": str(tmp_path)}):
+        assert address("cache", _identity(other)) != address("cache", me)
+    # variables no library reads at load time do not matter
+    assert _identity({**env, "PATH": "/bin", "HOME": "/root"}) == me
