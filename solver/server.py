@@ -44,6 +44,8 @@ import sys
 KERNEL_ENV = ("NUMBA_CACHE_DIR", "NUMBA_NUM_THREADS", "NUMBA_OPT", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS",
               "MKL_NUM_THREADS", "PYTHONPATH", "PYTHONHASHSEED")
 IDLE_S = 30.0
+#: seconds a client waits for the server to accept or refuse its request
+HANDSHAKE_S = 20.0
 #: the first line a served run writes to its standard error
 SERVED = "run in the warm solver process"
 #: how a refused run says why (then the names of what differs)
@@ -114,6 +116,7 @@ def run_remotely(argv) -> int | None:
         os.umask(umask)
         request = json.dumps({"argv": list(argv), "cwd": os.getcwd(), "environ": dict(os.environ), "umask": umask,
                               **me}).encode()
+        sock.settimeout(HANDSHAKE_S)    # a server that does not answer (stopped, stuck): run here
         socket.send_fds(sock, [_HEADER.pack(len(request)) + request], [0, 1, 2])
         answer = _recv_exactly(sock, 2)
         if answer != b"OK":
@@ -129,6 +132,7 @@ def run_remotely(argv) -> int | None:
             raise SystemExit(128 + signum)
 
         signal.signal(signal.SIGTERM, _leave)
+        sock.settimeout(None)           # the run itself may take as long as it takes
         reply = _recv_exactly(sock, _STATUS.size)
         return None if reply is None else _STATUS.unpack(reply)[0]
     except OSError:

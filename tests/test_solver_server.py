@@ -29,3 +29,24 @@ def test_the_address_carries_the_identity(tmp_path, monkeypatch):
         assert address("cache", _identity(other)) != address("cache", me)
     # variables no library reads at load time do not matter
     assert _identity({**env, "PATH": "/bin", "HOME": "/root"}) == me
+
+
+def test_a_server_that_does_not_answer_leaves_the_run_to_the_job(tmp_path, monkeypatch):
+    """A listener at the address that never answers (a stopped or stuck server): the client gives
+    up after the handshake time and runs the command itself (run_remotely returns None)."""
+    import socket
+    import time
+
+    from solver import server
+
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.delenv("SLURM_JOB_ID", raising=False)
+    monkeypatch.delenv("CAPFIT_SOLVER_SERVER", raising=False)
+    monkeypatch.setattr(server, "HANDSHAKE_S", 0.5)
+    with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as mute:
+        mute.bind(address(str(tmp_path / "cache"), _identity(os.environ)))
+        mute.listen(1)
+        t0 = time.monotonic()
+        assert server.run_remotely(["run", "case.yaml"]) is None
+        assert 0.4 < time.monotonic() - t0 < 10
