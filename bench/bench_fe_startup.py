@@ -55,7 +55,7 @@ def main() -> None:
     parser.add_argument("--runs", type=int, default=7)
     parser.add_argument("--case", default="config/tests/ring-coarse.yaml")
     args = parser.parse_args()
-    from capfit.workflow_io import solver_build
+    from solver import build as solver_build
     from solver.server import SERVED
 
     cache = ROOT / ".numba_cache" / solver_build()

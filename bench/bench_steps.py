@@ -34,7 +34,7 @@ import numpy as np
 import yaml
 
 from capfit.compare import area_average, at_step
-from solver.fe.case import load_case, with_design_values
+from solver.fe.case import EJECTION_SPAN, load_case, with_design_values
 from solver.fe.mesh import build_mesh
 from solver.fe.result import to_dataset
 from solver.fe.solve import solve
@@ -141,10 +141,11 @@ def summary(ds):
     loosening = np.asarray(ds["step_ev_pl"].sel(step="pressed"), float) - np.asarray(ds["ev_pl"], float)
     # the ejection's history: the force as the push starts (the sliding force) and where it peaks
     t = np.asarray(ds["time"], float)
-    push = (t > 2.0) & (t <= 3.0)
+    push = (t > EJECTION_SPAN[0]) & (t <= EJECTION_SPAN[1])
     lower = [k for k, n in enumerate(ds["punch"].values) if str(n).startswith("lower")]
     force = np.asarray(ds["punch_force"], float)[push][:, lower].sum(axis=1)
-    return {"eject_start": float(force[0]), "eject_peak_t": float(t[push][np.argmax(force)]),"axial": a["springback_axial_percent"], "radial": a["springback_radial_percent"],
+    return {"eject_start": float(force[0]), "eject_peak_t": float(t[push][np.argmax(force)]),
+            "axial": a["springback_axial_percent"], "radial": a["springback_radial_percent"],
             "eject": a["ejection_force_max_kN"], "crack": a["crack_risk_elements"], "n_el": ds.sizes["element"],
             "rms": float(np.sqrt(np.mean(d ** 2))), "max": float(np.abs(d).max()), "mean": float(d.mean()),
             "loosen_min": float(loosening.min()), "loosen_max": float(loosening.max()),

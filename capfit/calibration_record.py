@@ -10,13 +10,13 @@ from pathlib import Path
 
 import yaml
 
-from solver.atomic_io import write_text_atomic
+from solver.atomic_io import sha256_of, write_text_atomic
 
 from .estimate.gauss_newton import GaussNewton
 from .estimate.loading import load_optimiser
 from .estimate.report import calibration_entries
 from .rsm.report import rsm_entries
-from .workflow_io import point_string, sha256_of, to_builtins
+from .workflow_io import point_string, to_builtins
 
 #: the packages whose versions calibration.yaml records
 RECORDED_PACKAGES = ("dpc-capfit", "numpy", "scipy", "numba", "xarray", "snakemake")

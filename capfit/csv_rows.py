@@ -60,7 +60,7 @@ def number(rec: dict, col: str, where: str, error, lo: float = 0.0, hi: float = 
         return math.nan
     # Python's float() also reads "1_5" as 15 and non-ASCII digits: a CSV number is plain decimal
     if not _DECIMAL.fullmatch(s):
-        raise error(f"{where}, column {col}: {s!r} is not a number") from None
+        raise error(f"{where}, column {col}: {s!r} is not a number")
     v = float(s)
     if not math.isfinite(v) or not in_interval(v, lo, hi, lo_open):
         raise error(f"{where}, column {col}: {s} outside {interval(lo, hi, lo_open)}")

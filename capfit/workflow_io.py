@@ -1,15 +1,15 @@
 """Small I/O helpers shared by the optimisers and the workflow scripts: JSON-plain data, strict
-JSON files, figures written atomically, the run keys of design points and file checksums."""
+JSON files, figures written atomically and the run keys of design points (file checksums and the
+solver build: ``solver.atomic_io.sha256_of``, ``solver.build``)."""
 from __future__ import annotations
 
 import json
 import math
 from collections.abc import Mapping
-from pathlib import Path
 
 import numpy as np
 
-from solver.atomic_io import sha256_of, write_text_atomic  # noqa: F401  (sha256_of: for the workflow)
+from solver.atomic_io import write_text_atomic
 from solver.validation import name_value_pairs
 
 
@@ -41,15 +41,6 @@ def to_builtins(obj, *, nonfinite_to_none: bool):
         raise ValueError(f"value of type {type(v).__name__} cannot be stored (allowed: mappings, lists, "
                          "tuples, numpy arrays, str, bool, int, float, None and numpy scalars)")
     return convert(obj)
-
-
-def solver_build() -> str:
-    """Version and source hash of the solver package: part of every FE run key and the workflow's
-    numba cache folder (``.numba_cache/<build>``)."""
-    import solver
-
-    root = Path(solver.__file__).parent
-    return f"{solver.__version__}-{sha256_of(sorted(root.rglob('*.py')), root)[:10]}"
 
 
 def write_json(path, obj) -> None:

@@ -6,7 +6,8 @@ their cache.  The server pays that once:
 
 - it imports the solver, loads the kernels (the ``solver warm`` run), and listens on an
   abstract unix socket named after its ``NUMBA_CACHE_DIR`` and its identity: the variables read
-  when a library loads (``KERNEL_ENV``), the Python executable and the solver's source;
+  when a library loads (``KERNEL_ENV``), the Python executable and the solver's build
+  (``solver.build``: version and source hash, as names the numba cache);
 - a ``python -m solver run`` that finds it sends its arguments, working directory,
   environment and standard streams (their file descriptors);
 - the server forks a child, which runs the command as the client would have, in the client's
@@ -61,19 +62,6 @@ def address(cache_dir: str, identity: dict) -> str:
     return f"\0capfit-solver-{os.getuid()}-{hashlib.sha1(key.encode()).hexdigest()[:24]}"
 
 
-def fingerprint() -> str:
-    """The solver's source as the server loaded it: its .py files' paths, sizes and mtimes."""
-    root = os.path.dirname(os.path.abspath(__file__))
-    h = hashlib.sha1()
-    for folder, dirs, files in sorted(os.walk(root)):
-        dirs.sort()
-        for name in sorted(files):
-            if name.endswith(".py"):
-                st = os.stat(os.path.join(folder, name))
-                h.update(f"{folder}/{name}:{st.st_size}:{st.st_mtime_ns};".encode())
-    return h.hexdigest()
-
-
 #: the path-valued ones, compared as real paths (the workflow gives the cache folder relative to
 #: the working directory)
 _PATH_ENV = ("NUMBA_CACHE_DIR", "PYTHONPATH")
@@ -85,7 +73,9 @@ def _identity(env) -> dict:
     for k in _PATH_ENV:
         if values[k]:
             values[k] = os.pathsep.join(os.path.realpath(p or ".") for p in values[k].split(os.pathsep))
-    return {"env": values, "python": os.path.realpath(sys.executable), "source": fingerprint()}
+    from . import build
+
+    return {"env": values, "python": os.path.realpath(sys.executable), "source": build()}
 
 
 def enabled(argv, env=os.environ) -> bool:

@@ -139,7 +139,7 @@ def test_write_json_refuses_nan_and_writes_nothing(tmp_path):
 def test_sha256_of_files_and_of_one_file(tmp_path):
     import hashlib
 
-    from capfit.workflow_io import sha256_of
+    from solver.atomic_io import sha256_of
 
     digests = []
     for where in ("one", "two"):

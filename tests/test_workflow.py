@@ -106,7 +106,7 @@ def test_fe_jobs_fork_the_warm_solver_process_bit_identical(coarse, tmp_path):
     (CAPFIT_SOLVER_SERVER=0) writes the same result, every float variable equal."""
     import xarray as xr
 
-    from capfit.workflow_io import solver_build
+    from solver import build as solver_build
     from solver.server import SERVED
 
     wd, _, _ = coarse
@@ -145,7 +145,7 @@ def test_warm_solver_process_kills_an_abandoned_run_and_keeps_environments_apart
     """A served job killed mid-run (as by a Snakemake timeout) takes its run with it: the child
     is gone and no result written.  A served run writes with the job's umask.  Jobs whose thread settings differ from the server's are never
     served by it: they get a server of their own."""
-    from capfit.workflow_io import solver_build
+    from solver import build as solver_build
     from solver.server import REFUSED, SERVED
 
     wd, _, _ = coarse

@@ -17,10 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..compare import measurement_matrix
-
-
-def _key(point: dict) -> tuple:
-    return tuple(sorted(point.items()))
+from ..workflow_io import point_string
 
 
 def photo_mean_variance(map_ds) -> float:
@@ -41,10 +38,10 @@ def identifiability(compares: list[dict], map_ds, truth: dict, steps: dict, grid
     (len(grid R), len(grid alpha))).  A failed FE run needed for the sensitivities raises
     RuntimeError with its point and reason.
     """
-    runs = {_key(v["point"]): v for v in compares}
+    runs = {point_string(v["point"]): v for v in compares}
 
     def sim_at(point):
-        v = runs[_key(point)]
+        v = runs[point_string(point)]
         if v["status"] != "ok":
             raise RuntimeError(f"FE run at {point} failed: {v.get('reason')}")
         return np.asarray(v["sim"], float)
@@ -73,8 +70,8 @@ def identifiability(compares: list[dict], map_ds, truth: dict, steps: dict, grid
            "least_squares": summary(J), "pearson_r": summary(Jc)}
     points = [{"R": r, "alpha": a} for r in grid["R"] for a in grid["alpha"]]
     shape = (len(grid["R"]), len(grid["alpha"]))
-    ssr = np.array([runs[_key(g)].get("ssr", np.nan) for g in points], float).reshape(shape)
-    rr = np.array([runs[_key(g)].get("r") or np.nan for g in points], float).reshape(shape)
+    ssr = np.array([runs[point_string(g)].get("ssr", np.nan) for g in points], float).reshape(shape)
+    rr = np.array([runs[point_string(g)].get("r") or np.nan for g in points], float).reshape(shape)
     doc["grid_minimum_ssr"] = points[int(np.nanargmin(ssr))]
     doc["grid_maximum_r"] = points[int(np.nanargmax(rr))]
     return doc, {"ssr": ssr, "r": rr}

@@ -10,7 +10,9 @@ import yaml
 from snakemake.utils import validate
 
 from capfit.config_check import ConfigError, check_config, schema_error
-from capfit.workflow_io import point_string, sha256_of, solver_build, write_json
+from capfit.workflow_io import point_string, write_json
+from solver import build as solver_build
+from solver.atomic_io import sha256_of
 from solver.atomic_io import write_text_atomic
 
 
