@@ -59,7 +59,8 @@ rule all:
         NUMBA_READY,
         f"{OUT}/calibration.yaml",
         f"{OUT}/evaluations.csv",
-        f"{OUT}/verification.yaml",
+        # the verification part is optional (config key verification)
+        [f"{OUT}/verification.yaml"] if VERIFICATION else [],
         f"{OUT}/plots/maps.png",
         FIRST_PAGE,
         RECOMPARE,

@@ -11,7 +11,7 @@ busy = sum of job seconds / 2, an estimate: jobs do not always run two at a time
 the FE evaluations used against the seed's 16.  Goal: <= 3 minutes.  And issue 16's ratios:
 wall against 1.3 x (sum of the solver's wall times / 2 + the numba compile), fresh copy, and
 with --warm, a second run in the same copy with its results removed and the numba cache kept,
-against 1.3 x the solver's sum / 2 + 10 s.  --no-server runs the FE jobs without the warm
+against 1.3 x the solver's sum / 2 + 10 s (in seconds).  --no-server runs the FE jobs without the warm
 solver process (fe.server false).
 """
 from __future__ import annotations
@@ -78,7 +78,9 @@ def main() -> None:
         shutil.rmtree(wd / ".snakemake", ignore_errors=True)
         wall = run_workflow(wd, not args.no_server)
         solver_s = report(wd, wall, "rerun with a warm numba cache")
-        print(f"  issue 16: wall / (solver sum / 2 + 10 s) = {wall / (solver_s / 2 + 10):.2f} (goal <= 1.3)")
+        goal = 1.3 * solver_s / 2 + 10
+        print(f"  issue 16: wall {wall:.1f} s against 1.3 x solver sum / 2 + 10 s = {goal:.1f} s"
+              f" ({'met' if wall <= goal else 'not met'})")
     if not args.keep:
         shutil.rmtree(wd)
 
@@ -104,8 +106,9 @@ def report(wd: Path, wall: float, what: str) -> float:
     other = sum(v for k, v in seconds.items() if k not in ("fe_run", "virtual_experiment", "measure", "warm_numba"))
     print(f"  other jobs:   {other:7.1f} s ({', '.join(f'{k} {v:.1f}' for k, v in sorted(seconds.items()) if k not in ('fe_run', 'virtual_experiment', 'measure', 'warm_numba'))})")
     print(f"  Snakemake overhead (wall - job seconds / 2 cores): {wall - busy:.1f} s")
-    print(f"FE evaluations of the calibration: {cal['fe_evaluations']} (the seed's HyperStudy run: 16),"
-          f" rounds {cal['rounds']}, stopping: {cal['stopping_reason']}")
+    print(f"FE evaluations of the calibration: {cal['fe_evaluations_total']} ({cal['fe_evaluations']} searching,"
+          f" {cal['mesh_check_evaluations']} in the mesh check; the seed's HyperStudy run: 16), rounds {cal['rounds']},"
+          f" stopping: {cal['stopping_reason']}; mesh check: {cal['mesh_check_stopping_reason']}")
     served = sum(SERVED in log.read_text() for log in wd.glob("results/runs/*/*/run.log"))
     print(f"  FE jobs served by the warm solver process: {served}")
     return solver_s

@@ -36,6 +36,8 @@ PRESS_PLAN = "data/ring/press_plan.csv"
 PLAN = PhotoPlan((7.35, 11.2), (15.5, 23.25), (0.77, 0.775))
 BOUNDS = {"R": (0.01, 1.5), "alpha": (0.01, 0.22), "mu": (0.05, 0.35)}
 START = {"R": 0.3, "alpha": 0.05, "mu": 0.12}
+#: issue 12's efficiency goal: FE evaluations from the default start, by number of parameters
+EFFICIENCY_GOAL = {1: 6, 2: 15, 3: 25}
 
 
 def main() -> None:
@@ -91,6 +93,12 @@ def main() -> None:
     print(f"\n{n} replicates, {time.perf_counter() - t0:.0f} s; FE runs per calibration: median "
           f"{int(np.median(evals))}, max {max(evals)} on the search mesh; median {int(np.median(evals_fine))}, "
           f"max {max(evals_fine)} on the refined mesh; total median {int(np.median(np.add(evals, evals_fine)))}")
+    totals = np.add(evals, evals_fine)
+    goal = EFFICIENCY_GOAL.get(len(names))
+    if goal is not None:
+        print(f"FE runs in all (both meshes) within issue 12's goal for {len(names)} parameter(s) (<= {goal}): "
+              f"{int(np.sum(totals <= goal))} of {n}, total max {int(totals.max())}"
+              + ("" if START == starts[0] else " (these searches did not start at the config's start)"))
     for nm in names:
         print(f"coverage of {nm}: {np.mean(hits[nm]):.3f} (all intervals), "
               f"{np.mean(ident_hits[nm]) if ident_hits[nm] else float('nan'):.3f} over the "

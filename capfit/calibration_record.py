@@ -60,8 +60,12 @@ def calibration_document(opt, fine, params, rounds: int, checksums, lab_model=No
         "fe_evaluations": opt.n_evaluations,
         "fe_failed": sum(e["status"] != "ok" for e in opt.state["evaluations"]),
         "mesh_check_evaluations": fine.n_evaluations if fine is not None else 0,
+        # every FE run of the calibration, both searches (issue 12's count)
+        "fe_evaluations_total": opt.n_evaluations + (fine.n_evaluations if fine is not None else 0),
         "rounds": rounds,
         "stopping_reason": opt.stopping_reason,
+        # why the search whose estimate is reported (the mesh check's, when it ran) stopped
+        "mesh_check_stopping_reason": fine.stopping_reason if fine is not None else None,
         "warnings": entries["warnings"],
         "provenance": {"software": {pkg: metadata.version(pkg) for pkg in RECORDED_PACKAGES},
                        "inputs_sha256": {str(f): sha256_of([f], names=False) for f in checksums}},

@@ -131,9 +131,11 @@ def _press_record(cal, case, path, key, require_values=True):
     try:
         readings = read_press_record(path, punch_names=names, require_values=require_values)
     except PressRecordError as exc:
-        hint = "" if "ejection" in case.steps else " (an ejection row needs steps [pressing, unloading, ejection])"
+        ejection_row = f"{EJECTION!r} is not a punch" in str(exc)
+        hint = " (an ejection row needs steps [pressing, unloading, ejection])" if ejection_row else ""
         raise ConfigError(f"config calibration.{key}: {exc}{hint}") from None
     for rd in readings:
+        _punch_pressure(case, rd, path, key)
         if rd.punch == EJECTION:
             travel = case.ejection_travel
             if rd.displacement > travel + 1e-9:
@@ -149,6 +151,39 @@ def _press_record(cal, case, path, key, require_values=True):
             raise ConfigError(f"config calibration.press_record: {cal['press_record']}, line {rd.line}, column "
                               f"displacement_mm: {rd.displacement:g} mm is beyond the stroke of {rd.punch} "
                               f"({stroke:g} mm in {cal['fe_case']})")
+
+
+#: MPa: a mean punch pressure above this is a force in other units (N for kN); compaction tools
+#: stand about 2000 MPa, and the lab tests' stresses are checked against the same figure
+MAX_PUNCH_PRESSURE = 5000.0
+
+
+def _face_area(case, punch) -> float:
+    """Face area (mm2, the whole part's) of a punch, or of the lower punches together for ``ejection``."""
+    import math
+
+    from capfit.press import EJECTION
+
+    if punch == EJECTION:
+        return sum(_face_area(case, n) for n in case.punch_names if n.startswith("lower"))
+    k = int(punch.split("_")[1])
+    geometry = getattr(case, "geometry", None)
+    if hasattr(geometry, "region_areas"):                # prismatic: the region's area, mirror images included
+        return float(geometry.region_areas()[k]) / geometry.area_fraction
+    col = case.columns[k]
+    return math.pi * (col.r1 ** 2 - col.r0 ** 2)
+
+
+def _punch_pressure(case, rd, path, key) -> None:
+    """Refuse a reading whose force is an impossible mean pressure on its punch's face (wrong units)."""
+    if not rd.force == rd.force:          # a plan's empty force
+        return
+    area = _face_area(case, rd.punch)
+    pressure = 1000.0 * rd.force / area if area > 0 else 0.0
+    if pressure > MAX_PUNCH_PRESSURE:
+        raise ConfigError(f"config calibration.{key}: {path}, line {rd.line}, column force_kN: {rd.force:g} kN on "
+                          f"{rd.punch} (face {area:.4g} mm2) is a mean pressure of {pressure:.4g} MPa, above "
+                          f"{MAX_PUNCH_PRESSURE:g} MPa: give the force in kN (a force in N is 1000 times too large)")
 
 
 def _section(case):

@@ -18,7 +18,8 @@ def read_rows(path, columns, what: str, error, units: str = "") -> list[tuple[in
     with ``#`` and blank lines skipped; ``error`` the exception class; ``what`` names the file kind."""
     path = Path(path)
     try:
-        text = path.read_text()
+        # utf-8-sig: a spreadsheet's "CSV UTF-8" starts with a byte-order mark, invisible in a message
+        text = path.read_text(encoding="utf-8-sig")
     except (OSError, UnicodeDecodeError) as exc:
         raise error(f"{path}: cannot read the {what} ({exc})") from None
     lines = [(i, ln) for i, ln in enumerate(text.splitlines(), start=1)

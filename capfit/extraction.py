@@ -66,13 +66,15 @@ def plan_of_map(map_ds: xr.Dataset, **settings) -> dict:
     return make_plan(fp["index"], *(fp[k] for k in FOOTPRINT), **settings)
 
 
-def plan_from_manifest(manifest, case_file, **settings) -> dict:
+def plan_from_manifest(manifest, case_file, exclude=None, exclude_given_as="the config's measurement.exclude",
+                       **settings) -> dict:
     """The plan of a manifest's photos registered by a case file's ``measurement:`` (no image read):
-    the footprints ``python -m capfit measure`` gives the map of those photos."""
+    the footprints ``python -m capfit measure`` gives the map of those photos; ``exclude``: the
+    edge exclusion where the case file gives none (:func:`.measure.manifest.with_exclusion`)."""
     from .measure.densitymap_measure import photo_positions
-    from .measure.manifest import read_manifest, read_plan
+    from .measure.manifest import read_manifest, read_plan, with_exclusion
 
-    registration = read_plan(case_file)
+    registration = with_exclusion(read_plan(case_file), exclude, exclude_given_as)
     where = photo_positions(read_manifest(manifest, registration, check_images=False), registration)
     used = np.flatnonzero(~where["excluded"])
     ref = where["ref"]

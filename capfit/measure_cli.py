@@ -5,7 +5,7 @@ import sys
 from pathlib import Path
 
 from .measure.imaging import Segmentation
-from .measure.manifest import Plan, read_plan
+from .measure.manifest import Plan, read_plan, with_exclusion
 
 
 def segmentation_from(text: str, min_pore_area: int, background_order: int) -> Segmentation:
@@ -33,6 +33,9 @@ def add_parser(subparsers) -> None:
     src.add_argument("--case", help="case YAML with a measurement: mapping (registration, edges, exclusion)")
     src.add_argument("--theoretical-density", type=float, metavar="RHO",
                      help="g/cm3; the photo frame is taken as the section frame, no edge exclusion")
+    p.add_argument("--exclude", type=int, nargs=2, metavar=("COLUMNS", "ROWS"),
+                   help="edge exclusion where the case file gives none (the workflow's measurement.exclude); "
+                        "a different one in the case file is refused")
     p.add_argument("-o", "--output", required=True, help="map.nc to write")
     p.add_argument("--png", help="picture of the map (default: the output's name with .png)")
     p.add_argument("--threshold", default="isodata", help="isodata (default) | otsu | fixed:VALUE | rgb:R,G,B")
@@ -55,6 +58,8 @@ def run(args) -> int:
 
     if args.case:
         plan = read_plan(args.case)
+        if args.exclude is not None:
+            plan = with_exclusion(plan, dict(zip(("columns", "rows"), args.exclude)), "--exclude")
     else:
         if not 0 < args.theoretical_density <= 30:
             raise ValueError(f"--theoretical-density {args.theoretical_density}: allowed (0, 30] g/cm3")

@@ -81,7 +81,10 @@ definitions:
         additionalProperties: false
       exclude:
         type: object
-        description: Edge photos dropped next to physical edges of the section (never at symmetry lines).
+        description: >
+          Edge photos dropped next to physical edges of the section (never at symmetry lines).  With a
+          manifest it applies where the plan file gives no measurement.exclude; a different one there is
+          refused.
         properties:
           columns: {type: integer, minimum: 0, maximum: 10, default: 1}
           rows: {type: integer, minimum: 0, maximum: 10, default: 2}

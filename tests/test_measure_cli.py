@@ -251,3 +251,30 @@ def test_row_col_given_or_derived(work, capsys):
     np.testing.assert_array_equal(a["row"], np.repeat(np.arange(6), 5))
     _edit_manifest(work, lambda m: m.__setitem__("row", ["1"] * len(m)))
     _bad(work, capsys, "row and col must be both given on every line, or both left out")
+
+
+def test_the_configs_edge_exclusion_applies_where_the_plan_gives_none(tmp_path):
+    """The workflow passes its measurement.exclude: used by a plan file without one, accepted when
+    the same, refused when different (it was ignored without a word)."""
+    import dataclasses
+
+    import yaml
+
+    from capfit.measure.manifest import ManifestError, read_plan, with_exclusion
+
+    m = {"theoretical_density": 7.85, "edges": {"r": [7.35, 11.2], "z": [15.5, 23.25]},
+         "specimens": {"A": {"origin": [7.35, 23.25], "axes": [1, -1]}}}
+    bare, own = tmp_path / "bare.yaml", tmp_path / "own.yaml"
+    bare.write_text(yaml.safe_dump({"measurement": m}))
+    own.write_text(yaml.safe_dump({"measurement": {**m, "exclude": {"columns": 0, "rows": 1}}}))
+    applied = with_exclusion(read_plan(bare), {"columns": 1, "rows": 2}, "config calibration.measurement.exclude")
+    assert (applied.exclude_columns, applied.exclude_rows) == (1, 2)
+    same = with_exclusion(read_plan(own), {"columns": 0, "rows": 1}, "--exclude")
+    assert (same.exclude_columns, same.exclude_rows) == (0, 1)
+    with pytest.raises(ManifestError) as exc:
+        with_exclusion(read_plan(own), {"columns": 1, "rows": 2}, "config calibration.measurement.exclude")
+    msg = str(exc.value)
+    assert str(own) in msg and "{columns: 0, rows: 1}" in msg and "config calibration.measurement.exclude" in msg
+    # no edges declared: nothing to exclude next to, whatever the config says
+    no_edges = dataclasses.replace(read_plan(bare), edges=None)
+    assert with_exclusion(no_edges, {"columns": 1, "rows": 2}, "x").exclude_columns == 0

@@ -17,6 +17,13 @@ COARSE = "config/tests/ring-coarse.yaml"
 PLAN = PhotoPlan((7.35, 11.2), (15.5, 23.25), (0.77, 0.775))
 
 
+def test_a_spreadsheets_byte_order_mark_is_read_as_text(tmp_path):
+    """Excel's "CSV UTF-8" starts the file with a byte-order mark: the header still reads."""
+    path = tmp_path / "press.csv"
+    path.write_bytes(("\ufeff" + HEADER + "\n" + ROWS + "\n").encode("utf-8"))
+    assert [r.punch for r in read_press_record(path, punch_names=PUNCHES)] == ["upper_0", "upper_0"]
+
+
 @pytest.mark.parametrize("text, words", [
     ("", ["empty press record"]),
     (HEADER + "\n", ["header but no rows"]),
@@ -122,3 +129,18 @@ def test_wall_friction_mu_from_the_press_record():
         assert lo <= truth[name] <= hi and lo <= out["estimate"][name] <= hi, (name, out["interval"])
     # the press record pins the friction to a few hundredths
     assert out["interval"]["mu"][1] - out["interval"]["mu"][0] < 0.1
+
+
+def test_a_record_the_estimate_does_not_fit_is_a_warning():
+    """A press record (or lab tests) whose chi2 at the estimate is improbable for its sigma gets a
+    warning naming the worst reading and the likely causes; a fitted one none.  (A record in N
+    passed as kN once ended 'CONVERGED' on the bounds with no warning.)"""
+    from capfit.estimate.report import misfit_warnings
+
+    rows = [{"what": f"upper_0 at {d:g} mm", "value": 1.0, "sigma": 1.0, "residual_sigma": r}
+            for d, r in ((2, 0.4), (4, -1.1), (6, 0.7))]
+    assert misfit_warnings({"press": {"chi2": 1.86, "n": 3, "rows": rows}, "lab": None}) == []
+    rows[1]["residual_sigma"] = -38000.0
+    (w,) = misfit_warnings({"press": {"chi2": 1.44e9, "n": 3, "rows": rows}})
+    assert "press record's readings (calibration.press_record) are not fitted" in w and "upper_0 at 4 mm" in w
+    assert "-3.8e+04 sigma" in w and "units" in w

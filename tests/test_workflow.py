@@ -83,7 +83,9 @@ def test_end_to_end_recovers_R(coarse):
     assert disc["coarse_estimate"]["R"] + disc["shift"]["R"] == pytest.approx(R["value"], abs=0.02)
     assert R["discretisation_95"] == pytest.approx(1.25 * abs(disc["shift"]["R"]))
     rows = (wd / "results/coarse/evaluations.csv").read_text().strip().splitlines()
-    assert len(rows) - 1 == cal["fe_evaluations"] + cal["mesh_check_evaluations"]
+    assert len(rows) - 1 == cal["fe_evaluations"] + cal["mesh_check_evaluations"] == cal["fe_evaluations_total"]
+    # the reported estimate is the second search's: the record says why that search stopped too
+    assert cal["mesh_check_stopping_reason"].startswith("CONVERGED"), cal["mesh_check_stopping_reason"]
     ver = yaml.safe_load((wd / "results/coarse/verification.yaml").read_text())
     assert ver["status"] == "ok" and ver["parameters"]["R"] == R["value"] and ver["parameters"]["alpha"] == 0.09
     for png in ("maps", "surface", "objective", "verification_maps"):

@@ -142,6 +142,9 @@ def test_virtual_lab_plans_refused_at_start(tmp_path, demo, words):
     ("lab_tests", None, ["lab.csv", "cannot read"]),
     ("press_record", "punch,displacement_mm,force_kN,sigma_kN\nmiddle_0,2,20,1", ["column punch", "lower_0, upper_0"]),
     ("press_record", "punch,displacement_mm,force_kN,sigma_kN\nupper_0,9,20,1", ["beyond the stroke of upper_0"]),
+    # a force in N: 20,000 "kN" on the ring's upper punch is a mean pressure of about 88,000 MPa
+    ("press_record", "punch,displacement_mm,force_kN,sigma_kN\nupper_0,2,20000,400",
+     ["press.csv, line 2, column force_kN", "MPa", "in kN"]),
 ])
 def test_bad_lab_tests_and_press_records_refused_at_start(tmp_path, key, text, words):
     wd = workdir(tmp_path / "wd")
@@ -179,6 +182,56 @@ def test_photos_outside_the_section_refused_at_start(tmp_path):
         out[-2000:]
     assert "Traceback" not in out
     assert not (wd / "results/coarse").exists()
+
+
+def _manifest_case(wd: Path, images: int) -> Path:
+    """Two photos of specimen A listed in photos/manifest.csv inside the ring's section, ``images`` of
+    them on disk; the calibration reading them (config/tests/photos.yaml, a case of its own)."""
+    photos = wd / "photos"
+    photos.mkdir(exist_ok=True)
+    rows = ["image,specimen,x,y,width,height"] + [f"A_{k}.png,A,{x},0.4,0.77,0.775"
+                                                  for k, x in enumerate([0.385, 1.155])]
+    (photos / "manifest.csv").write_text("\n".join(rows) + "\n")
+    for k in range(images):
+        (photos / f"A_{k}.png").write_bytes(b"not read before the measurement")
+    (photos / "case.yaml").write_text(yaml.safe_dump({"measurement": {
+        "theoretical_density": 7.85, "edges": {"r": [7.35, 11.2], "z": [15.5, 23.25]},
+        "specimens": {"A": {"origin": [7.35, 23.25], "axes": [1, -1]}}}}))
+    cfg = yaml.safe_load((wd / CONFIG).read_text())
+    cfg["case"] = "photos"
+    cfg["calibration"]["measurement"] = {"manifest": "photos/manifest.csv", "plan": "photos/case.yaml"}
+    path = wd / "config/tests/photos.yaml"
+    path.write_text(yaml.safe_dump(cfg))
+    return path
+
+
+def test_a_missing_image_is_the_manifests_error_and_a_new_case_plans_at_its_first_run(tmp_path):
+    """A manifest naming an image that is not there is refused before any job, naming the manifest's
+    line (it was a traceback); with the image there, the first dry run of a new case with the target
+    calibration.yaml plans (it stopped on a checksum file Snakemake had looked for too early)."""
+    wd = workdir(tmp_path / "wd")
+    config = _manifest_case(wd, images=1)
+    code, out = _dry_run(wd, config=str(config.relative_to(wd)))
+    assert code != 0 and "photos/manifest.csv, line 3, column image: 'A_1.png' not found" in out, out[-2000:]
+    assert "Traceback" not in out
+    _manifest_case(wd, images=2)
+    code, out = _dry_run(wd, "results/photos/calibration.yaml", config=str(config.relative_to(wd)))
+    assert code == 0, out[-3000:]
+    assert "rule measure:" in out and "calibration_step" in out
+
+
+def test_a_config_without_a_verification_part_runs(tmp_path):
+    """verification is optional (the schema asks only for case and calibration): without it the
+    default target plans the calibration, its plots and the report's first page, and no
+    verification job (it was a KeyError in an input function)."""
+    wd = workdir(tmp_path / "wd")
+    (wd / "nover.yaml").write_text("verification: null\n")
+    proc = subprocess.run([sys.executable, "-m", "snakemake", "--cores", "2", "-n", "--configfile", CONFIG,
+                           "nover.yaml"], cwd=wd, capture_output=True, text=True, timeout=300)
+    out = proc.stdout + proc.stderr
+    assert proc.returncode == 0, out[-3000:]
+    assert "rule report_page:" in out and "rule plots:" in out
+    assert "rule verification:" not in out and "verification_maps" not in out
 
 
 def test_an_overlay_config_replaces_the_verification_part(tmp_path):

@@ -5,6 +5,35 @@ from .discretisation import mesh_check_summary
 from .gauss_newton import GaussNewton
 
 
+#: a known-noise block whose chi2 at the estimate is this improbable for its stated sigma is not fitted
+MISFIT_PROBABILITY = 1e-3
+BLOCK_WORDS = {"lab": ("material tests", "tests", "calibration.lab_tests"),
+               "press": ("press record's readings", "readings", "calibration.press_record")}
+
+
+def misfit_warnings(entries: dict) -> list[str]:
+    """A warning for each known-noise block (lab tests, press record) that the estimate does not fit:
+    chi2 above its chi2(n) quantile at 1 - MISFIT_PROBABILITY.  Wrong units, a sigma far too small or
+    an FE case that is not the part pressed give such a misfit, and the intervals then mean nothing."""
+    from scipy.stats import chi2 as chi2_dist
+
+    out = []
+    for name, (what, rows, key) in BLOCK_WORDS.items():
+        e = entries.get(name)
+        if not e or not e["n"]:
+            continue
+        limit = float(chi2_dist.isf(MISFIT_PROBABILITY, e["n"]))
+        if not e["chi2"] > limit:
+            continue
+        worst = max(e["rows"], key=lambda r: abs(r["residual_sigma"]))
+        out.append(f"the {what} ({key}) are not fitted at the estimate: chi2 {e['chi2']:.4g} over {e['n']} {rows} "
+                   f"(above {limit:.3g}, which readings with the stated sigma pass with probability "
+                   f"{1 - MISFIT_PROBABILITY:.3g}); the worst, {worst['what']}, is off by "
+                   f"{worst['residual_sigma']:+.3g} sigma.  Check the units, the sigma and that the FE case is "
+                   "the part measured: the intervals assume the model fits")
+    return out
+
+
 def _known_entries(opt, summ, name):
     """A known-noise block's fit at the estimate (lab tests, press record): per row its label,
     value, sigma and residual (in sigma)."""
@@ -115,7 +144,9 @@ def calibration_entries(opt: GaussNewton, precision=None, fine: GaussNewton | No
     pe = summ.get("pure_error_variance")
     fit["specimen_sd"] = pe ** 0.5 if pe is not None else None
     fit["specimen_sd_dof"] = summ.get("pure_error_dof")
+    known = {"lab": _known_entries(opt, summ, "lab"), "press": _known_entries(opt, summ, "press")}
+    warnings += misfit_warnings(known)
     return {"parameters": params, "correlation": summ.get("correlation"), "determined": determined,
             "offset": summ.get("offset"), "fit": fit, "discretisation": summ.get("discretisation"),
-            "lab_tests": _known_entries(opt, summ, "lab"), "press_record": _known_entries(opt, summ, "press"),
+            "lab_tests": known["lab"], "press_record": known["press"],
             "warnings": warnings, "estimator": opt}

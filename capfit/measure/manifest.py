@@ -26,7 +26,7 @@ A photo centre (x, y) maps to r = origin_r + axes[0] * x, z = origin_z + axes[1]
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -78,6 +78,7 @@ class Plan:
     axisymmetric: bool = False
     specimens: dict[str, Registration] | None = None
     source: str = "<command line>"
+    exclude_given: bool = False   # the case file gave measurement.exclude
 
     def registration(self, specimen: str) -> Registration:
         if self.specimens is None:
@@ -87,6 +88,25 @@ class Plan:
     def physical(self, boundary: str) -> bool:
         """Whether a region boundary (r_min, r_max, z_min, z_max) is a physical edge."""
         return self.edges is not None and boundary not in self.symmetry
+
+
+def with_exclusion(plan: Plan, exclude: dict | None, given_as: str) -> Plan:
+    """The plan with an edge exclusion from elsewhere (the workflow's config, ``given_as`` naming it):
+    applied where the case file gives none and the plan has edges; the same one given twice is fine,
+    two different ones are refused (one place decides which photos count)."""
+    if exclude is None:
+        return plan
+    n_col, n_row = int(exclude["columns"]), int(exclude["rows"])
+    if plan.exclude_given:
+        if (n_col, n_row) != (plan.exclude_columns, plan.exclude_rows):
+            raise ManifestError(
+                f"{plan.source}: measurement.exclude {{columns: {plan.exclude_columns}, rows: {plan.exclude_rows}}} "
+                f"and {given_as} {{columns: {n_col}, rows: {n_row}}} differ: give the edge exclusion in one "
+                "place (or the same in both)")
+        return plan
+    if plan.edges is None:
+        return plan            # no physical edges declared: nothing to exclude next to
+    return replace(plan, exclude_columns=n_col, exclude_rows=n_row)
 
 
 def read_plan(case_path: str | Path) -> Plan:
@@ -149,7 +169,7 @@ def read_plan(case_path: str | Path) -> Plan:
             bulk_density=None if bulk is None else v.number(f"{key}.bulk_density", bulk, 0.0, rho, lo_open=True,
                                                             unit="g/cm3", note="(at most theoretical_density)"))
     return Plan(theoretical_density=rho, tolerance=tol, edges=edges, symmetry=tuple(symmetry),
-                exclude_columns=n_col, exclude_rows=n_row,
+                exclude_columns=n_col, exclude_rows=n_row, exclude_given=bool(m.get("exclude")),
                 axisymmetric=v.boolean("measurement.axisymmetric", m.get("axisymmetric", False)),
                 specimens=regs, source=src)
 

@@ -35,7 +35,7 @@ def read_sheet(path, kind: str) -> pd.DataFrame:
     required, optional = SHEETS[kind]
     path = Path(path)
     try:
-        frame = pd.read_csv(path, dtype=str, skipinitialspace=True, comment="#")
+        frame = pd.read_csv(path, dtype=str, skipinitialspace=True, comment="#", encoding="utf-8-sig")
     except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError) as exc:
         raise ReductionError(f"{path}: cannot read the {kind} sheet ({exc})") from None
     frame.columns = [c.strip() for c in frame.columns]

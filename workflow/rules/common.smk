@@ -52,6 +52,7 @@ CASE = config["case"]
 OUT = f"results/{CASE}"
 RUNS = "results/runs"              # FE runs of every case, keyed by content: reused across cases and reruns
 ROLES = [r for r in ("calibration", "verification") if r in config]
+VERIFICATION = "verification" in config   # a second part to verify the calibration on (optional)
 
 CAL = config["calibration"]
 NAMES = list(CAL["parameters"])    # calibrated parameters, in config order
@@ -224,9 +225,18 @@ def micrograph_checksum(role):
 
     m = measurement(role)
     manifest = Path(m["manifest"])
-    table = pd.read_csv(manifest)
-    files = [manifest] + [manifest.parent / f for col in ("image", "mask") if col in table
-                          for f in table[col].dropna()]
+    table = pd.read_csv(manifest, encoding="utf-8-sig")
+    files = [manifest]
+    for col in ("image", "mask"):
+        if col not in table:
+            continue
+        for row, name in table[col].dropna().items():
+            f = manifest.parent / str(name)
+            if not f.is_file():
+                # before any job: a missing image is the manifest's error, not a traceback
+                sys.exit(f"error in {manifest}, line {row + 2}, column {col}: {str(name)!r} not found "
+                         f"(looked for {f}; names are relative to the manifest's folder)")
+            files.append(f)
     path = f"{OUT}/{role}/micrographs.sha256"
     write_if_changed(path, sha256_of(files) + "\n")
     return path
@@ -257,7 +267,8 @@ def _measurement_plan(role, stamps):
         from capfit.measure.manifest import ManifestError
 
         try:
-            plan = plan_from_manifest(m["manifest"], m["plan"], **settings)
+            plan = plan_from_manifest(m["manifest"], m["plan"], exclude=m["exclude"],
+                                      exclude_given_as=f"config {role}.measurement.exclude", **settings)
         except ManifestError as exc:      # before any job: the photos' positions are the plan
             refuse(f"{role}.measurement: {exc}")
     else:
@@ -307,8 +318,31 @@ def measure_inputs(wc):
 
 def measure_args(wc, input):
     if "manifest" in input.keys():
-        return f"{input.manifest} --case {input.plan}"
+        # the config's edge exclusion where the plan file gives none (a different one was refused)
+        ex = measurement(wc.role)["exclude"]
+        return f"{input.manifest} --case {input.plan} --exclude {ex['columns']} {ex['rows']}"
     return f"{input.folder}/manifest.csv --case {input.folder}/case.yaml"
+
+
+# ---- the report's verification part (optional) ---------------------------------------------------
+VERIFICATION_MAPS = f"{OUT}/plots/verification_maps.png"
+
+
+def verification_plot_inputs():
+    """The verification part's measured map and best comparison, when the config has that part."""
+    if not VERIFICATION:
+        return {}
+    return {"ver_map": f"{OUT}/verification/map.nc", "ver_compare": best_compare("verification")}
+
+
+def verification_plot_outputs():
+    if not VERIFICATION:
+        return {}
+    return {
+        "verification_maps": report(
+            VERIFICATION_MAPS, caption="../report/verification.rst", category="Verification"
+        )
+    }
 
 
 # ---- optimiser steps ----------------------------------------------------------------------------
@@ -535,3 +569,11 @@ if workflow.is_main_process:
         print(_line, file=sys.stderr)
         if _path not in RECOMPARE:
             RECOMPARE.append(_path)
+
+
+# the micrographs' checksums: after the plans' checks above (a refused plan writes nothing) and while the
+# workflow is read, before Snakemake looks for any job's inputs (written from an input function, the
+# first run of a new case found the file missing: Snakemake had already looked)
+for _role in ROLES:
+    if "manifest" in measurement(_role):
+        micrograph_checksum(_role)

@@ -24,19 +24,16 @@ rule plots:
         unpack(search_states),
         cal_map=f"{OUT}/calibration/map.nc",
         cal_compare=best_compare("calibration"),
-        ver_map=f"{OUT}/verification/map.nc",
-        ver_compare=best_compare("verification"),
+        **verification_plot_inputs(),
     output:
         maps=report(f"{OUT}/plots/maps.png", caption="../report/maps.rst", category="Calibration"),
         surface=report(f"{OUT}/plots/surface.png", caption="../report/surface.rst", category="Calibration"),
         objective=report(f"{OUT}/plots/objective.png", caption="../report/objective.rst", category="Calibration"),
-        verification_maps=report(
-            f"{OUT}/plots/verification_maps.png", caption="../report/verification.rst", category="Verification"
-        ),
+        **verification_plot_outputs(),
     params:
         # the map's horizontal axis: r of an axisymmetric part, s along a prismatic part's section
         cal_axis="section" if measurement("calibration").get("section") else "radius",
-        ver_axis="section" if "verification" in config and measurement("verification").get("section") else "radius",
+        ver_axis="section" if VERIFICATION and measurement("verification").get("section") else "radius",
     log:
         f"{OUT}/logs/plots.log",
     conda:
@@ -50,10 +47,13 @@ rule report_page:
     input:
         template=workflow.source_path("../report/first_page.rst"),
         calibration=f"{OUT}/calibration.yaml",
-        verification=f"{OUT}/verification.yaml",
         maps=f"{OUT}/plots/maps.png",
         surface=f"{OUT}/plots/surface.png",
-        verification_maps=f"{OUT}/plots/verification_maps.png",
+        **(
+            {"verification": f"{OUT}/verification.yaml", "verification_maps": VERIFICATION_MAPS}
+            if VERIFICATION
+            else {}
+        ),
     output:
         FIRST_PAGE,
     log:

@@ -124,8 +124,9 @@ def search_plots(searches, surface_out, objective_out):
     plt.close(fig)
 
 map_panels(sm.input.cal_map, sm.input.cal_compare, sm.output.maps, "calibration at the optimum", sm.params.cal_axis)
-map_panels(sm.input.ver_map, sm.input.ver_compare, sm.output.verification_maps, "verification part",
-           sm.params.ver_axis)
+if "ver_map" in sm.input.keys():       # the verification part is optional
+    map_panels(sm.input.ver_map, sm.input.ver_compare, sm.output.verification_maps, "verification part",
+               sm.params.ver_axis)
 if "fine_state" in sm.input.keys():
     from capfit.estimate.report import reported_search
 
