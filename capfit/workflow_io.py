@@ -60,3 +60,29 @@ def parse_point(text: str) -> dict:
     """Inverse of :func:`point_string`."""
     pairs = name_value_pairs(text.split("@"), f"design point {text!r} (name=value pairs joined by '@'):")
     return {name: float(value) for name, value in pairs.items()}
+
+
+#: the design values a truth field's attributes may carry (data/make_truth.py, solver results)
+TRUTH_VALUES = ("R", "alpha", "mu", "d", "beta", "K", "mu_scale", "hardening_scale")
+
+
+def measurement_source(measurement: dict | None) -> dict | None:
+    """What a part's measured map is, for its record: ``{'kind': 'micrographs', 'manifest': ...}``, or
+    ``{'kind': 'virtual experiment', 'truth': ..., 'truth_parameters': {...}}`` (the values read
+    from the truth file's attributes where it has them), from a config's ``measurement`` mapping."""
+    if measurement is None:
+        return None
+    if "manifest" in measurement:
+        return {"kind": "micrographs", "manifest": measurement["manifest"]}
+    demo = measurement.get("demo") or {}
+    out = {"kind": "virtual experiment"}
+    if "truth" in demo:
+        import xarray as xr
+
+        out["truth"] = demo["truth"]
+        with xr.open_dataset(demo["truth"]) as ds:
+            values = {k: float(ds.attrs[k]) for k in TRUTH_VALUES if k in ds.attrs}
+    else:
+        values = {k: float(v) for k, v in (demo.get("truth_parameters") or {}).items()}
+    out["truth_parameters"] = values
+    return out

@@ -83,8 +83,8 @@ definitions:
         type: object
         description: >
           Edge photos dropped next to physical edges of the section (never at symmetry lines).  With a
-          manifest it applies where the plan file gives no measurement.exclude; a different one there is
-          refused.
+          manifest, an exclusion given here applies where the plan file gives no measurement.exclude (a
+          different one there is refused); not given here, the plan file's decides.
         properties:
           columns: {type: integer, minimum: 0, maximum: 10, default: 1}
           rows: {type: integer, minimum: 0, maximum: 10, default: 2}

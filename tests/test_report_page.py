@@ -50,3 +50,27 @@ def test_rsm_run_with_an_unidentifiable_parameter_and_a_failed_verification(tmp_
 
 def test_significant_digits():
     assert [significant(x) for x in (0.870772, 1.38711, 12345.0, None)] == ["0.871", "1.39", "1.23e+04", "n/a"]
+
+
+def test_a_virtual_verification_part_and_none_are_said_so(tmp_path):
+    """A verification map that is a virtual experiment is called one, with its truth's values (an
+    overlay with a user's own data kept the bundled synthetic hub, 'verified' without a word); a
+    config without a verification part says that instead of the section."""
+    calibration = {
+        "case": "ring", "method": "rsm", "fixed": {}, "warnings": [],
+        "parameters": {"R": {"value": 1.2046, "interval_95": [0.677, 1.5], "identifiable": False,
+                             "reason": "its 95 % interval reaches the bounds", "advice": "add lab tests"}},
+        "at_best": {"r": 0.98, "ssr": 0.1, "rmse": 0.02, "bias": None, "n": 40},
+        "fe_evaluations": 10, "fe_failed": 0, "mesh_check_evaluations": 0, "stopping_reason": "MAXDES",
+    }
+    verification = {"fe_case": "hub.yaml", "status": "ok", "r": 0.947, "rmse": 0.03, "bias": 0.01, "n": 64,
+                    "measurement": {"kind": "virtual experiment", "truth": "data/hub/truth.nc",
+                                    "truth_parameters": {"R": 0.88, "alpha": 0.09}}}
+    html = published(calibration, verification, tmp_path)
+    assert "System Message" not in html, html
+    assert "virtual experiment" in html and "R = 0.88, alpha = 0.09" in html, html
+    assert "verification.measurement.manifest" in html
+    verification["measurement"] = {"kind": "micrographs", "manifest": "hub/manifest.csv"}
+    assert "virtual experiment" not in published(calibration, verification, tmp_path)
+    html = published(calibration, None, tmp_path)
+    assert "System Message" not in html and "names no verification part" in html, html

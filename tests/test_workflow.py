@@ -88,6 +88,7 @@ def test_end_to_end_recovers_R(coarse):
     assert cal["mesh_check_stopping_reason"].startswith("CONVERGED"), cal["mesh_check_stopping_reason"]
     ver = yaml.safe_load((wd / "results/coarse/verification.yaml").read_text())
     assert ver["status"] == "ok" and ver["parameters"]["R"] == R["value"] and ver["parameters"]["alpha"] == 0.09
+    assert ver["measurement"]["kind"] == "virtual experiment", ver["measurement"]   # said so on the first page
     for png in ("maps", "surface", "objective", "verification_maps"):
         assert (wd / f"results/coarse/plots/{png}.png").stat().st_size > 1000
     # every FE job ran a distinct key

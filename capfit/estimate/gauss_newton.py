@@ -230,6 +230,10 @@ class GaussNewton(StateOptimiser):
                         offset_info=(obs.count, obs._sim(raw), obs.bias(sim0), s2)
                         if obs.offset and not obs.scale else None,
                         profile=self._profile(c["point"], r, J, lab_model))
+        if obs.scale and "offset" not in out:
+            # the affine bias b + c f at the estimate (profiled, no standard error of its own)
+            b, c_scale = obs.nuisance(sim0)
+            out["offset"] = {"value": b, "scale": c_scale, "se": None}
         values = self._index[point_key(self.names, c["point"])]["values"]
         out["residual_variance"], out["chi2"], out["n"] = s2, values["wls"], obs.n
         for name, block in self.known_observables().items():

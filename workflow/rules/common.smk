@@ -41,6 +41,11 @@ drop_nulls(config)
 _problem = schema_error(config, SCHEMA)
 if _problem:
     refuse(_problem)
+# measurement.exclude as the config files give it, before the schema's default fills it in: with a
+# manifest, only an exclusion the config gives applies to the plan file (manifest_exclusion)
+EXCLUDE_GIVEN = {
+    role: "exclude" in ((config.get(role) or {}).get("measurement") or {}) for role in ("calibration", "verification")
+}
 validate(config, SCHEMA)
 try:
     check_config(config)
@@ -267,7 +272,7 @@ def _measurement_plan(role, stamps):
         from capfit.measure.manifest import ManifestError
 
         try:
-            plan = plan_from_manifest(m["manifest"], m["plan"], exclude=m["exclude"],
+            plan = plan_from_manifest(m["manifest"], m["plan"], exclude=manifest_exclusion(role),
                                       exclude_given_as=f"config {role}.measurement.exclude", **settings)
         except ManifestError as exc:      # before any job: the photos' positions are the plan
             refuse(f"{role}.measurement: {exc}")
@@ -316,11 +321,16 @@ def measure_inputs(wc):
     return {"folder": folder}
 
 
+def manifest_exclusion(role):
+    """The edge exclusion the config gives for a role's manifest, or None: the plan file's own then
+    decides (capfit.measure.manifest.with_exclusion; a different one in both was refused)."""
+    return measurement(role)["exclude"] if EXCLUDE_GIVEN[role] else None
+
+
 def measure_args(wc, input):
     if "manifest" in input.keys():
-        # the config's edge exclusion where the plan file gives none (a different one was refused)
-        ex = measurement(wc.role)["exclude"]
-        return f"{input.manifest} --case {input.plan} --exclude {ex['columns']} {ex['rows']}"
+        ex = manifest_exclusion(wc.role)
+        return f"{input.manifest} --case {input.plan}" + (f" --exclude {ex['columns']} {ex['rows']}" if ex else "")
     return f"{input.folder}/manifest.csv --case {input.folder}/case.yaml"
 
 
@@ -340,7 +350,7 @@ def verification_plot_outputs():
         return {}
     return {
         "verification_maps": report(
-            VERIFICATION_MAPS, caption="../report/verification.rst", category="Verification"
+            f"{OUT}/plots/verification_maps.png", caption="../report/verification.rst", category="Verification"
         )
     }
 

@@ -10,7 +10,9 @@ rule verification:
     output:
         f"{OUT}/verification.yaml",
     params:
-        fe_case=config["verification"]["fe_case"] if "verification" in config else None,
+        fe_case=config["verification"]["fe_case"] if VERIFICATION else None,
+        # what its map is: micrographs, or a virtual experiment (then of which truth)
+        measurement=lambda wc: measurement("verification") if VERIFICATION else None,
     log:
         f"{OUT}/logs/verification.log",
     conda:

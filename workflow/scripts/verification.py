@@ -3,6 +3,7 @@ import json
 
 import yaml
 
+from capfit.workflow_io import measurement_source
 from solver.atomic_io import write_text_atomic
 
 sm = snakemake  # noqa: F821  (injected by Snakemake)
@@ -18,4 +19,5 @@ if cmp["status"] == "ok":
 else:
     doc["reason"] = cmp.get("reason")
 doc["calibration"] = {k: cal["at_best"].get(k) for k in ("r", "ssr", "rmse")}
+doc["measurement"] = measurement_source(sm.params.measurement)
 write_text_atomic(sm.output[0], yaml.safe_dump(doc, sort_keys=False))
