@@ -220,6 +220,21 @@ def test_a_missing_image_is_the_manifests_error_and_a_new_case_plans_at_its_firs
     assert "rule measure:" in out and "calibration_step" in out
 
 
+def test_micrographs_over_the_default_virtual_experiment_are_said_to_be_used(tmp_path):
+    """An overlay giving a manifest over a config with a demo: the micrographs are measured, and the
+    run says so (the manifest won without a word)."""
+    wd = workdir(tmp_path / "wd")
+    _manifest_case(wd, images=2)
+    (wd / "over.yaml").write_text(yaml.safe_dump({"case": "mine", "calibration": {"measurement": {
+        "manifest": "photos/manifest.csv", "plan": "photos/case.yaml"}}}))
+    proc = subprocess.run([sys.executable, "-m", "snakemake", "--cores", "2", "-n", "results/mine/calibration.yaml",
+                           "--configfile", CONFIG, "over.yaml"], cwd=wd, capture_output=True, text=True, timeout=300)
+    out = proc.stdout + proc.stderr
+    assert proc.returncode == 0, out[-3000:]
+    assert "the micrographs of photos/manifest.csv are measured; the virtual experiment" in out
+    assert "rule virtual_experiment:" not in out
+
+
 def test_a_config_without_a_verification_part_runs(tmp_path):
     """verification is optional (the schema asks only for case and calibration): without it the
     default target plans the calibration, its plots and the report's first page, and no

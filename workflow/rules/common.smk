@@ -574,6 +574,12 @@ RECOMPARE = []
 if workflow.is_main_process:
     from capfit.run_store import dry_run_requested, recover_runs
 
+    for _role in ROLES:
+        if "manifest" in measurement(_role) and measurement(_role).get("demo"):
+            # an overlay giving micrographs over the default config's virtual experiment: say which is used
+            print(f"{_role}.measurement: the micrographs of {measurement(_role)['manifest']} are measured; "
+                  f"the virtual experiment ({_role}.measurement.demo) is not used", file=sys.stderr)
+
     for _path, _line in recover_runs(OUT, RUNS, dry_run=dry_run_requested(sys.argv), consumers=step_consumers(),
                                      plan_dirs=[Path(measurement_plan(r)[1]).parent for r in ROLES]):
         print(_line, file=sys.stderr)
