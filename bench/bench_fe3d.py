@@ -146,6 +146,8 @@ def lug(size, values=None, elastic_slip=None, whole=False):
         print("  punch forces, kN: " + ", ".join(f"{n} {f:.1f}" for n, f in zip(sol.punch_names, sol.punch_force[-1])))
         print(f"  density {sol.density.min():.3f} .. {sol.density.max():.3f} g/cm3")
     e = sol.energy
+    if sol.linear_stats:
+        print("  linear solver: " + ", ".join(f"{k} {v}" for k, v in sol.linear_stats.items()))
     print(f"  linear solver {linear_name()}; internal work "
           f"{e['internal'] / 1000:.1f} J of the modelled part, hourglass {e['hourglass'] / 1000:.4f} J = "
           f"{100 * e['hourglass'] / e['internal']:.3f} % of it")

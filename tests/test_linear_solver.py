@@ -46,6 +46,41 @@ def test_solves_K_x_equals_b_and_repeats_bit_for_bit(make):
 
 
 @needs_pardiso
+def test_pardiso_reusing_a_factorisation_solves_later_tangents_by_cgs():
+    """reuse L: the tangents after the first are solved by CGS on the first one's factors (phase 23,
+    no phase 22) to a relative residual of 10^-L; the same sequence repeats bit for bit."""
+    K, b = tangent()
+    runs = []
+    for _ in range(2):
+        s = Pardiso(reuse=8)
+        calls = []
+        run = s._run
+        s._run = lambda phase, rhs=None, run=run, calls=calls: (calls.append(phase), run(phase, rhs))[1]
+        xs = []
+        for scale in (0.0, 0.02, 0.05, -0.03):
+            Kn = K.copy()
+            Kn.data = K.data * (1.0 + scale * np.sin(np.arange(K.data.size)))
+            xs.append(solve_with(s, Kn, b))
+            assert np.linalg.norm(Kn @ xs[-1] - b) <= 1e-8 * np.linalg.norm(b)
+        assert calls == [11, 22, 33, 23, 23, 23]
+        assert s.stats["factorisations"] == 1 and s.stats["cgs_solves"] == 3 and s.stats["cgs_failed"] == 0
+        runs.append(xs)
+    assert all(np.array_equal(a, c) for a, c in zip(*runs))
+    with pytest.raises(ValueError, match=r"CGS tolerance exponent L must be in \[0, 9\]"):
+        Pardiso(reuse=12)
+
+
+def test_the_reuse_setting(monkeypatch):
+    monkeypatch.delenv(linear.REUSE_ENV, raising=False)
+    assert linear.pardiso_reuse() == linear.REUSE_DEFAULT == 8
+    monkeypatch.setenv(linear.REUSE_ENV, "0")
+    assert linear.pardiso_reuse() == 0
+    monkeypatch.setenv(linear.REUSE_ENV, "yes")
+    with pytest.raises(ValueError, match="DPC_PARDISO_REUSE='yes': must be an integer in"):
+        linear.pardiso_reuse()
+
+
+@needs_pardiso
 def test_pardiso_analyses_once_per_pattern():
     K, b = tangent()
     s = Pardiso()
@@ -109,7 +144,17 @@ def test_a_3d_run_is_the_same_with_either_solver(monkeypatch):
     monkeypatch.setenv(linear.ENV, "superlu")
     a = solve(case, mesh)
     monkeypatch.setenv(linear.ENV, "pardiso")
+    monkeypatch.setenv(linear.REUSE_ENV, "0")          # a factorisation per tangent: round-off only
     b = solve(case, mesh)
     assert a.status == b.status == "converged"
     assert np.abs(a.density - b.density).max() < 1e-9
     assert np.abs(a.punch_force - b.punch_force).max() < 1e-8 * np.abs(a.punch_force).max()
+    # the default, one factorisation reused by CGS (to 1e-8): the same Newton path, and results as
+    # close as the two direct solvers' (measured: 1.2e-11 in density and in force)
+    monkeypatch.delenv(linear.REUSE_ENV)
+    c = solve(case, mesh)
+    assert c.status == "converged" and c.linear_stats["cgs_solves"] > 0
+    assert c.linear_stats["factorisations"] < b.linear_stats["factorisations"]
+    assert (c.n_increments, c.n_newton_iterations) == (b.n_increments, b.n_newton_iterations)
+    assert np.abs(c.density - b.density).max() < 1e-9
+    assert np.abs(c.punch_force - b.punch_force).max() < 1e-8 * np.abs(b.punch_force).max()

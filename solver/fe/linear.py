@@ -10,6 +10,9 @@ K is the tangent in CSR form on a pattern that never changes during a run (docs/
   library: the symbolic analysis once per pattern (phase 11), a numerical factorisation per tangent
   (phase 22), the solve (phase 33); conditional numerical reproducibility on (``MKL_CBWR`` set
   before MKL loads, iparm(34) the thread count), so a run repeats bit for bit on one machine.
+  With ``reuse`` (the 3-D runs' default, ``DPC_PARDISO_REUSE``), a later tangent is solved by
+  PARDISO's CGS preconditioned with the last factorisation (iparm(4), phase 23), factorised only
+  when CGS does not converge: on the lug at 0.5 mm one factorisation serves the whole run.
 
 :func:`linear_solver` picks one: the axisymmetric discretisation keeps SuperLU (its results are
 the regression reference, bit-identical); the 3-D one takes PARDISO when ``pypardiso`` is installed
@@ -28,6 +31,10 @@ from scipy.sparse.linalg import splu
 #: 13 pivot perturbation, scaling and weighted matching on, report perturbed pivots
 PARDISO_IPARM = {1: 1, 2: 2, 10: 13, 11: 1, 13: 1, 18: -1}
 ENV = "DPC_LINEAR_SOLVER"
+#: PARDISO only: the CGS tolerance exponent L of Pardiso(reuse=L); 0 factorises every tangent
+REUSE_ENV = "DPC_PARDISO_REUSE"
+#: the 3-D runs' default: CGS to a relative residual of 1e-8, far below what the Newton test needs
+REUSE_DEFAULT = 8
 
 
 class LinearSolverError(RuntimeError):
@@ -57,8 +64,11 @@ class SuperLU:
 class Pardiso:
     name = "pardiso"
 
-    def __init__(self, threads: int | None = None, iparm: dict | None = None):
-        """``iparm``: PARDISO's iparm (1-based keys) instead of PARDISO_IPARM with CNR; {} = MKL's defaults."""
+    def __init__(self, threads: int | None = None, iparm: dict | None = None, reuse: int = 0):
+        """``iparm``: PARDISO's iparm (1-based keys) instead of PARDISO_IPARM with CNR; {} = MKL's defaults.
+        ``reuse`` L > 0: a new tangent of the same pattern is first solved by CGS preconditioned with the
+        last factorisation, to a relative residual of 10^-L (iparm(4) = 10 L + 1, phase 23); PARDISO
+        factorises it when CGS does not converge.  ``stats`` counts factorisations and CGS solves."""
         import ctypes
 
         os.environ.setdefault("MKL_CBWR", "AUTO")          # before MKL loads: reproducible results
@@ -76,6 +86,12 @@ class Pardiso:
         self.a = np.zeros(1)
         self.n = 0
         self.analysed = False
+        self.reuse = int(reuse)
+        if not 0 <= self.reuse <= 9:
+            raise ValueError(f"reuse: the CGS tolerance exponent L must be in [0, 9], got {reuse}")
+        self.factored = False       # factors of some tangent of this pattern exist
+        self.pending = False        # factor() was given a tangent that is not factorised yet
+        self.stats = {"factorisations": 0, "cgs_solves": 0, "cgs_iterations": 0, "cgs_failed": 0}
 
     def _run(self, phase: int, b=None):
         ct = self._ct
@@ -111,16 +127,37 @@ class Pardiso:
         if not self.analysed:
             self._run(11)
             self.analysed = True
+        if self.reuse and self.factored:
+            self.pending = True      # solve() tries CGS on the old factors first
+            return
+        self.iparm[3] = 0
         self._run(22)
+        self.factored, self.pending = True, False
+        self.stats["factorisations"] += 1
 
     def solve(self, b):
-        return self._run(33, b)
+        if not self.pending:
+            return self._run(33, b)
+        self.iparm[3] = 10 * self.reuse + 1
+        x = self._run(23, b)
+        self.iparm[3] = 0
+        self.pending = False
+        # iparm(20): the CGS iterations, negative when CGS failed and PARDISO factorised instead
+        its = int(self.iparm[19])
+        self.stats["cgs_solves"] += 1
+        if its > 0:
+            self.stats["cgs_iterations"] += its
+        else:
+            self.stats["cgs_failed"] += 1
+            self.stats["factorisations"] += 1
+        return x
 
     def release(self) -> None:
         if self.analysed:
             self.a = np.zeros(1)
             self._run(-1)
         self.analysed = False
+        self.factored = self.pending = False
 
     def __del__(self):
         try:
@@ -148,5 +185,17 @@ def linear_solver(disc):
         if not pardiso_available():
             raise ValueError(f"{ENV}=pardiso but the pypardiso package is not installed "
                              "(pip install -e '.[fast]')")
-        return Pardiso()
+        return Pardiso(reuse=pardiso_reuse())
     return SuperLU(disc.permc_spec, symmetric_mode=True)
+
+
+def pardiso_reuse() -> int:
+    """The CGS tolerance exponent L of the 3-D runs' PARDISO: ``DPC_PARDISO_REUSE`` (0 factorises every
+    tangent), default REUSE_DEFAULT."""
+    text = os.environ.get(REUSE_ENV, "").strip()
+    if not text:
+        return REUSE_DEFAULT
+    if not text.isdigit() or int(text) > 9:
+        raise ValueError(f"environment variable {REUSE_ENV}={text!r}: must be an integer in [0, 9] (the CGS "
+                         "tolerance 10^-L; 0 factorises every tangent)")
+    return int(text)

@@ -127,6 +127,7 @@ class Solution:
     n_newton_iterations: int
     wall_time_s: float
     timings: dict = field(default_factory=dict)
+    linear_stats: dict = field(default_factory=dict)   # the linear solver's counts (PARDISO: factorisations, CGS)
     steps: list = field(default_factory=list)
     crack_time: np.ndarray | None = None
     crack_surface: np.ndarray | None = None
@@ -540,5 +541,6 @@ class _Run:
             punch_names=list(self.case.punch_names), status=status, message=message,
             n_increments=self.n_inc, n_newton_iterations=self.n_newton,
             wall_time_s=_time.perf_counter() - self.t_wall, timings=dict(self.timings), steps=list(self.steps),
+            linear_stats=dict(getattr(self.linear, "stats", {})),
             crack_time=self.crack_time.copy(), crack_surface=self.crack_surface.copy(),
             ejection_travel=float(self.tooling.eject), energy=dict(self.energy))
