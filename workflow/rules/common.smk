@@ -140,15 +140,30 @@ def frozen_case(role, refinement=1.0, mesh_size=None, material=None):
     the element size itself; ``material``: card values replaced (a virtual experiment's truth).
     """
     case_file = config[role]["fe_case"]
-    # keyed on the file's mtime too: a case file edited while Snakemake runs is read again
-    return _frozen_case(role, case_file, os.stat(case_file).st_mtime_ns, float(refinement), mesh_size,
+    # keyed on the mtimes of the file and of its material card too: either edited while Snakemake
+    # runs is read again
+    return _frozen_case(role, case_file, _case_stamps(case_file), float(refinement), mesh_size,
                         tuple(sorted((material or {}).items())))
 
 
+def _case_stamps(case_file):
+    """(mtime of the case file, mtime of the material card file it names, or None)."""
+    stamp = os.stat(case_file).st_mtime_ns
+    try:
+        with open(case_file) as fh:
+            card = (yaml.safe_load(fh) or {}).get("material")
+    except (OSError, yaml.YAMLError, AttributeError):
+        return stamp, None         # load_case reports what is wrong with the file
+    if not isinstance(card, str):
+        return stamp, None         # an inline card: the case file's mtime covers it
+    path = Path(case_file).parent / card
+    return stamp, (os.stat(path).st_mtime_ns if path.exists() else None)
+
+
 @functools.lru_cache(maxsize=None)
-def _frozen_case(role, case_file, case_mtime_ns, refinement, mesh_size, material):
-    """frozen_case, read and validated once per (role, case file and its mtime, refinement,
-    mesh_size, material items)."""
+def _frozen_case(role, case_file, stamps, refinement, mesh_size, material):
+    """frozen_case, read and validated once per (role, case file, its and its card's mtimes,
+    refinement, mesh_size, material items)."""
     material = dict(material)
     from solver.fe.case import load_case
 
