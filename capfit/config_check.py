@@ -250,6 +250,18 @@ def _inside(region, case, key, plane=None):
         if a < lo - 1e-9 or b > hi + 1e-9:
             raise ConfigError(f"config {key}.{axis} = [{a:g}, {b:g}] mm leaves the part's section, "
                               f"{axis} in [{lo:g}, {hi:g}] mm at the end of pressing ({case.source})")
+    # inside the bounding box is not inside a stepped section: each column the region's r range
+    # crosses must span its z range (photos in the empty corner of a flange were given made-up
+    # densities, and the comparison then failed with a traceback)
+    (a, b), (c, d) = region["r"], region["z"]
+    for col in case.columns:
+        if min(b, col.r1) - max(a, col.r0) <= 1e-9:
+            continue
+        lo, hi = col.lower_z(1.0), col.upper_z(1.0)
+        if c < lo - 1e-9 or d > hi + 1e-9:
+            raise ConfigError(f"config {key} = r [{a:g}, {b:g}], z [{c:g}, {d:g}] mm leaves the part's section: "
+                              f"at r {col.r0:g}..{col.r1:g} mm the part spans z {lo:g}..{hi:g} mm at the end of "
+                              f"pressing ({case.source}); measure within one level, or give each level its own map")
 
 
 def _plan_inside(path, key, case, plane=None):

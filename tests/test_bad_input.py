@@ -565,6 +565,25 @@ def test_plan_region_outside_the_section(tmp_path, good, monkeypatch):
     assert problem is not None and "calibration.measurement.plan" in problem and "edges.z" in problem, problem
 
 
+def test_a_region_in_the_empty_corner_of_a_stepped_section_is_refused(monkeypatch):
+    """The hub's levels end at different heights: a region inside the section's bounding box that
+    crosses from the hub (z 0-12) into the flange (z 3-8) is refused naming the level it leaves (it
+    passed, the virtual experiment made up densities in empty space, and the comparison failed with
+    a traceback); the band all three levels share passes."""
+    monkeypatch.chdir(ROOT)
+
+    def region(r, z):
+        def edit(c):
+            c["calibration"]["fe_case"] = "config/cases/hub.yaml"
+            c["calibration"]["measurement"]["demo"]["region"] = {"r": r, "z": z}
+            c["calibration"]["measurement"]["demo"]["symmetry"] = []
+        return edit
+    problem = config_problem(_config_edit(region([6.0, 14.0], [2.0, 10.0])))
+    assert problem is not None and "calibration.measurement.demo.region" in problem, problem
+    assert "at r 10..17 mm the part spans z 3..8 mm" in problem and "hub.yaml" in problem, problem
+    assert config_problem(_config_edit(region([5.0, 20.0], [3.0, 8.0]))) is None
+
+
 def test_good_configs_pass(monkeypatch):
     """The checks refuse nothing the shipped configs ask."""
     monkeypatch.chdir(ROOT)
