@@ -541,3 +541,21 @@ def test_structured_wedge_has_the_axisymmetric_radii():
     assert np.allclose(r3, r2, atol=1e-9)
     assert m3.n_elements == 2 * m2.n_elements             # two elements through the 5 degrees
     assert load_case(wedge.to_dict()).structured
+
+
+def test_regions_a_mirror_maps_onto_each_other_must_press_alike():
+    """The lug's ears are mirror images: the model keeps one, so the other's column must move the
+    same (a different one was silently ignored and its forces reported as copies of the kept one's)."""
+    from solver.fe.case import CaseError, load_case
+
+    columns = [{"fill": [2.0, 16.0], "final": [4.0, 12.0]}, {"fill": [0.0, 20.0], "final": [4.0, 14.0]},
+               {"fill": [2.0, 16.0], "final": [4.0, 12.0]}]
+    case = {"geometry": "prismatic", "material": "config/ring-material.yaml", **LUG, "columns": columns,
+            "friction": {"die": 0.1, "punch": "tied"}, "mesh": {"size": 1.5}}
+    assert load_case(case).columns[0] == load_case(case).columns[2]
+    columns[2] = {"fill": [2.0, 16.0], "final": [5.0, 12.0]}
+    with pytest.raises(CaseError) as exc:
+        load_case(case)
+    msg = str(exc.value)
+    assert "columns[2]" in msg and "mirror[0] maps region 0 onto region 2" in msg, msg
+    assert "'final': [4.0, 12.0]" in msg and "'final': [5.0, 12.0]" in msg, msg

@@ -76,6 +76,19 @@ class PrismCase(Punches):
         return self._volume(c.final_hi - c.final_lo for c in self.columns)
 
 
+def _mirrored_columns_alike(v, geometry, columns) -> None:
+    """A mirror plane maps region k onto region j: the model keeps one of them, so their columns must
+    press alike (the other's was silently ignored, its forces reported as copies)."""
+    from ..fe.case import columns_dict
+
+    z = columns_dict(columns)
+    for i, images in enumerate(geometry.region_images):
+        for k, j in enumerate(images):
+            if j != k and z[k] != z[j]:
+                v.fail(f"columns[{max(j, k)}]", f"mirror[{i}] maps region {k} onto region {j}, so their columns "
+                                                f"must move alike: columns[{k}] is {z[k]}, columns[{j}] {z[j]}")
+
+
 def read_prism_case(v, data: dict) -> PrismCase:
     """Validate a prismatic case mapping with the axisymmetric case's validator ``v``."""
     from .geometry import read_geometry
@@ -92,6 +105,7 @@ def read_prism_case(v, data: dict) -> PrismCase:
         v.fail("columns", "must be a non-empty list of columns {fill, final}, one per region")
     columns = tuple(v.column(k, c, process, radial=False) for k, c in enumerate(value))
     geometry = read_geometry(data, len(columns), v.fail)
+    _mirrored_columns_alike(v, geometry, columns)
     friction = v.friction(data["friction"])
     if not geometry.holes and "core_rod" in data["friction"]:
         v.fail("friction.core_rod", "given but the outline has no holes (core rods)")
