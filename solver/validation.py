@@ -62,8 +62,15 @@ def is_number(value) -> bool:
     return isinstance(value, numbers.Real) and not isinstance(value, bool)
 
 
-def _got(value) -> str:
+def _got(value, integer: bool = False) -> str:
     if isinstance(value, str):
+        if integer:
+            # an integer key takes digits only: 2.0e+5 would be a float
+            try:
+                digits = int(float(value)) if float(value).is_integer() else None
+            except (ValueError, OverflowError):
+                digits = None
+            return f"got {value!r}, text: write an integer's digits unquoted" + (f", {digits}" if digits is not None else "")
         return f"got {value!r}, text: write numbers unquoted; YAML 1.1 reads 2e5 as text, write 2.0e+5"
     return f"got {value!r}"
 
@@ -112,7 +119,7 @@ class Validator:
         """An integer in [lo, hi] (a float such as 2.0 is not one: YAML writes integers without a point)."""
         rng = interval(lo, hi)
         if not isinstance(value, numbers.Integral) or isinstance(value, bool):
-            self.fail(key, f"must be an integer in {rng} ({_got(value)})")
+            self.fail(key, f"must be an integer in {rng} ({_got(value, integer=True)})")
         if not lo <= value <= hi:
             self.fail(key, f"must lie in {rng} (got {value})")
         return int(value)

@@ -66,6 +66,15 @@ def test_text_is_not_a_number(value):
     assert message(V.integer, "n", "3", 1, 10).startswith("in.yaml: key 'n': must be an integer in [1, 10] (got '3', text")
 
 
+def test_an_integer_in_exponent_form_is_told_its_digits():
+    """An integer key given 2e5 (text in YAML 1.1) is told to write 200000, not 2.0e+5 (a float, which
+    the integer check then refused)."""
+    msg = message(V.integer, "mesh.max_elements", "2e5", 1, 10**9)
+    assert msg.endswith("(got '2e5', text: write an integer's digits unquoted, 200000)"), msg
+    assert "2.0e+5" not in msg
+    assert message(V.integer, "n", "2.5", 1, 10).endswith("(got '2.5', text: write an integer's digits unquoted)")
+
+
 @pytest.mark.parametrize("value", [True, False])
 def test_booleans_are_not_numbers(value):
     assert message(V.number, "k", value) == f"in.yaml: key 'k': must be a finite number (got {value})"
