@@ -501,8 +501,8 @@ def test_size_too_coarse_for_the_section_is_a_case_error():
     mesh.size, not gmsh's bare Exception; 2 mm meshes."""
     g = read_geometry(LUG, 3, fail)
     assert build_prism_mesh(g, LUG_COLUMNS, 2.0, 100_000).n_elements > 0
-    with pytest.raises(ValueError, match=r"^mesh\.size = 3 mm: gmsh cannot mesh the section .*1D mesh cannot be "
-                                         r"divided by 2.*use a smaller mesh\.size"):
+    with pytest.raises(ValueError, match=r"^key 'mesh\.size': 3 mm is too coarse for gmsh .*1D mesh cannot be "
+                                         r"divided by 2.*give a smaller size"):
         build_prism_mesh(g, LUG_COLUMNS, 3.0, 100_000)
 
 

@@ -418,8 +418,9 @@ def _plane_mesh_in_session(gmsh, geometry: PrismGeometry, size: float, structure
             # size coarse against the part's curves can miss ("1D mesh cannot be divided by 2");
             # the subdivision pass has no such condition
             if subdivide:
-                raise ValueError(f"mesh.size = {size:g} mm: gmsh cannot mesh the section with it "
-                                 f"({exc}); use a smaller mesh.size (> 0 mm)") from None
+                raise ValueError(f"key 'mesh.size': {size:g} mm is too coarse for gmsh to mesh the section's "
+                                 f"curves with quadrilaterals (gmsh: {exc}); give a smaller size, about the length "
+                                 "of the section's shortest edges or less") from None
             continue
         if not any(t == 2 for s in surface_region for t in gmsh.model.mesh.getElements(2, s)[0]):
             break
