@@ -301,7 +301,8 @@ def _measurement(role, m, case, names, fixed, case_path):
     _inside(demo["region"], case, f"{key}.demo.region", plane)
     if ("truth" in demo) == ("truth_parameters" in demo):
         raise ConfigError(f"config {key}.demo: give exactly one of truth (a file) and "
-                          "truth_parameters (values the workflow runs the FE case at)")
+                          "truth_parameters (values the workflow runs the FE case at); an overlay config "
+                          "removes the earlier file's with a null, e.g. truth: null")
     if "truth" in demo:
         if "truth_mesh" in demo:
             raise ConfigError(f"config {key}.demo.truth_mesh goes with truth_parameters, not with a truth file")

@@ -112,6 +112,8 @@ def mutate(fn):
 
 @pytest.mark.parametrize("change, words", [
     (lambda d: d.update(colums=[]), ["'colums'", "unknown key", "columns"]),
+    # a prismatic part's keys without geometry: prismatic say what is missing
+    (lambda d: d.update(holes=[]), ["'holes'", "unknown key", "needs 'geometry: prismatic'"]),
     (lambda d: d.pop("mesh"), ["'mesh'", "required"]),
     (lambda d: d.update(process="triple"), ["'process'", "single, double, tables"]),
     (lambda d: d.update(core_rod="yes"), ["'core_rod'", "true or false"]),

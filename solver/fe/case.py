@@ -623,7 +623,7 @@ class _CaseValidator(Validator):
             if np.any(sign != sign[0]):
                 self.fail(f"columns[{k}]", f"its {s} punch face and that of columns[{k - 1}] change their "
                                            f"order during pressing (z difference {diff[0]:g} mm at fill, "
-                                           f"{diff[-1]:g} at the end, checked at times {list(times)}); "
+                                           f"{diff[-1]:g} at the end, checked at times {', '.join(f'{x:g}' for x in times)}); "
                                            f"faces must stay flush or keep their order")
 
     def levels(self, cols, size):
@@ -672,7 +672,10 @@ class _CaseValidator(Validator):
     def case(self, data: dict) -> Case:
         unknown = sorted(set(data) - set(TOP_KEYS), key=str)
         if unknown:
-            self.fail(str(unknown[0]), f"unknown key; allowed keys are {', '.join(TOP_KEYS)}")
+            prismatic = sorted(set(unknown) & {"outline", "holes", "regions", "mirror"})
+            hint = (f" ({', '.join(prismatic)}: keys of a prismatic part, which needs 'geometry: prismatic'; "
+                    "without it the case is axisymmetric)") if prismatic else ""
+            self.fail(str(unknown[0]), f"unknown key; allowed keys are {', '.join(TOP_KEYS)}{hint}")
         for k in ("material", "columns", "friction", "mesh"):
             if k not in data:
                 self.fail(k, "is required")
