@@ -194,6 +194,32 @@ def test_cli_run_writes_result(tmp_path, capsys):
     assert meshio.read(vtu).cells_dict["quad"].shape == (124, 4)
 
 
+def test_cli_notes_elements_above_the_theoretical_density(tmp_path, capsys):
+    """A flanged bushing (two levels, a core rod; a user's part) pressed hard: elements end above
+    7.85 g/cm3 by their elastic compression under load, which the run says (it was silent)."""
+    from solver.cli import main
+
+    material = str(ROOT / "config" / "ring-material.yaml")
+    case = tmp_path / "bushing.yaml"
+    case.write_text(yaml.safe_dump({
+        "material": material, "core_rod": True, "process": "double", "mesh": {"size": 0.5},
+        "columns": [{"r": [4.0, 6.0], "fill": [0.0, 20.0], "final": [5.0, 15.0]},
+                    {"r": [6.0, 12.0], "fill": [6.0, 16.0], "final": [8.5, 13.5]}],
+        "friction": {"die": 0.17, "core_rod": 0.17, "side": 0.17, "punch": "tied"}}))
+    out = tmp_path / "bushing.nc"
+    assert main(["run", str(case), "-o", str(out), "--quiet"]) == 0
+    printed = capsys.readouterr().out
+    ds = read_result(out)
+    rho = ds["density"].values
+    assert ds.attrs["status"] == "converged" and rho.max() > 7.85 and ds["density_pl"].values.max() <= 7.85
+    assert f"note: {int((rho > 7.85).sum())} element(s) end above the theoretical density 7.85" in printed, printed
+    assert "elastic compression" in printed
+    capsys.readouterr()
+    ring = _coarse_ring(tmp_path)
+    assert main(["run", str(ring), "-o", str(tmp_path / "ring.nc"), "--quiet"]) == 0
+    assert "theoretical density" not in capsys.readouterr().out
+
+
 def test_cli_recorded_failure_exits_zero(tmp_path):
     from solver.cli import main
 

@@ -136,7 +136,26 @@ def _run(args) -> int:
     print(f"{solution.status}: {solution.message} ({solution.n_increments} increments, "
           f"{solution.n_newton_iterations} Newton iterations, {solution.wall_time_s:.2f} s) -> {args.output}",
           file=sys.stdout if solution.status == "converged" else sys.stderr, flush=True)
+    note = _above_full_density(ds, case.material.theoretical_density)
+    if note:
+        print(note, flush=True)
     return 0
+
+
+def _above_full_density(ds, theoretical: float) -> str | None:
+    """A note when elements end above the theoretical density: the plastic density cannot pass it,
+    the elastic volume strain under load can (the card's E(rho) at the pressure reached)."""
+    import numpy as np
+
+    density = np.asarray(ds["density"], float)
+    above = np.flatnonzero(density > theoretical)
+    if above.size == 0:
+        return None
+    k = int(above[np.argmax(density[above])])
+    return (f"note: {above.size} element(s) end above the theoretical density {theoretical:g} g/cm3 (highest "
+            f"{density[k]:.4g} in element {k}, plastic density {float(ds['density_pl'][k]):.4g}): elastic "
+            f"compression under a mean pressure of {float(ds['p'][k]):.4g} MPa with the card's E(rho); the "
+            "unloaded part gives it back")
 
 
 def _mesh(args) -> int:
