@@ -159,19 +159,11 @@ MAX_PUNCH_PRESSURE = 5000.0
 
 
 def _face_area(case, punch) -> float:
-    """Face area (mm2, the whole part's) of a punch, or of the lower punches together for ``ejection``."""
-    import math
-
+    """Face area (mm2) of a punch (the case's column_areas), or of the lower punches together for ``ejection``."""
     from capfit.press import EJECTION
 
-    if punch == EJECTION:
-        return sum(_face_area(case, n) for n in case.punch_names if n.startswith("lower"))
-    k = int(punch.split("_")[1])
-    geometry = getattr(case, "geometry", None)
-    if hasattr(geometry, "region_areas"):                # prismatic: the region's area, mirror images included
-        return float(geometry.region_areas()[k]) / geometry.area_fraction
-    col = case.columns[k]
-    return math.pi * (col.r1 ** 2 - col.r0 ** 2)
+    areas = case.column_areas()
+    return sum(areas) if punch == EJECTION else areas[int(punch.split("_")[1])]
 
 
 def _punch_pressure(case, rd, path, key) -> None:
@@ -179,7 +171,7 @@ def _punch_pressure(case, rd, path, key) -> None:
     if not rd.force == rd.force:          # a plan's empty force
         return
     area = _face_area(case, rd.punch)
-    pressure = 1000.0 * rd.force / area if area > 0 else 0.0
+    pressure = 1000.0 * rd.force / area if area > 0 else 0.0    # 0: a region mirrored onto another
     if pressure > MAX_PUNCH_PRESSURE:
         raise ConfigError(f"config calibration.{key}: {path}, line {rd.line}, column force_kN: {rd.force:g} kN on "
                           f"{rd.punch} (face {area:.4g} mm2) is a mean pressure of {pressure:.4g} MPa, above "

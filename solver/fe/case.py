@@ -281,15 +281,19 @@ class Case(Punches):
         height = max(c.final_hi - c.final_lo for c in self.columns)
         return self.die_top - bottom + EJECT_CLEARANCE * height
 
+    def column_areas(self) -> list[float]:
+        """Punch-face area (mm2) of each column: its annulus pi (r1^2 - r0^2)."""
+        return [math.pi * (c.r1 ** 2 - c.r0 ** 2) for c in self.columns]
+
     @property
     def fill_volume(self) -> float:
         """Volume of the whole (360 degree) fill, mm3."""
-        return sum(math.pi * (c.r1 ** 2 - c.r0 ** 2) * (c.fill_hi - c.fill_lo) for c in self.columns)
+        return sum(a * (c.fill_hi - c.fill_lo) for a, c in zip(self.column_areas(), self.columns))
 
     @property
     def final_volume(self) -> float:
         """Volume of the whole (360 degree) part at the end of pressing, mm3."""
-        return sum(math.pi * (c.r1 ** 2 - c.r0 ** 2) * (c.final_hi - c.final_lo) for c in self.columns)
+        return sum(a * (c.final_hi - c.final_lo) for a, c in zip(self.column_areas(), self.columns))
 
     def to_dict(self) -> dict:
         """A plain mapping that ``load_case`` reads back to an equal Case (material inlined)."""

@@ -61,6 +61,11 @@ class PrismCase(Punches):
     def unloading(self) -> bool:
         return False
 
+    def column_areas(self) -> list[float]:
+        """Punch-face area (mm2) of each column's region in the modelled domain over the area fraction:
+        the whole part's summed over the columns; 0 for a region a mirror plane maps onto another."""
+        return [float(a) / self.geometry.area_fraction for a in self.geometry.region_areas()]
+
     def _volume(self, heights) -> float:
         areas = self.geometry.region_areas()
         return sum(a * h for a, h in zip(areas, heights)) / self.geometry.area_fraction

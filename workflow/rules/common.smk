@@ -149,15 +149,20 @@ def frozen_case(role, refinement=1.0, mesh_size=None, material=None):
 def _case_stamps(case_file):
     """(mtime of the case file, mtime of the material card file it names, or None)."""
     stamp = os.stat(case_file).st_mtime_ns
+    card = _card_file(case_file, stamp)
+    return stamp, (os.stat(card).st_mtime_ns if card is not None and card.exists() else None)
+
+
+@functools.lru_cache(maxsize=None)
+def _card_file(case_file, case_mtime_ns):
+    """The material card file a case file names (read once per version of it), or None for an
+    inline card (the case file's mtime covers it) or a file load_case will refuse."""
     try:
         with open(case_file) as fh:
             card = (yaml.safe_load(fh) or {}).get("material")
     except (OSError, yaml.YAMLError, AttributeError):
-        return stamp, None         # load_case reports what is wrong with the file
-    if not isinstance(card, str):
-        return stamp, None         # an inline card: the case file's mtime covers it
-    path = Path(case_file).parent / card
-    return stamp, (os.stat(path).st_mtime_ns if path.exists() else None)
+        return None
+    return Path(case_file).parent / card if isinstance(card, str) else None
 
 
 @functools.lru_cache(maxsize=None)
