@@ -99,6 +99,10 @@ def main() -> None:
         print(f"FE runs in all (both meshes) within issue 12's goal for {len(names)} parameter(s) (<= {goal}): "
               f"{int(np.sum(totals <= goal))} of {n}, total max {int(totals.max())}"
               + ("" if START == starts[0] else " (these searches did not start at the config's start)"))
+    combo = [r["combination_hit"] for r in results if r["combination_hit"] is not None]
+    if combo:
+        print(f"coverage of the best determined combination's 95 % interval: {np.mean(combo):.3f} of "
+              f"{len(combo)}; binomial 95 % range at 0.95: [{lo_b:.3f}, {hi_b:.3f}]")
     for nm in names:
         print(f"coverage of {nm}: {np.mean(hits[nm]):.3f} (all intervals), "
               f"{np.mean(ident_hits[nm]) if ident_hits[nm] else float('nan'):.3f} over the "
@@ -130,6 +134,14 @@ def replicate(job) -> dict:
         res["hit"][n], res["identifiable"][n] = hit, bool(out["identifiable"][n])
         row.append(f"{n} {truth[n]:.3f} -> {out['estimate'][n]:.4f} [{lo:.4f}, {hi:.4f}] "
                    f"{'covered' if hit else 'MISSED'}{'' if out['identifiable'][n] else ' (not identifiable)'}")
+    # the best determined combination c . x = value +- half: does it hold at the truth?
+    res["combination_hit"] = None
+    if out.get("determined"):
+        best = out["determined"][0]
+        at_truth = sum(c * truth[n] for n, c in best["coefficients"].items())
+        res["combination_hit"] = abs(at_truth - best["value"]) <= best["half_width_95"]
+        row.append(f"{best['text']} (truth {at_truth:.4g}: "
+                   f"{'covered' if res['combination_hit'] else 'MISSED'})")
     why = sorted({out["reason"][n] for n in names if out.get("reason", {}).get(n)})
     print(f"{i:3d}  " + ("start " + ", ".join(f"{n} {start[n]:g}" for n in names) + "; " if start != START else "")
           + "; ".join(row) + f"; chi2 {out['chi2']:.4f}; {out['evaluations']} FE runs + {out['refined_evaluations']} refined"

@@ -130,9 +130,11 @@ def test_confounded_parameters_are_reported_with_the_combination_they_determine(
     # the search slides along the flat valley to a bound, where a has only a forward difference
     assert c["b"] / c["a"] == pytest.approx(2.0, rel=0.03)
     # led by the parameter that moves most in bound-range units (b: 2 x 2 > a: 1 x 2.9)
-    assert re.fullmatch(r"the data determine 0\.\d+ a \+ b to ±[0-9.]+", best["text"]), best["text"]
+    assert re.fullmatch(r"the data determine 0\.\d+ a \+ b = [0-9.]+ ± [0-9.]+", best["text"]), best["text"]
     assert summ["determined"][1]["half_width_95"] > 50 * best["half_width_95"]
     a, b = summ["estimate"]["a"], summ["estimate"]["b"]
+    assert best["value"] == pytest.approx(c["a"] * a + c["b"] * b, rel=1e-12)
+    assert f"= {best['value']:.4g} ± {best['half_width_95']:.3g}" in best["text"]
     assert abs(0.5 * a + b - 0.8) <= best["half_width_95"] * 1.5
 
 
@@ -255,3 +257,23 @@ def test_the_reported_search_is_the_mesh_checks_only_where_both_searches_have_an
     assert reported_search(coarse, Search(None)) is coarse
     without = Search(None)
     assert reported_search(without, fine) is without
+
+
+def test_a_combinations_half_width_carries_the_discretisation_shift_projected_onto_it():
+    """The allowance is signed as the mesh shift it bounds: a combination gets |c . allowance| in
+    quadrature with its statistical half-width, so a shift along the undetermined direction leaves
+    the determined combination's half-width alone and one across it widens it."""
+    rng = np.random.default_rng(4)
+    J = rng.normal(size=(30, 2)) @ np.array([[1.0, 2.0], [0.0, 0.05]])   # a + 2 b well determined
+    r = rng.normal(size=30)
+    args = ([0.5, 0.2], r, J, ["a", "b"], [(-5, 5), (-5, 5)])
+    plain = summarise(*args, s2=1.0, dof=28)["determined"][0]
+    c = np.array([plain["coefficients"]["a"], plain["coefficients"]["b"]])
+    along = np.array([2.0, -1.0]) / np.hypot(2.0, 1.0) * 0.3     # nearly the undetermined direction
+    for shift in (along, -along, np.array([0.1, 0.2])):
+        comb = summarise(*args, s2=1.0, dof=28, systematic=shift)["determined"][0]
+        assert comb["statistical_half_width"] == pytest.approx(plain["half_width_95"], rel=1e-12)
+        assert comb["half_width_95"] == pytest.approx(np.hypot(plain["half_width_95"], abs(c @ shift)), rel=1e-12)
+        assert comb["value"] == pytest.approx(c @ np.array([0.5, 0.2]), rel=1e-12)
+    assert summarise(*args, s2=1.0, dof=28, systematic=np.array([0.1, 0.2]))["determined"][0][
+        "half_width_95"] > 1.5 * plain["half_width_95"]

@@ -46,28 +46,52 @@ def test_solves_K_x_equals_b_and_repeats_bit_for_bit(make):
 
 
 @needs_pardiso
-def test_pardiso_reusing_a_factorisation_solves_later_tangents_by_cgs():
-    """reuse L: the tangents after the first are solved by CGS on the first one's factors (phase 23,
-    no phase 22) to a relative residual of 10^-L; the same sequence repeats bit for bit."""
+def test_pardiso_reusing_a_factorisation_solves_later_tangents_by_gmres():
+    """reuse L: the tangents after the first are solved by GMRES preconditioned with the first one's
+    factors (phase 33 only, no phase 22) to a true relative residual of 10^-L; the same sequence
+    repeats bit for bit (PARDISO's own CGS, phase 23, did not: 1 or 16 iterations for the same
+    inputs)."""
     K, b = tangent()
     runs = []
-    for _ in range(2):
+    for _ in range(3):
         s = Pardiso(reuse=8)
         calls = []
         run = s._run
-        s._run = lambda phase, rhs=None, run=run, calls=calls: (calls.append(phase), run(phase, rhs))[1]
+        s._run = lambda phase, rhs=None, a=None, run=run, calls=calls: (calls.append(phase), run(phase, rhs, a))[1]
         xs = []
         for scale in (0.0, 0.02, 0.05, -0.03):
             Kn = K.copy()
             Kn.data = K.data * (1.0 + scale * np.sin(np.arange(K.data.size)))
             xs.append(solve_with(s, Kn, b))
             assert np.linalg.norm(Kn @ xs[-1] - b) <= 1e-8 * np.linalg.norm(b)
-        assert calls == [11, 22, 33, 23, 23, 23]
-        assert s.stats["factorisations"] == 1 and s.stats["cgs_solves"] == 3 and s.stats["cgs_failed"] == 0
+        assert calls[:3] == [11, 22, 33] and set(calls[3:]) == {33}
+        assert s.stats["factorisations"] == 1 and s.stats["gmres_solves"] == 3 and s.stats["gmres_failed"] == 0
+        assert s.stats["gmres_iterations"] >= 3
         runs.append(xs)
-    assert all(np.array_equal(a, c) for a, c in zip(*runs))
-    with pytest.raises(ValueError, match=r"CGS tolerance exponent L must be in \[0, 9\]"):
+    assert all(np.array_equal(a, c) for a, c in zip(*runs[:2])) and all(
+        np.array_equal(a, c) for a, c in zip(*runs[1:]))
+    with pytest.raises(ValueError, match=r"GMRES tolerance exponent L must be in \[0, 9\]"):
         Pardiso(reuse=12)
+
+
+@needs_pardiso
+def test_pardiso_factorises_a_tangent_the_old_factors_cannot_precondition():
+    """A tangent of the same pattern unlike the factorised one (new random values, no diagonal
+    dominance): GMRES does not reach 10^-L in KRYLOV_MAX iterations, so it is factorised and solved
+    directly, and the tangent after it is preconditioned with its factors."""
+    K, b = tangent()
+    s = Pardiso(reuse=9)
+    solve_with(s, K, b)
+    K2 = K.copy()
+    K2.data = np.random.default_rng(7).normal(size=K.data.size)
+    x2 = solve_with(s, K2, b)
+    assert np.linalg.norm(K2 @ x2 - b) <= 1e-10 * np.linalg.norm(b)
+    assert s.stats["gmres_failed"] == 1 and s.stats["factorisations"] == 2
+    K3 = K2.copy()
+    K3.data = K2.data * (1.0 + 0.01 * np.cos(np.arange(K2.data.size)))
+    x3 = solve_with(s, K3, b)
+    assert np.linalg.norm(K3 @ x3 - b) <= 1e-9 * np.linalg.norm(b)
+    assert s.stats["factorisations"] == 2 and s.stats["gmres_solves"] == 2
 
 
 def test_the_reuse_setting(monkeypatch):
@@ -86,7 +110,7 @@ def test_pardiso_analyses_once_per_pattern():
     s = Pardiso()
     calls = []
     run = s._run
-    s._run = lambda phase, rhs=None: (calls.append(phase), run(phase, rhs))[1]
+    s._run = lambda phase, rhs=None, a=None: (calls.append(phase), run(phase, rhs, a))[1]
     for scale in (1.0, 1.1, 0.9):
         solve_with(s, K * scale, b)
     assert calls == [11, 22, 33, 22, 33, 22, 33]
@@ -149,11 +173,11 @@ def test_a_3d_run_is_the_same_with_either_solver(monkeypatch):
     assert a.status == b.status == "converged"
     assert np.abs(a.density - b.density).max() < 1e-9
     assert np.abs(a.punch_force - b.punch_force).max() < 1e-8 * np.abs(a.punch_force).max()
-    # the default, one factorisation reused by CGS (to 1e-8): the same Newton path, and results as
+    # the default, one factorisation reused by GMRES (to 1e-8): the same Newton path, and results as
     # close as the two direct solvers' (measured: 1.2e-11 in density and in force)
     monkeypatch.delenv(linear.REUSE_ENV)
     c = solve(case, mesh)
-    assert c.status == "converged" and c.linear_stats["cgs_solves"] > 0
+    assert c.status == "converged" and c.linear_stats["gmres_solves"] > 0
     assert c.linear_stats["factorisations"] < b.linear_stats["factorisations"]
     assert (c.n_increments, c.n_newton_iterations) == (b.n_increments, b.n_newton_iterations)
     assert np.abs(c.density - b.density).max() < 1e-9

@@ -44,11 +44,13 @@ SAFETY = 1.25
 
 def mesh_allowance(x_coarse, x_fine, refinement: float = 2.0, order: float = ORDER,
                    safety: float = SAFETY) -> np.ndarray:
-    """95 % allowance (k,) for the discretisation error of the refined estimate x_fine (k,)."""
+    """95 % allowance (k,) for the discretisation error of the refined estimate x_fine (k,), signed
+    as the shift x_fine - x_coarse (its magnitude is the allowance; a combination c of the
+    parameters gets |c . allowance|)."""
     if not refinement > 1:
         raise ValueError(f"mesh refinement must be > 1, got {refinement}")
     d = np.asarray(x_fine, float) - np.asarray(x_coarse, float)
-    return safety * np.abs(d) / (refinement ** order - 1.0)
+    return safety * d / (refinement ** order - 1.0)
 
 
 def mesh_check_summary(coarse, fine, precision=None, refinement: float = 2.0, lab_model=None) -> dict | None:
@@ -64,6 +66,6 @@ def mesh_check_summary(coarse, fine, precision=None, refinement: float = 2.0, la
         "refinement": float(refinement), "order": ORDER, "safety_factor": SAFETY,
         "coarse_estimate": dict(zip(coarse.names, xc.tolist())),
         "shift": dict(zip(coarse.names, (xf - xc).tolist())),
-        "half_width_95": dict(zip(coarse.names, allowance.tolist())),
+        "half_width_95": dict(zip(coarse.names, np.abs(allowance).tolist())),
         "coarse_evaluations": coarse.n_evaluations, "refined_evaluations": fine.n_evaluations}
     return out

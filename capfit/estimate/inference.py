@@ -22,7 +22,7 @@ RANK_TOL = 1e-12
 CORRELATION_AT_BOUND = 0.5
 
 
-def _combination_text(names, c, half) -> str:
+def _combination_text(names, c, value, half) -> str:
     terms = []
     for i, (n, v) in enumerate(zip(names, c)):
         if abs(v) < 5e-3:
@@ -30,7 +30,7 @@ def _combination_text(names, c, half) -> str:
         mag = "" if abs(abs(v) - 1) < 5e-4 else f"{abs(v):.3g} "
         sign = ("-" if v < 0 else "") if not terms else (" - " if v < 0 else " + ")
         terms.append(f"{sign}{mag}{n}")
-    return f"the data determine {''.join(terms)} to ±{half:.3g}"
+    return f"the data determine {''.join(terms)} = {value:.4g} ± {half:.3g}"
 
 
 def summarise(x, residual, jacobian, names, bounds, precision=None, level=0.95,
@@ -43,7 +43,8 @@ def summarise(x, residual, jacobian, names, bounds, precision=None, level=0.95,
     error; s2, dof: a known residual variance (residuals already in units of their noise: 1) and
     the degrees of freedom of the t quantile, instead of |r|^2 / (n - k - m) and n - k - m;
     systematic (k,): a 95 % allowance for a systematic error (the FE discretisation), combined
-    with the statistical half-width in quadrature; profile: a callable (tq^2, wald half-widths) ->
+    with the statistical half-width in quadrature, signed as the error it bounds (a combination c
+    of the parameters gets |c . systematic|); profile: a callable (tq^2, wald half-widths) ->
     :func:`.profile.profile_intervals`'s answer, whose intervals then replace the linearised ones
     (each side combined with the allowance in quadrature).
     """
@@ -69,7 +70,8 @@ def summarise(x, residual, jacobian, names, bounds, precision=None, level=0.95,
         cov = (V * np.where(null, 0.0, inv)) @ V.T * s2
     se = np.sqrt(var)
     half_stat = tq * se
-    sys_half = np.zeros(k) if systematic is None else np.abs(np.asarray(systematic, float))
+    sys_signed = np.zeros(k) if systematic is None else np.asarray(systematic, float)
+    sys_half = np.abs(sys_signed)
     half = np.sqrt(half_stat ** 2 + sys_half ** 2)
     lo, hi = np.array([b[0] for b in bounds], float), np.array([b[1] for b in bounds], float)
     out.update(residual_variance=s2, t_quantile=tq, estimate=dict(zip(names, x.tolist())),
@@ -145,7 +147,9 @@ def summarise(x, residual, jacobian, names, bounds, precision=None, level=0.95,
             ident[n], reasons[n] = False, why if ident[n] else f"{reasons[n]}; {why}"
     out["identifiable"], out["reason"] = ident, reasons
     # combinations: eigen-directions of the information, scaled to the bound ranges for choosing
-    # the leading parameter, best determined first
+    # the leading parameter, best determined first; each with its value at the estimate and its 95 %
+    # half-width, the discretisation allowance projected onto it joined in quadrature (without it,
+    # a map-only calibration's combination missed its truth by 3 half-widths)
     span = hi - lo
     combos = []
     if k > 1:
@@ -155,9 +159,13 @@ def summarise(x, residual, jacobian, names, bounds, precision=None, level=0.95,
             v = V[:, j]
             lead = int(np.argmax(np.abs(v) * span))
             c = v / v[lead]
-            h = tq * np.sqrt(s2 / lam[j]) / abs(v[lead])
-            combos.append({"coefficients": dict(zip(names, c.tolist())), "half_width_95": float(h),
-                           "text": _combination_text(names, c, h)})
+            h_stat = tq * np.sqrt(s2 / lam[j]) / abs(v[lead])
+            h_sys = abs(float(c @ sys_signed))
+            h = float(np.hypot(h_stat, h_sys))
+            value = float(c @ x)
+            combos.append({"coefficients": dict(zip(names, c.tolist())), "value": value,
+                           "half_width_95": h, "statistical_half_width": float(h_stat),
+                           "text": _combination_text(names, c, value, h)})
     out["determined"] = combos
     if offset_info is not None:
         w, raw, bias, s2_map = offset_info

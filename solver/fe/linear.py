@@ -8,11 +8,16 @@ K is the tangent in CSR form on a pattern that never changes during a run (docs/
   3-D tangents, which are structurally symmetric and only 1-2 % non-symmetric in value.
 - :class:`Pardiso` -- MKL PARDISO (real non-symmetric, mtype 11) through the ``pypardiso`` package's
   library: the symbolic analysis once per pattern (phase 11), a numerical factorisation per tangent
-  (phase 22), the solve (phase 33); conditional numerical reproducibility on (``MKL_CBWR`` set
-  before MKL loads, iparm(34) the thread count), so a run repeats bit for bit on one machine.
+  (phase 22), the solve (phase 33); conditional numerical reproducibility on (``MKL_CBWR=AUTO``,
+  iparm(34) the thread count) and MKL's dynamic thread count off, so a run repeats bit for bit on one
+  machine however loaded it is (with dynamic threads on, MKL used fewer threads when the other core
+  was busy, and 4 of 40 repeated sequences of solves differed in the last bits).
   With ``reuse`` (the 3-D runs' default, ``DPC_PARDISO_REUSE``), a later tangent is solved by
-  PARDISO's CGS preconditioned with the last factorisation (iparm(4), phase 23), factorised only
-  when CGS does not converge: on the lug at 0.5 mm one factorisation serves the whole run.
+  GMRES (SciPy's) preconditioned with the last factorisation, factorised only when GMRES does not
+  converge.  Not PARDISO's own CGS on the old factors (iparm(4), phase 23): with identical inputs
+  it returned different iterates from run to run (1 or 16 iterations for the same matrix and
+  right-hand side, whatever the thread count or the arrays' alignment), so the lug's first increment
+  at a corner converged or failed by chance.
 
 :func:`linear_solver` picks one: the axisymmetric discretisation keeps SuperLU (its results are
 the regression reference, bit-identical); the 3-D one takes PARDISO when ``pypardiso`` is installed
@@ -31,10 +36,31 @@ from scipy.sparse.linalg import splu
 #: 13 pivot perturbation, scaling and weighted matching on, report perturbed pivots
 PARDISO_IPARM = {1: 1, 2: 2, 10: 13, 11: 1, 13: 1, 18: -1}
 ENV = "DPC_LINEAR_SOLVER"
-#: PARDISO only: the CGS tolerance exponent L of Pardiso(reuse=L); 0 factorises every tangent
+#: PARDISO only: the GMRES tolerance exponent L of Pardiso(reuse=L); 0 factorises every tangent
 REUSE_ENV = "DPC_PARDISO_REUSE"
-#: the 3-D runs' default: CGS to a relative residual of 1e-8, far below what the Newton test needs
+#: the 3-D runs' default: GMRES to a relative residual of 1e-8, far below what the Newton test needs
 REUSE_DEFAULT = 8
+#: GMRES on the reused factors: restart length and the iterations allowed before factorising instead
+KRYLOV_RESTART, KRYLOV_MAX = 30, 60
+
+
+#: MKL's CNR constants (mkl_service.h): the branch query, and AUTO (the machine's own branch, fixed)
+_MKL_CBWR_BRANCH, _MKL_CBWR_AUTO = 1, 2
+# read by MKL when it initialises: set before anything loads it (pypardiso's import does)
+os.environ.setdefault("MKL_CBWR", "AUTO")
+os.environ.setdefault("MKL_DYNAMIC", "FALSE")
+
+
+def _reproducible(lib) -> None:
+    """MKL's results bit for bit repeatable on one machine: CNR on and a fixed thread count (MKL's
+    dynamic threads off), set through the library too in case it was initialised before the
+    environment variables were."""
+    import ctypes
+
+    lib.MKL_Set_Dynamic(ctypes.c_int(0))
+    lib.MKL_CBWR_Get.restype = ctypes.c_int
+    if lib.MKL_CBWR_Get(ctypes.c_int(_MKL_CBWR_BRANCH)) != _MKL_CBWR_AUTO:
+        lib.MKL_CBWR_Set(ctypes.c_int(_MKL_CBWR_AUTO))
 
 
 class LinearSolverError(RuntimeError):
@@ -66,16 +92,16 @@ class Pardiso:
 
     def __init__(self, threads: int | None = None, iparm: dict | None = None, reuse: int = 0):
         """``iparm``: PARDISO's iparm (1-based keys) instead of PARDISO_IPARM with CNR; {} = MKL's defaults.
-        ``reuse`` L > 0: a new tangent of the same pattern is first solved by CGS preconditioned with the
-        last factorisation, to a relative residual of 10^-L (iparm(4) = 10 L + 1, phase 23); PARDISO
-        factorises it when CGS does not converge.  ``stats`` counts factorisations and CGS solves."""
+        ``reuse`` L > 0: a new tangent of the same pattern is first solved by GMRES preconditioned with
+        the last factorisation, to a true relative residual of 10^-L; it is factorised when GMRES does
+        not get there in KRYLOV_MAX iterations.  ``stats`` counts factorisations and GMRES solves."""
         import ctypes
 
-        os.environ.setdefault("MKL_CBWR", "AUTO")          # before MKL loads: reproducible results
         import pypardiso
 
         self._ct = ctypes
         self._ps = pypardiso.PyPardisoSolver(mtype=11)      # keeps the library loaded
+        _reproducible(self._ps.libmkl)
         self._call = self._ps._mkl_pardiso
         self.pt = np.zeros(64, dtype=np.int64)
         self.iparm = np.zeros(64, dtype=np.int32)
@@ -83,26 +109,28 @@ class Pardiso:
         for k, v in ({**PARDISO_IPARM, 34: threads} if iparm is None else iparm).items():
             self.iparm[k - 1] = v
         self.ia = self.ja = None
-        self.a = np.zeros(1)
+        self.a = self.a_factored = np.zeros(1)
         self.n = 0
         self.analysed = False
         self.reuse = int(reuse)
         if not 0 <= self.reuse <= 9:
-            raise ValueError(f"reuse: the CGS tolerance exponent L must be in [0, 9], got {reuse}")
-        self.factored = False       # factors of some tangent of this pattern exist
+            raise ValueError(f"reuse: the GMRES tolerance exponent L must be in [0, 9], got {reuse}")
+        self.factored = False       # factors of some tangent of this pattern exist (of a_factored)
         self.pending = False        # factor() was given a tangent that is not factorised yet
-        self.stats = {"factorisations": 0, "cgs_solves": 0, "cgs_iterations": 0, "cgs_failed": 0}
+        self.stats = {"factorisations": 0, "gmres_solves": 0, "gmres_iterations": 0, "gmres_failed": 0}
 
-    def _run(self, phase: int, b=None):
+    def _run(self, phase: int, b=None, a=None):
+        """PARDISO's phase on the matrix values ``a`` (default: the last tangent given)."""
         ct = self._ct
         i32, f64 = ct.POINTER(ct.c_int32), ct.POINTER(ct.c_double)
+        a = self.a if a is None else a
         b = np.zeros(self.n) if b is None else np.ascontiguousarray(b, dtype=np.float64)
         x = np.zeros_like(b)
         err = ct.c_int32(0)
         perm = np.zeros(0, dtype=np.int32)
         self._call(self.pt.ctypes.data_as(ct.POINTER(ct.c_int64)), ct.byref(ct.c_int32(1)),
                    ct.byref(ct.c_int32(1)), ct.byref(ct.c_int32(11)), ct.byref(ct.c_int32(phase)),
-                   ct.byref(ct.c_int32(self.n)), self.a.ctypes.data_as(f64),
+                   ct.byref(ct.c_int32(self.n)), a.ctypes.data_as(f64),
                    self.ia.ctypes.data_as(i32), self.ja.ctypes.data_as(i32), perm.ctypes.data_as(i32),
                    ct.byref(ct.c_int32(1)), self.iparm.ctypes.data_as(i32), ct.byref(ct.c_int32(0)),
                    b.ctypes.data_as(f64), x.ctypes.data_as(f64), ct.byref(err))
@@ -119,45 +147,64 @@ class Pardiso:
             self.n = n
             self.ia = (indptr + 1).astype(np.int32)
             self.ja = (indices + 1).astype(np.int32)
+            self._indptr, self._indices = indptr.copy(), indices.copy()
         return same
 
     def factor(self, indptr, indices, data, n: int) -> None:
         self.set_pattern(indptr, indices, n)
-        self.a = np.ascontiguousarray(data, dtype=np.float64)
+        self.a = np.array(data, dtype=np.float64)
         if not self.analysed:
             self._run(11)
             self.analysed = True
         if self.reuse and self.factored:
-            self.pending = True      # solve() tries CGS on the old factors first
+            self.pending = True      # solve() tries GMRES on the old factors first
             return
-        self.iparm[3] = 0
+        self._factorise()
+
+    def _factorise(self) -> None:
         self._run(22)
+        self.a_factored = self.a
         self.factored, self.pending = True, False
         self.stats["factorisations"] += 1
 
     def solve(self, b):
         if not self.pending:
             return self._run(33, b)
-        self.iparm[3] = 10 * self.reuse + 1
-        x = self._run(23, b)
-        self.iparm[3] = 0
         self.pending = False
-        # iparm(20): the CGS iterations, negative when CGS failed and PARDISO factorised instead
-        its = int(self.iparm[19])
-        self.stats["cgs_solves"] += 1
-        if its > 0:
-            self.stats["cgs_iterations"] += its
-        else:
-            self.stats["cgs_failed"] += 1
-            self.stats["factorisations"] += 1
-        return x
+        x, iterations = self._gmres(np.asarray(b, dtype=np.float64))
+        self.stats["gmres_solves"] += 1
+        if x is not None:
+            self.stats["gmres_iterations"] += iterations
+            return x
+        self.stats["gmres_failed"] += 1
+        self._factorise()             # later tangents are preconditioned with these factors
+        return self._run(33, b)
+
+    def _gmres(self, b):
+        """GMRES on the current tangent, preconditioned with the factors of ``a_factored`` (PARDISO's
+        solve, phase 33, on those values: a fixed linear operator): (x, iterations), or (None, its)
+        when the true residual is not below 10^-L of |b| after KRYLOV_MAX iterations."""
+        from scipy.sparse.linalg import LinearOperator, gmres
+
+        K = sp.csr_matrix((self.a, self._indices, self._indptr), shape=(self.n, self.n))
+        M = LinearOperator(K.shape, matvec=lambda r: self._run(33, r, a=self.a_factored), dtype=np.float64)
+        rtol = 10.0 ** -self.reuse
+        count = [0]
+
+        def tally(_residual):
+            count[0] += 1
+
+        x, info = gmres(K, b, rtol=rtol, atol=0.0, restart=KRYLOV_RESTART,
+                        maxiter=KRYLOV_MAX // KRYLOV_RESTART, M=M, callback=tally, callback_type="pr_norm")
+        ok = info == 0 and np.all(np.isfinite(x)) and np.linalg.norm(b - K @ x) <= rtol * np.linalg.norm(b)
+        return (x if ok else None), count[0]
 
     def release(self) -> None:
         if self.analysed:
-            self.a = np.zeros(1)
-            self._run(-1)
+            self._run(-1, a=np.zeros(1))
         self.analysed = False
         self.factored = self.pending = False
+        self.a = self.a_factored = np.zeros(1)
 
     def __del__(self):
         try:
@@ -190,12 +237,12 @@ def linear_solver(disc):
 
 
 def pardiso_reuse() -> int:
-    """The CGS tolerance exponent L of the 3-D runs' PARDISO: ``DPC_PARDISO_REUSE`` (0 factorises every
+    """The GMRES tolerance exponent L of the 3-D runs' PARDISO: ``DPC_PARDISO_REUSE`` (0 factorises every
     tangent), default REUSE_DEFAULT."""
     text = os.environ.get(REUSE_ENV, "").strip()
     if not text:
         return REUSE_DEFAULT
     if not text.isdigit() or int(text) > 9:
-        raise ValueError(f"environment variable {REUSE_ENV}={text!r}: must be an integer in [0, 9] (the CGS "
+        raise ValueError(f"environment variable {REUSE_ENV}={text!r}: must be an integer in [0, 9] (the GMRES "
                          "tolerance 10^-L; 0 factorises every tangent)")
     return int(text)
