@@ -139,7 +139,9 @@ def calibration_entries(opt: GaussNewton, precision=None, fine: GaussNewton | No
             entry["reason"] = summ.get("reason", {}).get(n)
             entry["advice"] = (determined[0] + "; " if determined else "") + _advice(n, summ)
         params[n] = entry
-    fit = {k: summ.get(k) for k in ("n", "dof", "chi2")}
+    # the map's weighted sum of squares, (g/cm3)^2 x the photo weights: not a chi2 in noise units (the
+    # map's noise is estimated from it, so in those units it is its dof by construction)
+    fit = {"n": summ.get("n"), "dof": summ.get("dof"), "map_weighted_ss": summ.get("chi2")}
     fit["residual_sd"] = summ["residual_variance"] ** 0.5 if "residual_variance" in summ else None
     pe = summ.get("pure_error_variance")
     fit["specimen_sd"] = pe ** 0.5 if pe is not None else None
