@@ -25,6 +25,39 @@ def _key(path) -> str:
     return ".".join(str(p) for p in path) or "(top level)"
 
 
+def files_giving(message: str, files) -> list:
+    """Of the config files (merged in order, later ones winning), those that give the key a refusal
+    names ('config KEY ...', the unexpected key of an additionalProperties error appended): the
+    last one to give it first; [] when none does (a schema default, or no key in the message)."""
+    import re
+
+    import yaml
+
+    found = re.match(r"config ([^\s:=]+)", str(message))
+    if not found or found.group(1) == "(top level)":
+        return []
+    parts = found.group(1).split(".")
+    extra = re.search(r"\('([^']+)' was unexpected\)", str(message))
+    if extra:
+        parts.append(extra.group(1))
+    hits = []
+    for f in files:
+        try:
+            node = yaml.safe_load(Path(f).read_text())
+        except (OSError, yaml.YAMLError):
+            continue
+        for part in parts:
+            if isinstance(node, dict) and part in node:
+                node = node[part]
+            elif isinstance(node, list) and part.isdigit() and int(part) < len(node):
+                node = node[int(part)]
+            else:
+                break
+        else:
+            hits.append(f)
+    return hits[::-1]
+
+
 def schema_error(config: dict, schema_path) -> str | None:
     """The schema's most relevant violation as 'config KEY = VALUE: what is wrong (allowed)'."""
     import jsonschema

@@ -265,3 +265,28 @@ def test_an_overlay_config_replaces_the_verification_part(tmp_path):
     assert case["geometry"] == "prismatic" and case["mesh"]["size"] == 0.5
     assert f"output: {RUNS}/{truth[0][1]}/mesh.nc" in out
     assert "data/hub/truth.nc" not in out
+
+
+def test_a_refused_key_names_the_config_file_that_gives_it(tmp_path):
+    """--configfile A B: a bad key of the overlay B is reported in B alone, not in 'A, B'; a key
+    both give is B's (the later file wins the merge)."""
+    wd = workdir(tmp_path / "wd")
+    (wd / "over.yaml").write_text("calibration:\n  parameters:\n    R: {lower: -1, upper: 1.5, start: 0.3}\n")
+    proc = subprocess.run([sys.executable, "-m", "snakemake", "--cores", "2", "-n", "--configfile", CONFIG,
+                           "over.yaml"], cwd=wd, capture_output=True, text=True, timeout=300)
+    out = proc.stdout + proc.stderr
+    assert proc.returncode != 0 and "Traceback" not in out, out[-3000:]
+    assert "error in over.yaml: config calibration.parameters.R.lower = -1" in out, out[-3000:]
+    assert f"{CONFIG}, over.yaml" not in out
+
+
+def test_files_giving_a_key():
+    from capfit.config_check import files_giving
+
+    root = Path(__file__).resolve().parents[1]
+    default = str(root / "config" / "config.yaml")
+    assert files_giving("config calibration.parameters.R.lower = -1: ...", [default]) == [default]
+    assert files_giving("config calibration.no_such_key = 1: ...", [default]) == []
+    assert files_giving("config calibration: Additional properties are not allowed ('bogus' was unexpected)",
+                        [default]) == []
+    assert files_giving("not a key message", [default]) == []

@@ -9,7 +9,7 @@ from pathlib import Path
 import yaml
 from snakemake.utils import validate
 
-from capfit.config_check import ConfigError, check_config, schema_error
+from capfit.config_check import ConfigError, check_config, files_giving, schema_error
 from capfit.workflow_io import point_string, write_json
 from solver import build as solver_build
 from solver.atomic_io import sha256_of
@@ -20,9 +20,11 @@ SCHEMA = str(Path(workflow.basedir) / "config" / "schema.yaml")
 
 
 def refuse(message):
-    """A bad configuration: one line naming the config files and the key, no traceback."""
-    files = ", ".join(os.path.relpath(f) for f in workflow.configfiles) or "the config"
-    sys.exit(f"error in {files}: {message}")
+    """A bad configuration: one line naming the config file that gives the key (all of them when
+    none does) and the key, no traceback."""
+    hits = files_giving(message, workflow.configfiles)
+    files = os.path.relpath(hits[0]) if hits else ", ".join(os.path.relpath(f) for f in workflow.configfiles)
+    sys.exit(f"error in {files or 'the config'}: {message}")
 
 
 def drop_nulls(mapping):
