@@ -22,7 +22,9 @@ is within about sqrt(chi2_tol) standard errors of the least-squares optimum, or 
 and gained less than one residual variance (below what the data and the FE map's roughness
 resolve), or a rejected step had promised less than one.  Before that is
 believed, the sensitivities at the centre are recomputed by central differences
-(``central_at_estimate``: the k forward and k backward neighbours, reusing any already run);
+(``central_at_estimate``: the k forward and k backward neighbours, reusing any already run),
+unless the centre is one step from central differences that promised less than one residual
+variance (their secant update stands for new ones there);
 if the step they predict is still larger than chi2_tol it is taken as one last candidate,
 and the search stops CONVERGED with the covariance resting on central differences.  Otherwise: the trust region
 has shrunk below the finite-difference step (NO_DECREASE), or the next batch would pass
@@ -547,7 +549,8 @@ class GaussNewton(StateOptimiser):
             elif rho > 0.75 and step >= 0.9 * s["trust"]:
                 s["trust"] = min(2 * s["trust"], 1.0)
             age = c.get("age", 0) + 1 if c["kind"] in ("secant", "inherited") else 1
-            self._move_centre(b["point"], age, f": chi2 {m_c:.6g} -> {m:.6g}, rho {rho:.3f}, trust {s['trust']:.4g}")
+            self._move_centre(b["point"], age, f": chi2 {m_c:.6g} -> {m:.6g}, rho {rho:.3f}, trust {s['trust']:.4g}",
+                              promised=b["predicted"])
         self._record_path()
         if b["kind"] == "refine" and b.get("then_stop"):
             return self._polish(b["then_stop"])
@@ -590,11 +593,26 @@ class GaussNewton(StateOptimiser):
         return True
 
     def _finish(self, reason: str) -> None:
-        """Stop with reason, after central differences at the estimate (central_at_estimate)."""
+        """Stop with reason, after central differences at the estimate (central_at_estimate), unless
+        the estimate is one short step from central differences (:meth:`_near_central`)."""
         c = self.state["centre"]
         if self.state["settings"]["central_at_estimate"] and c is not None and c["kind"] != "central":
+            if self._near_central(c):
+                self._log(f"{reason}; one step of {c['promised']:.3g} residual variances from central "
+                          "differences: their secant update stands for new ones")
+                return self._stop(reason)
             return self._jacobian(reason, central=True, then_stop=reason)
         self._stop(reason)
+
+    @staticmethod
+    def _near_central(c) -> bool:
+        """The centre was reached by one step from central differences that promised less than one
+        residual variance (it lies within about a standard error of their centre): their secant
+        update is as good as new central differences there, which would cost 2k runs (on the virtual
+        lab, new ones proposed steps promising 2.8 that gained 0.03, the FE outputs' roughness)."""
+        promised = c.get("promised")
+        return (c["kind"] == "secant" and c.get("age") == 1 and c.get("after") == "central"
+                and promised is not None and promised < 1.0)
 
     def _polish(self, reason: str) -> None:
         """After central differences at the estimate: stop, or when their Gauss-Newton step still
@@ -656,12 +674,13 @@ class GaussNewton(StateOptimiser):
         s2 = vc["wls"] / self._dof()
         return self._merit(vc, s2), [self._merit(v, s2) for v in values]
 
-    def _move_centre(self, point, age: int, note: str) -> None:
+    def _move_centre(self, point, age: int, note: str, promised=None) -> None:
         """The run at point becomes the centre, with the old centre's sensitivities carried there by the
-        secant (Broyden) update."""
+        secant (Broyden) update; ``after``: their kind before, ``promised``: the chi2 decrease the step
+        there promised (residual variances)."""
         s = self.state
         s["centre"] = {"point": point, "sens": self._secant(s["centre"], np.array(point, float)),
-                       "kind": "secant", "age": age}
+                       "kind": "secant", "age": age, "after": s["centre"]["kind"], "promised": promised}
         self._log(f"accepted {dict(zip(self.names, point))}{note}")
 
     def _record_path(self) -> None:
