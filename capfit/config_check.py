@@ -172,7 +172,7 @@ def _press_record(cal, case, path, key, require_values=True):
         if rd.punch == EJECTION:
             travel = case.ejection_travel
             if rd.displacement > travel + 1e-9:
-                raise ConfigError(f"config calibration.press_record: {cal['press_record']}, line {rd.line}, column "
+                raise ConfigError(f"config calibration.{key}: {path}, line {rd.line}, column "
                                   f"displacement_mm: {rd.displacement:g} mm is beyond the ejection travel "
                                   f"({travel:g} mm in {cal['fe_case']})")
             continue
@@ -180,8 +180,12 @@ def _press_record(cal, case, path, key, require_values=True):
         col = case.columns[int(k)]
         face = col.lower_z if side == "lower" else col.upper_z
         stroke = abs(face(1.0) - face(0.0))
+        if stroke <= 1e-12:
+            raise ConfigError(f"config calibration.{key}: {path}, line {rd.line}, column punch: {rd.punch} does not "
+                              f"move in {cal['fe_case']} (a single-action case's lower punch holds still), so "
+                              "its force has no displacement of its own to be read at; record the punches that move")
         if rd.displacement > stroke + 1e-9:
-            raise ConfigError(f"config calibration.press_record: {cal['press_record']}, line {rd.line}, column "
+            raise ConfigError(f"config calibration.{key}: {path}, line {rd.line}, column "
                               f"displacement_mm: {rd.displacement:g} mm is beyond the stroke of {rd.punch} "
                               f"({stroke:g} mm in {cal['fe_case']})")
 

@@ -24,6 +24,8 @@ K_MIN = 0.778
 #: Parameters that may be constant or tabulated over relative density.
 DENSITY_DEPENDENT = ("d", "beta", "R", "E", "nu")
 
+#: g/cm3: the densest element, osmium, is 22.6; a card's density above this is in kg/m3 or another unit
+MAX_DENSITY = 25.0
 REQUIRED = ("d", "beta", "R", "alpha", "hardening", "E", "nu", "fill_density", "theoretical_density")
 OPTIONAL = {"K": 1.0, "ev_pl0": 0.0}
 ALLOWED = REQUIRED + tuple(OPTIONAL)
@@ -269,9 +271,11 @@ class _Validator(Validator):
         out = {k: self.parameter(k, data[k]) for k in DENSITY_DEPENDENT}
         out["K"] = self.number("K", data.get("K", OPTIONAL["K"]), K_MIN, 1.0)
         out["ev_pl0"] = self.number("ev_pl0", data.get("ev_pl0", OPTIONAL["ev_pl0"]), 0.0, 1.0, hi_open=True)
-        rho0 = self.number("fill_density", data["fill_density"], 0.0, lo_open=True, unit="g/cm3")
-        rho_th = self.number("theoretical_density", data["theoretical_density"], rho0, lo_open=True,
-                             unit="g/cm3", note="(above fill_density)")
+        units = f"; a density above {MAX_DENSITY:g} is in other units, e.g. kg/m3"
+        rho0 = self.number("fill_density", data["fill_density"], 0.0, MAX_DENSITY, lo_open=True, unit="g/cm3",
+                           note=f"({units[2:]})")
+        rho_th = self.number("theoretical_density", data["theoretical_density"], rho0, MAX_DENSITY, lo_open=True,
+                             unit="g/cm3", note=f"(above fill_density{units})")
         out["fill_density"], out["theoretical_density"] = rho0, rho_th
         beta_max = max(out["beta"].values())
         limit = alpha_limit(beta_max)

@@ -127,6 +127,17 @@ CASES = {
     "die top below the fill": (lambda d: (d.pop("unloading", None), _set(("steps",), list(STEPS))(d),
                                           _set(("die_top",), 20.0)(d)), ["die_top", "below the top of the fill"]),
     "solid part with a bore": (_set(("core_rod",), False), ["columns[0].r", "core_rod"]),
+    # fill 3.2 g/cm3 pressed 2.6 times is 8.3 g/cm3, past the card's 7.85: a tablet's fill x ratio slip
+    "pressed past the theoretical density": (_set(("columns", 0, "final"), [7.75, 19.67]),
+                                             ["columns[0]", "8.3", "theoretical density 7.85"]),
+    # a hardening table that ends at 4.3 g/cm3 on a ring pressed to 6.4: the card does not cover the part
+    "pressed past the hardening table": (_set(("material",), {**card_dict(), "hardening": {
+        "pb": [0.1, 50.0], "ev_pl": [card_dict().get("ev_pl0", 0.0), card_dict().get("ev_pl0", 0.0) + 0.3]}}),
+                                         ["columns[0]", "6.4", "hardening table", "extend"]),
+    # another powder's theoretical density: the ring reaches 6.4 / 20 = 0.32 of it, below d's table
+    "tables never reached": (_set(("material",), {**card_dict(), "theoretical_density": 20.0, "d": {
+        "relative_density": [0.5, 1.0], "value": [5.0, 20.0]}}),
+                             ["columns[0]", "relative density of only 0.32", "'d'", "theoretical_density"]),
 }
 
 
@@ -146,6 +157,7 @@ CARDS = {
     "nu above 0.5": (("nu",), 0.6, ["'nu'"]),
     "beta 90": (("beta",), 90.0, ["'beta'"]),
     "theoretical below fill": (("theoretical_density",), 3.0, ["theoretical_density"]),
+    "theoretical density in kg/m3": (("theoretical_density",), 7850.0, ["theoretical_density", "kg/m3"]),
     "unknown key": (("Rr",), 0.8, ["'Rr'", "unknown key"]),
     "hardening not increasing": (("hardening", "pb"), None, ["hardening.pb", "increasing"]),
     "E a string": (("E",), "stiff", ["'E'"]),

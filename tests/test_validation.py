@@ -126,8 +126,8 @@ def test_card_refuses_text_and_writes_infinite_bounds_open():
     from solver.card import CardError, load_material
 
     with pytest.raises(CardError) as err:
-        load_material(card_with(fill_density="1.5"), source="card.yaml")
-    assert str(err.value).startswith(f"card.yaml: key 'fill_density': must be a finite number in (0, inf) g/cm3 {TEXT}")
+        load_material(card_with(E="1.5"), source="card.yaml")
+    assert str(err.value).startswith(f"card.yaml: key 'E': must be a finite number in (0, inf) MPa {TEXT}")
 
 
 def _ring_case():
@@ -146,9 +146,9 @@ def test_case_writes_infinite_bounds_as_the_card_does():
     with pytest.raises(CaseError) as case_err:
         load_case(data, source="case.yaml")
     with pytest.raises(CardError) as card_err:
-        load_material(card_with(fill_density=0.0), source="card.yaml")
+        load_material(card_with(E=0.0), source="card.yaml")
     assert str(case_err.value) == "case.yaml: key 'mesh.size': must lie in (0, inf) mm (got 0)"
-    assert str(card_err.value) == "card.yaml: key 'fill_density': must lie in (0, inf) g/cm3 (got 0)"
+    assert str(card_err.value) == "card.yaml: key 'E': must lie in (0, inf) MPa (got 0)"
     data["mesh"] = {"size": "1.5"}
     with pytest.raises(CaseError) as case_err:
         load_case(data, source="case.yaml")

@@ -290,3 +290,19 @@ def test_files_giving_a_key():
     assert files_giving("config calibration: Additional properties are not allowed ('bogus' was unexpected)",
                         [default]) == []
     assert files_giving("not a key message", [default]) == []
+
+
+def test_a_virtual_press_plan_beyond_a_stroke_is_refused_naming_the_plan(tmp_path):
+    """demo.press_plan with a reading past the punch's stroke: a one-line refusal naming the plan
+    (it was a KeyError on calibration.press_record, a key the virtual lab's config does not have)."""
+    wd = workdir(tmp_path / "wd")
+    cfg = yaml.safe_load((wd / CONFIG).read_text())
+    d = cfg["calibration"]["measurement"]["demo"]
+    d.pop("truth")
+    d.update({"truth_parameters": {"R": 0.6}, "press_plan": "plan.csv"})
+    (wd / "plan.csv").write_text("punch,displacement_mm,force_kN,sigma_kN\nupper_0,9,,1\n")
+    (wd / "config/tests/bad.yaml").write_text(yaml.safe_dump(cfg))
+    code, out = _dry_run(wd, config="config/tests/bad.yaml")
+    assert code != 0 and "Traceback" not in out, out[-2000:]
+    assert "config calibration.measurement.demo.press_plan: plan.csv, line 2" in out, out[-2000:]
+    assert "beyond the stroke of upper_0" in out

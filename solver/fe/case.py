@@ -427,6 +427,15 @@ def load_case(case: str | Path | dict, source: str | None = None) -> Case:
     return _CaseValidator(src, base).case(data)
 
 
+def _hardening_table_end(material: MaterialCard) -> float | None:
+    """The plastic density (g/cm3) at the last point of a tabulated hardening (None for a law):
+    fill_density exp(ev_pl - ev_pl0)."""
+    ev = getattr(material.hardening, "ev_pl", None)
+    if ev is None:
+        return None
+    return material.fill_density * math.exp(ev[-1] - material.ev_pl0)
+
+
 class _CaseValidator(Validator):
     """The case file's sections, on the shared checks of :mod:`solver.validation`; ``base``: the
     folder a material card path is relative to."""
@@ -448,6 +457,46 @@ class _CaseValidator(Validator):
         if isinstance(value, dict):
             return load_material(value, source=f"{self.src} (material)")
         self.fail("material", f"must be a material card path or an inline card (got {value!r})")
+
+    def reachable(self, material: MaterialCard, columns) -> None:
+        """Each column's powder compressed to its smallest height (the faces' breakpoints: motions are
+        piecewise linear) must stay below the card's theoretical density; a fill and final giving more
+        cannot be pressed (the run fails late, its densities past the theoretical)."""
+        for k, c in enumerate(columns):
+            times = c.breakpoints()
+            heights = [float(c.upper_z(t) - c.lower_z(t)) for t in times]
+            i = int(np.argmin(heights))
+            ratio = (c.fill_hi - c.fill_lo) / heights[i]
+            density = material.fill_density * ratio
+            when = "at the end of pressing" if times[i] == 1.0 else f"at step time {times[i]:g}"
+            if density >= material.theoretical_density:
+                self.fail(f"columns[{k}]", f"its fill and final compress the powder {ratio:.4g} times {when} ("
+                          f"{c.fill_hi - c.fill_lo:g} mm to {heights[i]:g} mm): from the card's fill density "
+                          f"{material.fill_density:g} g/cm3 that is {density:.4g} g/cm3, at or above its theoretical "
+                          f"density {material.theoretical_density:g} g/cm3")
+            self._tables_reached(material, k, density / material.theoretical_density)
+            table_end = _hardening_table_end(material)
+            if table_end is not None and density > table_end:
+                self.fail(f"columns[{k}]", f"presses the powder to a mean {density:.4g} g/cm3 {when}, past the end of "
+                          f"the material card's hardening table (ev_pl {material.hardening.ev_pl[-1]:g}, plastic "
+                          f"density {table_end:.4g} g/cm3 from the fill {material.fill_density:g} g/cm3 and ev_pl0 "
+                          f"{material.ev_pl0:g}); beyond it pb is held constant and the powder compacts without "
+                          f"resistance: extend the card's hardening table to the density the part reaches")
+
+    def _tables_reached(self, material: MaterialCard, k: int, densest: float) -> None:
+        """A card's table over relative density that starts above the densest relative density the part
+        reaches would give every element its first value: a theoretical_density of another powder
+        (an iron card's 7.85 with a tablet's fill of 0.4), or the table in other units."""
+        from ..card import DENSITY_DEPENDENT
+
+        for name in DENSITY_DEPENDENT:
+            rel = getattr(getattr(material, name), "relative_density", None)
+            if rel is not None and densest < rel[0]:
+                self.fail(f"columns[{k}]", f"the part reaches a relative density of only {densest:.3g} (fill "
+                          f"{material.fill_density:g} g/cm3 over the card's theoretical_density "
+                          f"{material.theoretical_density:g} g/cm3, pressed), below where the card's table "
+                          f"'{name}' starts ({rel[0]:g}): every element would take its first value; check the "
+                          "card's theoretical_density")
 
     def friction_law(self, key, value):
         if isinstance(value, dict):
@@ -697,7 +746,9 @@ class _CaseValidator(Validator):
         mesh = self.mesh(data["mesh"], columns)
         self.levels(columns, mesh.size)
         steps, die_top = self.steps(data, columns)
-        return Case(material=self.material(data["material"]), columns=columns, core_rod=core_rod,
+        material = self.material(data["material"])
+        self.reachable(material, columns)
+        return Case(material=material, columns=columns, core_rod=core_rod,
                     friction=friction, mesh=mesh, process=process,
                     steps=steps, die_top=die_top,
                     increments=self.increments(data.get("increments", {}), steps), time_limit_s=limit,

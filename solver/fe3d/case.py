@@ -130,7 +130,9 @@ def read_prism_case(v, data: dict) -> PrismCase:
         limit = v.number("time_limit_s", limit, 0.0, math.inf, lo_open=True, unit="s")
     import json
     keys = json.dumps({k: data[k] for k in ("outline", "holes", "regions", "mirror") if k in data}, sort_keys=True)
-    return PrismCase(material=v.material(data["material"]), geometry=geometry, columns=columns,
+    material = v.material(data["material"])
+    v.reachable(material, columns)
+    return PrismCase(material=material, geometry=geometry, columns=columns,
                      friction=friction, mesh=mesh, process=process,
                      increments=v.increments(data.get("increments", {})), time_limit_s=limit, source=v.src,
                      geometry_keys=keys, structured=v.boolean("mesh.structured", spec.get("structured", False)))
