@@ -13,6 +13,8 @@ press records that do not fit the case.  Raises :class:`ConfigError`.
 """
 from __future__ import annotations
 
+import math
+
 from pathlib import Path
 
 from solver.card import CardError
@@ -305,6 +307,28 @@ def _plan_inside(path, key, case, plane=None):
         _inside(plan.edges, case, f"{key} ({path}) measurement.edges", plane)
 
 
+def _demo_grid_fits(demo, m, key):
+    """The virtual experiment's photo grid (its region tiled from a corner, capfit.synth.Grid), less the
+    edge exclusion at physical edges, must hold the map's polynomial: order + 1 distinct positions along
+    r and along z (refused here, not after the truth run and the synthesis)."""
+    (r0, r1), (z0, z1) = demo["region"]["r"], demo["region"]["z"]
+    width, height = demo.get("photo", (0.5, 0.65))
+    n_col = int(math.floor((r1 - r0) / width + 1e-9))
+    n_row = int(math.floor((z1 - z0) / height + 1e-9))
+    exclude = m.get("exclude", {"columns": 1, "rows": 2})
+    symmetry = set(demo.get("symmetry", []))
+    cols = n_col - exclude.get("columns", 1) * sum(e not in symmetry for e in ("r_min", "r_max"))
+    rows = n_row - exclude.get("rows", 2) * sum(e not in symmetry for e in ("z_min", "z_max"))
+    order = int(m.get("order", 4))
+    if min(cols, rows) < order + 1:
+        raise ConfigError(
+            f"config {key}.demo: the region r {list(demo['region']['r'])} x z {list(demo['region']['z'])} mm in "
+            f"photos of {width:g} x {height:g} mm (demo.photo) holds {n_col} x {n_row} photos, "
+            f"{max(cols, 0)} x {max(rows, 0)} after {key}.exclude {{columns: {exclude.get('columns', 1)}, rows: "
+            f"{exclude.get('rows', 2)}}}; a map of {key}.order {order} needs {order + 1} positions along r and "
+            "along z: smaller photos, a larger region, a lower order or less exclusion")
+
+
 def _measurement(role, m, case, names, fixed, case_path):
     key = f"{role}.measurement"
     prismatic = getattr(case, "geometry", None) is not None
@@ -328,6 +352,7 @@ def _measurement(role, m, case, names, fixed, case_path):
     if demo is None:
         raise ConfigError(f"config {key}: give manifest + plan (real micrographs) or demo (a virtual experiment)")
     _inside(demo["region"], case, f"{key}.demo.region", plane)
+    _demo_grid_fits(demo, m, key)
     if ("truth" in demo) == ("truth_parameters" in demo):
         raise ConfigError(f"config {key}.demo: give exactly one of truth (a file) and "
                           "truth_parameters (values the workflow runs the FE case at); an overlay config "

@@ -54,6 +54,8 @@ def test_identifiability_study_keeps_its_alpha_sweep_with_alpha_fixed(tmp_path):
     ({"truth_parameters": {"R": 0.6}}, ["exactly one of truth", "truth_parameters"]),
     ({"truth": None, "truth_parameters": {"alpha": 0.05}}, ["truth_parameters lacks R"]),
     ({"truth_mesh": 0.3}, ["truth_mesh goes with truth_parameters"]),
+    # photos too large for the map's order-4 polynomial: refused before the truth run, not after it
+    ({"photo": [2.0, 1.0]}, ["demo.photo", "0 x 6 after calibration.measurement.exclude", "order 2 needs 3 positions"]),
 ])
 def test_virtual_experiment_truth_refused_at_start(tmp_path, demo, words):
     wd = workdir(tmp_path / "wd")
