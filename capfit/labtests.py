@@ -195,6 +195,12 @@ def read_lab_tests(path, require_values: bool = True) -> list[LabTest]:
             units = f" (g/cm3; a density above {MAX_DENSITY:g} is in other units, e.g. kg/m3)"
             value = number("value", 0.0, MAX_DENSITY, lo_open=True, empty_ok=not require_values, hint=units)
             sigma = number("sigma", 0.0, MAX_DENSITY, lo_open=True, hint=units)
+        elif kind in STRENGTH_KINDS:
+            # a compact is far weaker than the pressure that made it (its shear line lies below the
+            # cap): a strength above its preload is in other units, e.g. kPa
+            units = f" (MPa; a strength above the compact's preload, {preload:g} MPa, is in other units, e.g. kPa)"
+            value = number("value", 0.0, preload, empty_ok=not require_values, hint=units)
+            sigma = number("sigma", 0.0, preload, lo_open=True, hint=units)
         else:
             units = f" (MPa; a stress above {MAX_STRESS:g} is in other units, e.g. kPa)"
             value = number("value", 0.0, MAX_STRESS, empty_ok=not require_values, hint=units)

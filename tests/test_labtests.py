@@ -74,6 +74,8 @@ BRAZ = "brazilian,300,,,strength_MPa,37.0,1.5"
     ("closed_die,,300,,density_g_cm3,6050,20", ["line 2", "column value", "kg/m3"]),
     ("closed_die,,300,,radial_stress_MPa,210000,4000", ["line 2", "column value", "kPa"]),
     ("closed_die,,300,abc,radial_stress_MPa,210,4", ["line 2", "column strain", "not a number"]),
+    # a tablet's diametral strength in kPa (2.8 MPa typed as 2800) on a compact pressed at 150 MPa
+    ("brazilian,150,,,strength_MPa,2800,100", ["line 2", "column value", "preload, 150 MPa", "kPa"]),
 ])
 def test_bad_rows_of_the_new_kinds_name_file_line_and_column(tmp_path, row, words):
     path = tmp_path / "die.csv"
