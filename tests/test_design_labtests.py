@@ -12,6 +12,7 @@ central differences of capfit.labtests.simulate, the half-widths and the correla
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -21,6 +22,8 @@ from capfit.estimate.design import (REL_SIGMA, TRANSITION_FRACTIONS, Candidate, 
                                     design_table, transition_preloads)
 from capfit.labtests import LabTest, corner_pa, simulate
 from solver.card import load_material
+
+ROOT = Path(__file__).resolve().parents[1]
 
 CARD = "config/ring-material.yaml"
 T = np.linspace(0.0, 1.0, 30)
@@ -173,3 +176,25 @@ def test_refused_candidate_is_reported_with_its_reason(design):
     assert {c.group for c in cands} == {"constant_p_shear", "triaxial", "closed_die", "brazilian"}
     die = [c for c in cands if c.group == "closed_die"]
     assert all(len(c.tests) == 3 for c in die)
+
+
+def test_the_candidate_grids_scale_with_the_parts_compaction_pressure():
+    """The shear and closed-die grids and the shear sigma were chosen for the bundled ring (pb 481 MPa
+    at its 6.4 g/cm3): the ring gets them unchanged, a part compacted at a third of that pressure gets
+    them scaled to round numbers (an iron grid of 200-400 MPa pre-compactions is out of a tablet's reach)."""
+    from capfit.estimate.design import (CANDIDATE_DIE_PRESSURES, CANDIDATE_PRELOADS, compaction_pressure,
+                                        part_density, scaled)
+    from solver.fe.case import load_case
+
+    ring = load_case(ROOT / "config" / "cases" / "ring.yaml")
+    assert part_density(ring) == pytest.approx(6.4, rel=1e-12)
+    pressure = compaction_pressure(ring.material, part_density(ring))
+    assert pressure == pytest.approx(481.2, abs=0.05)
+    assert scaled(CANDIDATE_PRELOADS, pressure) == CANDIDATE_PRELOADS
+    assert scaled(CANDIDATE_DIE_PRESSURES, pressure) == CANDIDATE_DIE_PRESSURES
+    tablet, _, _ = builtin_candidates(ring.material, pressure=150.0)
+    shear = [c.tests[0] for c in tablet if c.tests[0].kind == "constant_p_shear"]
+    assert sorted({t.preload for t in shear}) == [60.0, 100.0, 120.0]
+    assert max(t.pressure for t in shear) == 30.0 and {t.sigma for t in shear} == {1.0}
+    die = sorted({c.tests[0].pressure for c in tablet if c.tests[0].kind == "closed_die"})
+    assert die == [30.0, 100.0, 200.0]

@@ -16,9 +16,13 @@ added to the configured data's (the same code for every kind).  The built-in can
 
 - constant-p shear (strain 0.01) and triaxial (strain 0.02) tests on a grid of pre-compactions
   (:data:`CANDIDATE_PRELOADS`) and unloading pressures (:data:`CANDIDATE_PRESSURES`), sigma
-  ``lab_sigma`` (3 MPa);
+  ``lab_sigma`` (SHEAR_SIGMA, 3 MPa);
 - a closed (instrumented, lubricated) die to each axial stress of :data:`CANDIDATE_DIE_PRESSURES`,
   measuring its three quantities (die-wall stress, density under load, residual die-wall stress);
+- (those grids and that sigma were chosen for the bundled ring, whose compaction pressure -- the
+  card's pb at the part's mean density -- is 481 MPa; another part's are them times its own
+  compaction pressure over 481, rounded to numbers a lab would set: a tablet pressed at 150 MPa
+  gets pre-compactions of 60-120 MPa, not 200-400)
 - uniaxial and Brazilian strength tests at preloads chosen from the card at the estimate
   (:func:`transition_preloads`): inside the range whose peak lies on the transition arc
   (:data:`TRANSITION_FRACTIONS` of it, on a log scale) and one above it, on the shear line.
@@ -48,12 +52,20 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import stats
 
-#: the grid of candidate lab tests: isostatic pre-compaction (MPa) x unloading pressure (MPa)
+#: the grid of candidate lab tests: isostatic pre-compaction (MPa) x unloading pressure (MPa), and
+#: the shear tests' sigma (MPa), for a part whose compaction pressure (:func:`compaction_pressure`)
+#: is REFERENCE_PRESSURE; another part's grid is this one scaled by its own (:func:`scaled`)
 CANDIDATE_PRELOADS = (200.0, 300.0, 400.0)
 CANDIDATE_PRESSURES = (20.0, 30.0, 40.0, 50.0, 60.0, 80.0, 100.0)
 CANDIDATE_KINDS = (("constant_p_shear", 0.01), ("triaxial", 0.02))
 #: closed-die candidates: the axial stresses (MPa); each candidate measures all three quantities
 CANDIDATE_DIE_PRESSURES = (100.0, 300.0, 600.0)
+SHEAR_SIGMA = 3.0
+#: MPa: the bundled ring's compaction pressure (pb at its mean density 6.4 g/cm3: 481 MPa), for
+#: which the grids above were chosen
+REFERENCE_PRESSURE = 481.0
+#: the values a scaled grid is rounded to (times powers of ten): round numbers a lab would set
+NICE = (1.0, 1.2, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0, 8.0)
 #: strength candidates: the kinds, and the positions of their preloads in the card's transition
 #: range [lo, hi] (lo (hi / lo)^f); one more candidate at SHEAR_LINE_FACTOR x hi, on the shear line
 CANDIDATE_STRENGTH_KINDS = ("brazilian", "uniaxial")
@@ -246,22 +258,52 @@ def _round_preload(P, lo, hi) -> float:
 
 
 # ---- the candidates ----------------------------------------------------------------------------
-def builtin_candidates(card, lab_sigma: float = 3.0):
+def part_density(case) -> float:
+    """The mean density (g/cm3) of the case's most compacted column at the end of pressing."""
+    return max(case.material.fill_density * c.compression_ratio for c in case.columns)
+
+
+def compaction_pressure(card, density: float) -> float:
+    """pb (MPa) of the card at a plastic density (g/cm3): the hydrostatic pressure that compacts the
+    powder to it, the scale of the part's lab tests."""
+    return float(card.pb(card.ev_pl0 + math.log(density / card.fill_density)))
+
+
+def nice(value: float) -> float:
+    """``value`` rounded to the nearest (in ratio) of NICE times a power of ten."""
+    exp = math.floor(math.log10(value))
+    options = [m * 10.0 ** e for e in (exp - 1, exp, exp + 1) for m in NICE]
+    return float(min(options, key=lambda v: abs(math.log(v / value))))
+
+
+def scaled(values, pressure: float | None) -> tuple[float, ...]:
+    """A grid of REFERENCE_PRESSURE's part scaled to a part of compaction pressure ``pressure``
+    (None: as it is), rounded by :func:`nice` (the bundled ring's grid is its own scaled)."""
+    if pressure is None:
+        return tuple(values)
+    return tuple(nice(v * pressure / REFERENCE_PRESSURE) for v in values)
+
+
+def builtin_candidates(card, lab_sigma: float | None = None, pressure: float | None = None):
     """(candidates, not_possible, transition) for the card at the estimate: the shear grid, the
     closed dies, the strength tests at preloads from :func:`transition_preloads`; not_possible
-    [{'data', 'reason'}] the kinds the card refuses; transition {kind: transition_preloads(...)}."""
+    [{'data', 'reason'}] the kinds the card refuses; transition {kind: transition_preloads(...)}.
+    pressure: the part's compaction pressure (MPa), which scales the shear and closed-die grids and
+    the shear tests' sigma (unless lab_sigma is given); None keeps them as chosen for the ring."""
     from ..labtests import MAX_PRESSURE, QUANTITIES, LabTest
 
     nan = math.nan
     cands, refused, transition = [], [], {}
+    if lab_sigma is None:
+        lab_sigma = scaled((SHEAR_SIGMA,), pressure)[0]
     for kind, strain in CANDIDATE_KINDS:
-        for pre in CANDIDATE_PRELOADS:
-            for p in CANDIDATE_PRESSURES:
+        for pre in scaled(CANDIDATE_PRELOADS, pressure):
+            for p in scaled(CANDIDATE_PRESSURES, pressure):
                 if p < pre:
                     t = LabTest(kind, pre, p, strain, "q_MPa", nan, lab_sigma, 0)
                     cands.append(Candidate(f"+ {kind} {pre:g}/{p:g} MPa at {strain:g}, sigma {lab_sigma:g}", [t],
                                            kind))
-    for P in CANDIDATE_DIE_PRESSURES:
+    for P in scaled(CANDIDATE_DIE_PRESSURES, pressure):
         rows = [LabTest("closed_die", nan, P, nan, q, nan, nan, 0) for q in QUANTITIES["closed_die"]]
         cands.append(Candidate(f"+ closed_die to {P:g} MPa (radial stress, density, residual radial stress)",
                                rows, "closed_die"))
@@ -320,13 +362,14 @@ def candidate_sigma(cand: Candidate, values, configured: dict):
     return rows, "; ".join(sorted(notes))
 
 
-def design_table(opt, card_at, precision=None, allowance=None, lab_sigma: float = 3.0, level: float = 0.95,
-                 candidates=None) -> dict:
+def design_table(opt, card_at, precision=None, allowance=None, lab_sigma: float | None = None,
+                 level: float = 0.95, candidates=None, part_density: float | None = None) -> dict:
     """Predicted 95 % half-widths of every parameter for the configured data and candidates.
 
     opt: a finished GaussNewton; card_at(values) -> MaterialCard (for candidate lab tests);
     allowance {name: discretisation half-width}; candidates: a list of :class:`Candidate` instead
-    of :func:`builtin_candidates`.  Returns {'names', 'rows': [{'data', 'half_width', 'correlation',
+    of :func:`builtin_candidates`; part_density: the part's (densest column's) mean density at the
+    end of pressing, g/cm3, whose compaction pressure at the estimate scales the candidate grids.  Returns {'names', 'rows': [{'data', 'half_width', 'correlation',
     'meets', 'added'}], 'not_possible': [{'data', 'reason'}], 'smallest': the first row meeting
     every precision (fewest additions), or None, ...}.
     """
@@ -364,8 +407,11 @@ def design_table(opt, card_at, precision=None, allowance=None, lab_sigma: float 
         if name != "map":
             rows_in.append((f"{name} sigma halved", info(**{name: 4.0}), 1, "blocks"))
 
+    pressure = compaction_pressure(card, part_density) if part_density is not None else None
+    if lab_sigma is None:
+        lab_sigma = scaled((SHEAR_SIGMA,), pressure)[0]
     if candidates is None:
-        candidates, not_possible, transition = builtin_candidates(card, lab_sigma)
+        candidates, not_possible, transition = builtin_candidates(card, lab_sigma, pressure)
     else:
         not_possible, transition = [], {}
     configured = configured_rel_sigma(opt)
