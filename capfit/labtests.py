@@ -12,6 +12,7 @@ empty)::
     closed_die,,300,,residual_radial_stress_MPa,97.1,4.0
     brazilian,200,,,strength_MPa,33.1,1.5
     uniaxial,300,,,strength_MPa,62.0,2.0
+    brazilian,,300,,strength_MPa,37.7,1.5
 
 Kinds (stresses in MPa, compression positive in the sheet):
 
@@ -26,8 +27,10 @@ Kinds (stresses in MPa, compression positive in the sheet):
   Quantities: ``radial_stress_MPa`` (the die-wall stress at the axial stress), ``density_g_cm3``
   (fill density x exp(-volumetric strain) at the axial stress), ``residual_radial_stress_MPa``
   (the die-wall stress after unloading).
-- ``uniaxial``, ``brazilian`` (preload_MPa): a compact made by isostatic pre-compaction to
-  ``preload_MPa`` and unloading to zero, then a proportional stress path increased to its peak:
+- ``uniaxial``, ``brazilian`` (preload_MPa or pressure_MPa): a compact made by isostatic
+  pre-compaction to ``preload_MPa`` and unloading to zero, or in a closed die (a tablet) to the
+  axial stress ``pressure_MPa``, unloaded and released from the die wall; then a proportional
+  stress path increased to its peak:
   uniaxial compression (sigma_z only) or the Brazilian disc's centre (sigma_x = +s, sigma_y = -3 s,
   plane stress).  Quantity ``strength_MPa``: the peak |sigma_z| (uniaxial) or s = sigma_t (Brazilian).
   A path whose stress ratio never meets the shear line (uniaxial with tan(beta) >= 3: the ring
@@ -65,8 +68,8 @@ USES = {
     "constant_p_shear": PATH_COLUMNS,
     "triaxial": PATH_COLUMNS,
     "closed_die": ("pressure_MPa",),
-    "uniaxial": ("preload_MPa",),
-    "brazilian": ("preload_MPa",),
+    "uniaxial": ("preload_MPa", "pressure_MPa"),     # one of them: how the compact was made
+    "brazilian": ("preload_MPa", "pressure_MPa"),
 }
 STRENGTH_KINDS = ("uniaxial", "brazilian")
 #: increments of each path segment of the shear tests: preload, unload, test (doubling them moves q
@@ -120,9 +123,22 @@ class LabTest:
     def label(self) -> str:
         if self.kind == "closed_die":
             return f"closed_die to {self.pressure:g} MPa: {self.quantity}"
+        if self.kind in STRENGTH_KINDS and self.die_pressed:
+            return f"{self.kind} after a closed die to {self.pressure:g} MPa: {self.quantity}"
         if self.kind in STRENGTH_KINDS:
             return f"{self.kind} after {self.preload:g} MPa: {self.quantity}"
         return f"{self.kind} {self.preload:g}/{self.pressure:g} MPa at {self.strain:g}: {self.quantity}"
+
+    @property
+    def die_pressed(self) -> bool:
+        """A strength test's compact made in a closed die (pressure_MPa, its axial stress), not by
+        isostatic pre-compaction (preload_MPa)."""
+        return self.kind in STRENGTH_KINDS and self.pressure == self.pressure
+
+    @property
+    def making_pressure(self) -> float:
+        """The pressure the strength test's compact was made at (MPa): the die's or the isostatic."""
+        return self.pressure if self.die_pressed else self.preload
 
     @property
     def where(self) -> str:
@@ -188,9 +204,19 @@ def read_lab_tests(path, require_values: bool = True) -> list[LabTest]:
                               hint=f" (the die's axial stress, MPa, compression positive; {MAX_PRESSURE:g} MPa "
                                    "bounds any die pressing)")
         else:
-            preload = number("preload_MPa", 0.0, MAX_PRESSURE, lo_open=True,
-                             hint=f" (the compact's isostatic pre-compaction, MPa; {MAX_PRESSURE:g} MPa bounds "
-                                  "any isostatic press)")
+            given = [c for c in ("preload_MPa", "pressure_MPa") if rec[c] not in ("", "0", "0.0")]
+            if len(given) != 1:
+                raise LabTestError(f"{where}, column preload_MPa: a {kind} test's compact is made by isostatic "
+                                   "pre-compaction (preload_MPa) or in a closed die (pressure_MPa, the die's "
+                                   f"axial stress, as a tablet): give exactly one (got {' and '.join(given) or 'neither'})")
+            if given[0] == "preload_MPa":
+                preload = number("preload_MPa", 0.0, MAX_PRESSURE, lo_open=True,
+                                 hint=f" (the compact's isostatic pre-compaction, MPa; {MAX_PRESSURE:g} MPa bounds "
+                                      "any isostatic press)")
+            else:
+                pressure = number("pressure_MPa", 0.0, MAX_PRESSURE, lo_open=True,
+                                  hint=f" (the compaction pressure of the die-pressed compact, MPa; {MAX_PRESSURE:g} "
+                                       "MPa bounds any die pressing)")
         if quantity == "density_g_cm3":
             units = f" (g/cm3; a density above {MAX_DENSITY:g} is in other units, e.g. kg/m3)"
             value = number("value", 0.0, MAX_DENSITY, lo_open=True, empty_ok=not require_values, hint=units)
@@ -198,9 +224,11 @@ def read_lab_tests(path, require_values: bool = True) -> list[LabTest]:
         elif kind in STRENGTH_KINDS:
             # a compact is far weaker than the pressure that made it (its shear line lies below the
             # cap): a strength above its preload is in other units, e.g. kPa
-            units = f" (MPa; a strength above the compact's preload, {preload:g} MPa, is in other units, e.g. kPa)"
-            value = number("value", 0.0, preload, empty_ok=not require_values, hint=units)
-            sigma = number("sigma", 0.0, preload, lo_open=True, hint=units)
+            made = preload if preload == preload else pressure
+            units = (f" (MPa; a strength above the pressure the compact was made at, {made:g} MPa, is in other "
+                     "units, e.g. kPa)")
+            value = number("value", 0.0, made, empty_ok=not require_values, hint=units)
+            sigma = number("sigma", 0.0, made, lo_open=True, hint=units)
         else:
             units = f" (MPa; a stress above {MAX_STRESS:g} is in other units, e.g. kPa)"
             value = number("value", 0.0, MAX_STRESS, empty_ok=not require_values, hint=units)
@@ -324,14 +352,16 @@ def check_lab_tests(tests, card) -> None:
             continue
         if all(math.isinf(shear_line_strength(card, t.kind, r)) for r in densities):
             raise LabTestError(_cannot_fail(t, card, card.fill_density))
-        pb = max(t.preload, card.pb(card.ev_pl0))
+        # a die-pressed compact's pb is below the die's axial stress: that bound refuses only the impossible
+        pb = max(t.making_pressure, card.pb(card.ev_pl0))
         margins = []
         for r in densities:
             row = {"exx": -math.log(r / card.fill_density), "eyy": 0.0, "ezz": 0.0, "pb": pb}
             pa = _cap_state(card, row)[0]
             margins.append(pa - corner_pa(card, t.kind, row))
         if max(margins) < 0.0:
-            raise LabTestError(f"{t.where}, column preload_MPa: a compact pre-compacted to {t.preload:g} MPa is too "
+            raise LabTestError(f"{t.where}, column {'pressure_MPa' if t.die_pressed else 'preload_MPa'}: a compact "
+                               f"pre-compacted to {t.making_pressure:g} MPa is too "
                                f"weak for a {t.kind} test with this card at any density: its stress path reaches the "
                                f"compact's cap before the shear side (see the simulation's message for the preload "
                                f"it needs)")
@@ -392,10 +422,19 @@ def _strength(card, t) -> dict:
     corner the hardening vanishes and other increments might not be followed)."""
     from solver.driver import MaterialPointError, run_path
 
-    P = t.preload
-    pre = [{"steps": STRENGTH_PRE_STEPS[0], "stress": {"xx": -P, "yy": -P, "zz": -P}},
-           {"steps": STRENGTH_PRE_STEPS[1], "stress": {"xx": 0.0, "yy": 0.0, "zz": 0.0}}]
-    compact = run_path(card, pre).iloc[-1]
+    P = t.making_pressure
+    if t.die_pressed:
+        # a tablet: closed-die compaction to the axial stress (lateral strains held), its unloading,
+        # then the die wall's release (ejection without friction): a compact free of stress
+        pre = [{"steps": DIE_STEPS[0], "stress": {"zz": -P}}, {"steps": DIE_STEPS[1], "stress": {"zz": 0.0}},
+               {"steps": STRENGTH_PRE_STEPS[1], "stress": {"xx": 0.0, "yy": 0.0, "zz": 0.0}}]
+    else:
+        pre = [{"steps": STRENGTH_PRE_STEPS[0], "stress": {"xx": -P, "yy": -P, "zz": -P}},
+               {"steps": STRENGTH_PRE_STEPS[1], "stress": {"xx": 0.0, "yy": 0.0, "zz": 0.0}}]
+    try:
+        compact = run_path(card, pre).iloc[-1]
+    except MaterialPointError as exc:
+        raise LabTestError(f"{t.where} ({t.label}): the compact cannot be made with this card: {exc}") from None
     density = _density(card, compact)
     if card.parameter("d", density) <= 0.0:
         raise LabTestError(f"{t.where} ({t.label}): the card's cohesion d is 0 at the compact's density "
@@ -407,12 +446,14 @@ def _strength(card, t) -> dict:
     pa_min = corner_pa(card, t.kind, compact)
     if pa < pa_min:
         need = pa_min + R * (d + pa_min * tb)     # the isostatic preload = pb that puts pa there
+        column = "pressure_MPa" if t.die_pressed else "preload_MPa"
         raise LabTestError(
-            f"{t.where}, column preload_MPa: a compact pre-compacted to {P:g} MPa is too weak for a {t.kind} test "
+            f"{t.where}, column {column}: a compact pre-compacted to {P:g} MPa is too weak for a {t.kind} test "
             f"with this card: its stress path reaches the compact's cap (pa = {pa:.4g} MPa) before the shear side, "
             f"so the test would compact and distort it further (tens of % strain before the cap's corner stops "
             f"it) instead of breaking it; the path leaves on the shear side only for pa above {pa_min:.4g} MPa, "
-            f"a preload above {need:.4g} MPa")
+            + (f"a cap pressure pb above {need:.4g} MPa (a higher compaction pressure)" if t.die_pressed
+               else f"a preload above {need:.4g} MPa"))
     pre.append(_hold(compact))   # the ray's first increment starts from a zero guess
     n_pre = sum(s["steps"] for s in pre)
 

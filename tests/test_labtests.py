@@ -67,15 +67,17 @@ BRAZ = "brazilian,300,,,strength_MPa,37.0,1.5"
     (DIE.replace(",,300,,", ",100,300,,"), ["line 2", "column preload_MPa", "does not use preload_MPa"]),
     (DIE.replace(",,300,,", ",,300,0.01,"), ["line 2", "column strain", "does not use strain"]),
     (BRAZ.replace("300,,,", "300,,0.02,"), ["line 2", "column strain", "brazilian test does not use strain"]),
-    (BRAZ.replace("300,,,", "300,40,,"), ["line 2", "column pressure_MPa", "does not use pressure_MPa"]),
-    (BRAZ.replace("300,,,", ",,,"), ["line 2", "column preload_MPa", "not a number"]),
+    # the compact made both ways at once, or neither way
+    (BRAZ.replace("300,,,", "300,40,,"), ["line 2", "give exactly one (got preload_MPa and pressure_MPa)"]),
+    (BRAZ.replace("300,,,", ",,,"), ["line 2", "column preload_MPa", "got neither"]),
     (BRAZ.replace("300,,,", "3000,,,"), ["line 2", "column preload_MPa", "2000 MPa"]),
-    ("uniaxial,0,,,strength_MPa,60,2", ["line 2", "column preload_MPa", "outside (0, 2000]"]),
+    ("uniaxial,0,,,strength_MPa,60,2", ["line 2", "column preload_MPa", "got neither"]),
+    ("uniaxial,,-5,,strength_MPa,60,2", ["line 2", "column pressure_MPa", "outside (0, 2000]"]),
     ("closed_die,,300,,density_g_cm3,6050,20", ["line 2", "column value", "kg/m3"]),
     ("closed_die,,300,,radial_stress_MPa,210000,4000", ["line 2", "column value", "kPa"]),
     ("closed_die,,300,abc,radial_stress_MPa,210,4", ["line 2", "column strain", "not a number"]),
     # a tablet's diametral strength in kPa (2.8 MPa typed as 2800) on a compact pressed at 150 MPa
-    ("brazilian,150,,,strength_MPa,2800,100", ["line 2", "column value", "preload, 150 MPa", "kPa"]),
+    ("brazilian,150,,,strength_MPa,2800,100", ["line 2", "column value", "made at, 150 MPa", "kPa"]),
 ])
 def test_bad_rows_of_the_new_kinds_name_file_line_and_column(tmp_path, row, words):
     path = tmp_path / "die.csv"
@@ -527,3 +529,23 @@ def test_workflow_start_refuses_a_strength_test_the_card_cannot_fail(tmp_path, m
             check_config(cfg)
         msg = str(exc.value)
         assert msg.startswith(f"config calibration.lab_tests: {sheet}, ") and all(w in msg for w in words), msg
+
+
+def test_a_die_pressed_compact_breaks_on_the_shear_line_at_its_own_density(tmp_path):
+    """A tablet's diametral test: the compact made in a closed die (pressure_MPa, the die's axial
+    stress), unloaded and released from the die wall, then the Brazilian ray.  On the ring card the
+    peak lies on the shear line, so the strength is the closed form d / (t1/p1 - tan beta) p1 at the
+    compact's density, which lies below the density under load (its spring-back)."""
+    from capfit.labtests import shear_line_strength
+
+    path = tmp_path / "tablets.csv"
+    path.write_text(HEADER + "\nbrazilian,,300,,strength_MPa,37.7,1.5\nclosed_die,,300,,density_g_cm3,5.41,0.02\n")
+    tablet, die = read_lab_tests(path)
+    assert tablet.die_pressed and tablet.making_pressure == 300.0 and math.isnan(tablet.preload)
+    assert tablet.label == "brazilian after a closed die to 300 MPa: strength_MPa"
+    card = load_material(CARD)
+    got, under_load = simulate_details(card, [tablet, die])
+    assert got["surface"] == "shear"
+    assert got["strength_MPa"] == pytest.approx(
+        shear_line_strength(card, "brazilian", got["compact_density_g_cm3"]), rel=2e-6)
+    assert card.fill_density < got["compact_density_g_cm3"] < under_load["density_g_cm3"]
