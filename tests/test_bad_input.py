@@ -135,6 +135,9 @@ CASES = {
         "pb": [0.1, 50.0], "ev_pl": [card_dict().get("ev_pl0", 0.0), card_dict().get("ev_pl0", 0.0) + 0.3]}}),
                                          ["columns[0]", "6.4", "hardening table", "extend"]),
     # another powder's theoretical density: the ring reaches 6.4 / 20 = 0.32 of it, below d's table
+    # E in GPa: a 0.7194 "MPa" prefactor gives 95 MPa at 6.4 g/cm3, below the 481 MPa that compacts it
+    "E in GPa": (_set(("material",), {**card_dict(), "E": {"a": 0.7194, "b": 0.7641}}),
+                 ["columns[0]", "E is 95", "is E in GPa"]),
     "tables never reached": (_set(("material",), {**card_dict(), "theoretical_density": 20.0, "d": {
         "relative_density": [0.5, 1.0], "value": [5.0, 20.0]}}),
                              ["columns[0]", "relative density of only 0.32", "'d'", "theoretical_density"]),

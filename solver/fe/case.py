@@ -475,6 +475,7 @@ class _CaseValidator(Validator):
                           f"{material.fill_density:g} g/cm3 that is {density:.4g} g/cm3, at or above its theoretical "
                           f"density {material.theoretical_density:g} g/cm3")
             self._tables_reached(material, k, density / material.theoretical_density)
+            self._stiff_enough(material, k, density)
             table_end = _hardening_table_end(material)
             if table_end is not None and density > table_end:
                 self.fail(f"columns[{k}]", f"presses the powder to a mean {density:.4g} g/cm3 {when}, past the end of "
@@ -482,6 +483,18 @@ class _CaseValidator(Validator):
                           f"density {table_end:.4g} g/cm3 from the fill {material.fill_density:g} g/cm3 and ev_pl0 "
                           f"{material.ev_pl0:g}); beyond it pb is held constant and the powder compacts without "
                           f"resistance: extend the card's hardening table to the density the part reaches")
+
+    def _stiff_enough(self, material: MaterialCard, k: int, density: float) -> None:
+        """A compact's Young's modulus is far above the pressure that made it (the ring's 95 GPa
+        against pb 481 MPa at 6.4 g/cm3, a tablet's some GPa against 150 MPa): E below pb at the
+        part's density is E in GPa where MPa are asked (the run converges, at a punch pressure a
+        thousand times too small)."""
+        E = material.parameter("E", density)
+        pb = material.pb(material.ev_pl0 + math.log(density / material.fill_density))
+        if E < pb:
+            self.fail(f"columns[{k}]", f"the material card's E is {E:.4g} MPa at the part's mean density "
+                      f"{density:.4g} g/cm3, below the cap pressure pb {pb:.4g} MPa that compacts the powder to "
+                      "it: a compact's modulus is far above that; is E in GPa (the card's E is in MPa)?")
 
     def _tables_reached(self, material: MaterialCard, k: int, densest: float) -> None:
         """A card's table over relative density that starts above the densest relative density the part
