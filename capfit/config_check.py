@@ -195,6 +195,9 @@ def _press_record(cal, case, path, key, require_values=True):
 #: MPa: a mean punch pressure above this is a force in other units (N for kN); compaction tools
 #: stand about 2000 MPa, and the lab tests' stresses are checked against the same figure
 MAX_PUNCH_PRESSURE = 5000.0
+#: a punch's mean pressure is at most this many times the card's cap pressure pb at the part's final
+#: density: wall friction raises it (the ring's upper punch: 630 MPa against pb 481, 1.3 times)
+PUNCH_OVER_CAP = 5.0
 
 
 def _face_area(case, punch) -> float:
@@ -215,6 +218,15 @@ def _punch_pressure(case, rd, path, key) -> None:
         raise ConfigError(f"config calibration.{key}: {path}, line {rd.line}, column force_kN: {rd.force:g} kN on "
                           f"{rd.punch} (face {area:.4g} mm2) is a mean pressure of {pressure:.4g} MPa, above "
                           f"{MAX_PUNCH_PRESSURE:g} MPa: give the force in kN (a force in N is 1000 times too large)")
+    from capfit.estimate.design import compaction_pressure, part_density
+
+    pb = compaction_pressure(case.material, part_density(case))
+    if pressure > PUNCH_OVER_CAP * pb:
+        raise ConfigError(f"config calibration.{key}: {path}, line {rd.line}, column force_kN: {rd.force:g} kN on "
+                          f"{rd.punch} (face {area:.4g} mm2) is a mean pressure of {pressure:.4g} MPa, more than "
+                          f"{PUNCH_OVER_CAP:g} times the card's cap pressure at the part's final density (pb "
+                          f"{pb:.4g} MPa), which no wall friction explains: is the column a pressure in MPa, or the "
+                          "force in another unit? (force_kN is the punch's force in kN)")
 
 
 def _section(case):

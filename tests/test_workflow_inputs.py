@@ -147,6 +147,10 @@ def test_virtual_lab_plans_refused_at_start(tmp_path, demo, words):
     # a force in N: 20,000 "kN" on the ring's upper punch is a mean pressure of about 88,000 MPa
     ("press_record", "punch,displacement_mm,force_kN,sigma_kN\nupper_0,2,20000,400",
      ["press.csv, line 2, column force_kN", "MPa", "in kN"]),
+    # 700 "kN" on the ring's 224 mm2 is 3100 MPa, 6.5 times the card's cap pressure at 6.4 g/cm3 (481
+    # MPa): below the N-for-kN bound, above what wall friction gives (a tablet's MPa typed as kN)
+    ("press_record", "punch,displacement_mm,force_kN,sigma_kN\nupper_0,2,700,14",
+     ["press.csv, line 2, column force_kN", "times the card's cap pressure", "pressure in MPa"]),
 ])
 def test_bad_lab_tests_and_press_records_refused_at_start(tmp_path, key, text, words):
     wd = workdir(tmp_path / "wd")
