@@ -127,7 +127,7 @@ class Solution:
     n_newton_iterations: int
     wall_time_s: float
     timings: dict = field(default_factory=dict)
-    linear_stats: dict = field(default_factory=dict)   # the linear solver's counts (PARDISO: factorisations, CGS)
+    linear_stats: dict = field(default_factory=dict)   # the linear solver's counts (PARDISO: factorisations, GMRES solves)
     steps: list = field(default_factory=list)
     crack_time: np.ndarray | None = None
     crack_surface: np.ndarray | None = None
