@@ -13,11 +13,12 @@ press records that do not fit the case.  Raises :class:`ConfigError`.
 """
 from __future__ import annotations
 
-import math
-
 from pathlib import Path
 
+import numpy as np
+
 from solver.card import CardError
+
 
 class ConfigError(ValueError):
     """A configuration the workflow cannot run: the message names the key and what is allowed."""
@@ -169,8 +170,11 @@ def _press_record(cal, case, path, key, require_values=True):
         ejection_row = f"{EJECTION!r} is not a punch" in str(exc)
         hint = " (an ejection row needs steps [pressing, unloading, ejection])" if ejection_row else ""
         raise ConfigError(f"config calibration.{key}: {exc}{hint}") from None
+    from capfit.estimate.design import part_density
+
+    pb = case.material.pb_at_density(part_density(case))
     for rd in readings:
-        _punch_pressure(case, rd, path, key)
+        _punch_pressure(case, rd, path, key, pb)
         if rd.punch == EJECTION:
             travel = case.ejection_travel
             if rd.displacement > travel + 1e-9:
@@ -208,8 +212,9 @@ def _face_area(case, punch) -> float:
     return sum(areas) if punch == EJECTION else areas[int(punch.split("_")[1])]
 
 
-def _punch_pressure(case, rd, path, key) -> None:
-    """Refuse a reading whose force is an impossible mean pressure on its punch's face (wrong units)."""
+def _punch_pressure(case, rd, path, key, pb) -> None:
+    """Refuse a reading whose force is an impossible mean pressure on its punch's face (wrong units);
+    pb: the card's cap pressure at the part's final density (MPa)."""
     if not rd.force == rd.force:          # a plan's empty force
         return
     area = _face_area(case, rd.punch)
@@ -218,9 +223,6 @@ def _punch_pressure(case, rd, path, key) -> None:
         raise ConfigError(f"config calibration.{key}: {path}, line {rd.line}, column force_kN: {rd.force:g} kN on "
                           f"{rd.punch} (face {area:.4g} mm2) is a mean pressure of {pressure:.4g} MPa, above "
                           f"{MAX_PUNCH_PRESSURE:g} MPa: give the force in kN (a force in N is 1000 times too large)")
-    from capfit.estimate.design import compaction_pressure, part_density
-
-    pb = compaction_pressure(case.material, part_density(case))
     if pressure > PUNCH_OVER_CAP * pb:
         raise ConfigError(f"config calibration.{key}: {path}, line {rd.line}, column force_kN: {rd.force:g} kN on "
                           f"{rd.punch} (face {area:.4g} mm2) is a mean pressure of {pressure:.4g} MPa, more than "
@@ -320,25 +322,35 @@ def _plan_inside(path, key, case, plane=None):
 
 
 def _demo_grid_fits(demo, m, key):
-    """The virtual experiment's photo grid (its region tiled from a corner, capfit.synth.Grid), less the
-    edge exclusion at physical edges, must hold the map's polynomial: order + 1 distinct positions along
-    r and along z (refused here, not after the truth run and the synthesis)."""
-    (r0, r1), (z0, z1) = demo["region"]["r"], demo["region"]["z"]
-    width, height = demo.get("photo", (0.5, 0.65))
-    n_col = int(math.floor((r1 - r0) / width + 1e-9))
-    n_row = int(math.floor((z1 - z0) / height + 1e-9))
-    exclude = m.get("exclude", {"columns": 1, "rows": 2})
-    symmetry = set(demo.get("symmetry", []))
-    cols = n_col - exclude.get("columns", 1) * sum(e not in symmetry for e in ("r_min", "r_max"))
-    rows = n_row - exclude.get("rows", 2) * sum(e not in symmetry for e in ("z_min", "z_max"))
-    order = int(m.get("order", 4))
-    if min(cols, rows) < order + 1:
+    """The virtual experiment's photo grid (capfit.synth's own), less the edge exclusion the
+    measurement will apply, must hold the map's polynomial (the fit's own test, supported_order):
+    refused here, not after the truth run and the synthesis."""
+    from dataclasses import replace
+
+    from capfit.measure.densitymap import edge_exclusion
+    from capfit.measure.densitymap_poly import supported_order
+    from capfit.measure.manifest import Plan
+    from capfit.synth import demo_experiment
+
+    exclude, order = m["exclude"], int(m["order"])
+    grid = demo_experiment(demo, exclude, theoretical_density=1.0).grid
+    try:
+        r, z = grid.centres()
+    except ValueError as exc:
+        raise ConfigError(f"config {key}.demo: {exc} (demo.photo)") from None
+    plan = Plan(theoretical_density=1.0, edges={"r": grid.r, "z": grid.z}, symmetry=tuple(demo.get("symmetry", ())),
+                exclude_columns=int(exclude["columns"]), exclude_rows=int(exclude["rows"]))
+    keep = ~edge_exclusion(r, z, plan)
+    # what each axis's own exclusion leaves of its positions (together they may leave no photo at all)
+    n_col = len(np.unique(r[~edge_exclusion(r, z, replace(plan, exclude_rows=0))]))
+    n_row = len(np.unique(z[~edge_exclusion(r, z, replace(plan, exclude_columns=0))]))
+    if supported_order(r[keep], z[keep], plan.tolerance, max_order=order) < order:
         raise ConfigError(
-            f"config {key}.demo: the region r {list(demo['region']['r'])} x z {list(demo['region']['z'])} mm in "
-            f"photos of {width:g} x {height:g} mm (demo.photo) holds {n_col} x {n_row} photos, "
-            f"{max(cols, 0)} x {max(rows, 0)} after {key}.exclude {{columns: {exclude.get('columns', 1)}, rows: "
-            f"{exclude.get('rows', 2)}}}; a map of {key}.order {order} needs {order + 1} positions along r and "
-            "along z: smaller photos, a larger region, a lower order or less exclusion")
+            f"config {key}.demo: the region r {list(grid.r)} x z {list(grid.z)} mm in photos of {grid.width:g} x "
+            f"{grid.height:g} mm (demo.photo) holds {len(np.unique(r))} x {len(np.unique(z))} photos, {n_col} x {n_row} "
+            f"after {key}.exclude {{columns: {exclude['columns']}, rows: {exclude['rows']}}}; a map of {key}.order "
+            f"{order} needs {order + 1} positions along r and along z: smaller photos, a larger region, a lower "
+            "order or less exclusion")
 
 
 def _measurement(role, m, case, names, fixed, case_path):

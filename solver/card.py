@@ -161,6 +161,18 @@ class MaterialCard:
     def pb(self, ev_pl: float) -> float:
         return self.hardening(ev_pl)
 
+    def ev_pl_at(self, density: float) -> float:
+        """ev_pl of plastic density ``density`` (g/cm3), reached from fill at ev_pl0."""
+        return ev_pl_at_full_density(self.ev_pl0, self.fill_density, density)
+
+    def plastic_density(self, ev_pl: float) -> float:
+        """The plastic density (g/cm3) at ev_pl: fill_density exp(ev_pl - ev_pl0)."""
+        return self.fill_density * math.exp(ev_pl - self.ev_pl0)
+
+    def pb_at_density(self, density: float) -> float:
+        """pb (MPa) at a plastic density (g/cm3): the hydrostatic pressure that compacts the powder to it."""
+        return float(self.pb(self.ev_pl_at(density)))
+
     def with_values(self, **values) -> "MaterialCard":
         """A copy with some keys replaced (e.g. R and alpha of a design point), re-validated."""
         data = self.to_dict()

@@ -53,7 +53,7 @@ import numpy as np
 from scipy import stats
 
 #: the grid of candidate lab tests: isostatic pre-compaction (MPa) x unloading pressure (MPa), and
-#: the shear tests' sigma (MPa), for a part whose compaction pressure (:func:`compaction_pressure`)
+#: the shear tests' sigma (MPa), for a part whose compaction pressure (the card's pb_at_density)
 #: is REFERENCE_PRESSURE; another part's grid is this one scaled by its own (:func:`scaled`)
 CANDIDATE_PRELOADS = (200.0, 300.0, 400.0)
 CANDIDATE_PRESSURES = (20.0, 30.0, 40.0, 50.0, 60.0, 80.0, 100.0)
@@ -263,12 +263,6 @@ def part_density(case) -> float:
     return max(case.material.fill_density * c.compression_ratio for c in case.columns)
 
 
-def compaction_pressure(card, density: float) -> float:
-    """pb (MPa) of the card at a plastic density (g/cm3): the hydrostatic pressure that compacts the
-    powder to it, the scale of the part's lab tests."""
-    return float(card.pb(card.ev_pl0 + math.log(density / card.fill_density)))
-
-
 def nice(value: float) -> float:
     """``value`` rounded to the nearest (in ratio) of NICE times a power of ten."""
     exp = math.floor(math.log10(value))
@@ -407,7 +401,7 @@ def design_table(opt, card_at, precision=None, allowance=None, lab_sigma: float 
         if name != "map":
             rows_in.append((f"{name} sigma halved", info(**{name: 4.0}), 1, "blocks"))
 
-    pressure = compaction_pressure(card, part_density) if part_density is not None else None
+    pressure = card.pb_at_density(part_density) if part_density is not None else None
     if lab_sigma is None:
         lab_sigma = scaled((SHEAR_SIGMA,), pressure)[0]
     if candidates is None:

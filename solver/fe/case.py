@@ -428,12 +428,9 @@ def load_case(case: str | Path | dict, source: str | None = None) -> Case:
 
 
 def _hardening_table_end(material: MaterialCard) -> float | None:
-    """The plastic density (g/cm3) at the last point of a tabulated hardening (None for a law):
-    fill_density exp(ev_pl - ev_pl0)."""
+    """The plastic density (g/cm3) at the last point of a tabulated hardening (None for a law)."""
     ev = getattr(material.hardening, "ev_pl", None)
-    if ev is None:
-        return None
-    return material.fill_density * math.exp(ev[-1] - material.ev_pl0)
+    return None if ev is None else material.plastic_density(ev[-1])
 
 
 class _CaseValidator(Validator):
@@ -490,7 +487,7 @@ class _CaseValidator(Validator):
         part's density is E in GPa where MPa are asked (the run converges, at a punch pressure a
         thousand times too small)."""
         E = material.parameter("E", density)
-        pb = material.pb(material.ev_pl0 + math.log(density / material.fill_density))
+        pb = material.pb_at_density(density)
         if E < pb:
             self.fail(f"columns[{k}]", f"the material card's E is {E:.4g} MPa at the part's mean density "
                       f"{density:.4g} g/cm3, below the cap pressure pb {pb:.4g} MPa that compacts the powder to "
