@@ -224,3 +224,55 @@ def test_a_trial_state_past_theoretical_density_is_named_as_a_newton_trial():
     assert "theoretical density reached at Newton iterate 2 (a trial state)" in sol.message, sol.message
     highest = float(sol.message.split("highest plastic density ")[1].split(" g/cm3")[0])
     assert highest < 0.95 * case.material.theoretical_density, sol.message
+
+
+def test_a_tied_node_that_lets_go_and_presses_back_in_slides_instead_of_chattering():
+    """Unloading a tied upper punch: a node whose converged contact force turns tensile is released;
+    when, within the same increment, it then presses into the face again, it has neither state
+    (held it pulls, free it penetrates; the ring on a 0.1225 mm mesh went on flipping until the
+    increment failed at the minimum size), so it comes back in contact without friction: its
+    slip row carries no tangential force (not inf x 0).  In the next increment a released node
+    that touches again is tied again."""
+    import yaml
+    from pathlib import Path
+
+    from solver.fe.contact import GAP_TOL, Tooling
+
+    root = Path(__file__).resolve().parents[1]
+    data = yaml.safe_load((root / "config" / "cases" / "ring.yaml").read_text())
+    data["material"] = str(root / "config" / "ring-material.yaml")
+    data["mesh"] = {"size": 1.0}
+    case = load_case(data)
+    mesh = build_mesh(case)
+    tool = Tooling(case, mesh)
+    uppers = [n for n in tool.punch_names if n.startswith("upper")]
+    tool.begin_unloading({n: 0.5 for n in uppers})
+    tool.set_friction(np.full(len(mesh.elements), 6.4), case.material.theoretical_density)
+    fr = tool.fr
+    j = int(np.flatnonzero((fr.kind == "punch") & fr.can_separate & fr.stick)[0])
+    assert fr.active[j] and fr.stick[j] and np.isinf(fr.mu[j])
+    x_n = np.asarray(mesh.nodes, dtype=float)
+    t0, t1 = 1.0, 1.01
+    inside = x_n.copy()                 # the node pressed into the face by 1e-3 mm
+    inside[fr.node[j], 1] = tool._normal_target(np.arange(fr.node.size) == j, t1)[0] + fr.side[j] * 1e-3
+    assert fr.side[j] * (inside[fr.node[j], 1] - tool._normal_target(np.arange(fr.node.size) == j, t1)[0]) > GAP_TOL
+    pulling = np.zeros(x_n.size)
+    pulling[fr.ndof[j]] = fr.side[j] * 10.0          # N = -side f = -10 N: tensile
+
+    def converged(f, x_1):
+        return tool.update_active_set(f, x_n, x_1, t0, t1, force_scale=1000.0)
+
+    tool.snapshot()                     # the increment's first attempt
+    assert converged(pulling, x_n) and not fr.active[j]
+    assert converged(np.zeros(x_n.size), inside) and fr.active[j]
+    assert not fr.stick[j] and fr.s[j] == 0.0       # in contact, the tie let go: frictionless
+    t_rows, _, coef = tool.slip_rows()
+    k = np.flatnonzero(t_rows == fr.tdof[j])
+    assert k.size == 1 and coef[k[0]] == 0.0 and np.isfinite(coef).all()
+    assert not converged(np.zeros(x_n.size), inside)  # no direction is ever given to an infinite mu
+    assert fr.s[j] == 0.0
+
+    tool.snapshot()                     # the next increment: released and touching again -> tied
+    assert converged(pulling, x_n) and not fr.active[j]
+    tool.snapshot()
+    assert converged(np.zeros(x_n.size), inside) and fr.active[j] and fr.stick[j]

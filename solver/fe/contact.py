@@ -36,7 +36,10 @@ friction either with elastic slip (the default) or with exact stick:
   and the wall in r;
 - unloading (``begin_unloading``): the upper punch faces become separable
   contacts (normal z) that retract; tied faces hold their nodes radially
-  while in contact;
+  while in contact; a tied node released that presses into the face again
+  within the increment (held it pulls, free it penetrates: the ring on a
+  0.1225 mm mesh chattered so until the increment failed) stays in contact
+  without friction, the tie let go;
 - ejection (``begin_ejection``): every punch moves up by the same travel (the
   part rides on the lower ones, the upper ones keep clear); the die and the
   core rod end at ``die_top``: a wall node above it is released and never comes
@@ -214,6 +217,7 @@ class Tooling:
         self.free = False           # lower punch faces frictionless supports (the ejected part)
         self._flips = np.zeros(0, dtype=np.int64)   # re-sticks per node in the current increment
         self._left = np.zeros(0, dtype=bool)        # wall nodes that have left the die for good
+        self._separated = np.zeros(0, dtype=bool)   # nodes released from a punch face in this increment
         self.case = case
         self.node_punch = owner
         # node -> adjacent elements, for the density a tabulated mu is read at
@@ -420,7 +424,9 @@ class Tooling:
         """(t_rows, n_rows, coef) of the slipping nodes for :func:`constrain`."""
         fr = self.fr
         sl = fr.active & ~fr.stick
-        return fr.tdof[sl], fr.ndof[sl], fr.mu[sl] * fr.s[sl] * fr.side[sl]
+        # s = 0 is frictionless, also on a tied face whose tie has let go (mu infinite)
+        mu = np.where(fr.s[sl] == 0.0, 0.0, fr.mu[sl])
+        return fr.tdof[sl], fr.ndof[sl], mu * fr.s[sl] * fr.side[sl]
 
     def update_active_set(self, f, x_n, x_1, t0, t1, force_scale, contact=True):
         """Switch contact/release (if ``contact``) and, with exact stick, stick/slip (elastic slip:
@@ -437,6 +443,8 @@ class Tooling:
         tiny = 1e-9 * force_scale
         if self._flips.size != fr.node.size:
             self._flips = np.zeros(fr.node.size, dtype=np.int64)
+        if self._separated.size != fr.node.size:
+            self._separated = np.zeros(fr.node.size, dtype=bool)
         # after pressing, a node that keeps re-sticking within one increment is left slipping (the
         # part springing back on the core rod chattered until the increment failed)
         chatter = t0 >= 1.0 - 1e-12
@@ -466,19 +474,23 @@ class Tooling:
                 if not fr.active[j]:
                     if contact and gap[j] > GAP_TOL:
                         fr.active[j] = True
-                        fr.stick[j] = bool(np.isinf(fr.mu[j]))
+                        # a tied node released in this increment that presses into the face again has
+                        # no state of stick or separation (held, it pulls on the punch; free, it moves
+                        # into it): it stays in contact sliding freely, a tie that has let go
+                        fr.stick[j] = bool(np.isinf(fr.mu[j])) and not self._separated[j]
                         fr.s[j] = 0.0
                         changed = True
                     continue
                 if contact and N[j] < -tiny:
                     fr.active[j] = False
+                    self._separated[j] = True
                     changed = True
                     continue
             if elastic[j]:
                 continue
             if not fr.stick[j] and fr.s[j] == 0.0:
                 # frictionless start: the first slip sets the direction friction opposes
-                if fr.mu[j] > 0.0 and slip[j] != 0.0:
+                if 0.0 < fr.mu[j] < np.inf and slip[j] != 0.0:     # (a tie that let go slides freely)
                     fr.s[j] = np.sign(slip[j])
                     changed = True
                 continue
@@ -522,6 +534,7 @@ class Tooling:
         """The active set at the start of an increment attempt (which starts its chatter count)."""
         fr = self.fr
         self._flips = np.zeros(fr.node.size, dtype=np.int64)
+        self._separated = np.zeros(fr.node.size, dtype=bool)
         return fr.active.copy(), fr.stick.copy(), fr.s.copy(), fr.e_n.copy(), self._left.copy()
 
     def restore(self, snap):
