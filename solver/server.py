@@ -28,6 +28,12 @@ find, or start, a server of their own; the server still compares each request's 
 its own and refuses one that differs.  Every run takes its own process instead when
 ``CAPFIT_SOLVER_SERVER=0``, inside a SLURM job, and off Linux.
 
+The same process serves Python scripts (``run_remotely(["script", path], preload)``: a
+Snakemake ``script:`` job's file, run with ``runpy`` in the child): such a server also imports
+the modules ``preload`` names before it listens, and their packages' sources (sizes and
+modification times) join its identity, so the optimiser's steps skip their imports as the FE
+runs do.  The solver knows nothing of what the scripts are.
+
 This module imports only the standard library until the server itself starts: the client
 runs it before anything else.
 """
@@ -67,39 +73,69 @@ def address(cache_dir: str, identity: dict) -> str:
 _PATH_ENV = ("NUMBA_CACHE_DIR", "PYTHONPATH")
 
 
-def _identity(env) -> dict:
-    """What a client must share with the server, as seen from this process's directory."""
+def _identity(env, preload=()) -> dict:
+    """What a client must share with the server, as seen from this process's directory; preload:
+    the modules a script server imports (their top-level packages' sources join the identity)."""
     values = {k: env.get(k) for k in KERNEL_ENV}
     for k in _PATH_ENV:
         if values[k]:
             values[k] = os.pathsep.join(os.path.realpath(p or ".") for p in values[k].split(os.pathsep))
     from . import build
 
-    return {"env": values, "python": os.path.realpath(sys.executable), "source": build()}
+    out = {"env": values, "python": os.path.realpath(sys.executable), "source": build()}
+    if preload:
+        out["preload"] = sorted(preload)
+        out["preload_source"] = _package_stamps(preload)
+    return out
+
+
+def _package_stamps(modules) -> str:
+    """A hash of the sizes and modification times of the .py files of the modules' top-level
+    packages (found without importing them)."""
+    import importlib.util
+    from pathlib import Path
+
+    h = hashlib.sha1()
+    for top in sorted({m.split(".")[0] for m in modules}):
+        spec = importlib.util.find_spec(top)
+        roots = list(spec.submodule_search_locations or []) if spec else []
+        for root in roots:
+            for f in sorted(Path(root).rglob("*.py")):
+                st = f.stat()
+                h.update(f"{f}:{st.st_size}:{st.st_mtime_ns}\n".encode())
+    return h.hexdigest()
+
+
+#: set in a served child: a script that asks to be served from inside one runs where it is
+INSIDE = "CAPFIT_SOLVER_SERVED"
 
 
 def enabled(argv, env=os.environ) -> bool:
-    """Whether ``python -m solver <argv>`` may go through a server."""
-    return (bool(argv) and argv[0] == "run" and env.get("CAPFIT_SOLVER_SERVER", "1") != "0"
-            and "SLURM_JOB_ID" not in env and sys.platform.startswith("linux") and bool(env.get("NUMBA_CACHE_DIR")))
+    """Whether ``python -m solver <argv>`` (or a script, ``["script", path]``) may go through a server."""
+    return (bool(argv) and argv[0] in ("run", "script") and env.get("CAPFIT_SOLVER_SERVER", "1") != "0"
+            and INSIDE not in env and "SLURM_JOB_ID" not in env and sys.platform.startswith("linux")
+            and bool(env.get("NUMBA_CACHE_DIR")))
 
 
 # ---------------------------------------------------------------------------
 # client
 # ---------------------------------------------------------------------------
-def run_remotely(argv) -> int | None:
-    """Run ``python -m solver <argv>`` in the warm server: its exit status, or None when it must
-    run in this process (no server, refused, or lost; a missing server is started for later runs)."""
+def run_remotely(argv, preload=()) -> int | None:
+    """Run ``python -m solver <argv>`` (``argv = ["script", path]``: the Python file path) in the
+    warm server: its exit status, or None when it must run in this process (no server, refused,
+    or lost; a missing server is started for later runs).  preload: modules the server imports
+    before it serves (scripts)."""
     if not enabled(argv):
         return None
     cache = os.environ["NUMBA_CACHE_DIR"]
-    me = _identity(os.environ)
+    preload = tuple(preload)
+    me = _identity(os.environ, preload)
     sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
     try:
         sock.connect(address(cache, me))
     except OSError:
         sock.close()
-        _start_server(cache)
+        _start_server(cache, preload)
         return None
     try:
         umask = os.umask(0o022)     # read it (there is no getter), then put it back
@@ -141,10 +177,10 @@ def _recv_exactly(sock, n: int) -> bytes | None:
     return data
 
 
-def _start_server(cache: str) -> None:
+def _start_server(cache: str, preload=()) -> None:
     import subprocess
 
-    subprocess.Popen([sys.executable, "-m", "solver.server", cache], start_new_session=True,
+    subprocess.Popen([sys.executable, "-m", "solver.server", cache, *preload], start_new_session=True,
                      stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                      close_fds=True)
 
@@ -152,13 +188,15 @@ def _start_server(cache: str) -> None:
 # ---------------------------------------------------------------------------
 # server
 # ---------------------------------------------------------------------------
-def serve(cache: str, idle_s: float) -> None:
-    """Warm up, then accept runs until idle for idle_s seconds or the cache folder is gone."""
+def serve(cache: str, idle_s: float, preload=()) -> None:
+    """Warm up (and import the modules ``preload`` names), then accept runs until idle for idle_s
+    seconds or the cache folder is gone."""
+    import importlib
     import select
     import signal
     import time
 
-    me = _identity(os.environ)
+    me = _identity(os.environ, tuple(preload))
     listener = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
     try:
         listener.bind(address(cache, me))      # the address is the lock: one server per cache and identity
@@ -174,6 +212,8 @@ def serve(cache: str, idle_s: float) -> None:
         stdout, sys.stdout = sys.stdout, quiet
         try:
             fe_cli._warm(None)
+            for name in preload:
+                importlib.import_module(name)
         finally:
             sys.stdout = stdout
     # a child's exit wakes the loop at once (its client waits for the status)
@@ -223,7 +263,7 @@ def serve(cache: str, idle_s: float) -> None:
 def _differences(me: dict, request: dict) -> list[str]:
     """The names of what a request does not share with the server."""
     names = [k for k in KERNEL_ENV if (request.get("env") or {}).get(k) != me["env"][k]]
-    return names + [k for k in ("python", "source") if request.get(k) != me[k]]
+    return names + [k for k in ("python", "source", "preload", "preload_source") if request.get(k) != me.get(k)]
 
 
 def _accept(conn, me, own, children, solver_main) -> int | None:
@@ -283,13 +323,26 @@ def _child(request, fds, sockets, solver_main) -> None:
         os.umask(int(request.get("umask", 0o022)))   # the files it writes get the job's permissions
         os.environ.clear()
         os.environ.update(request["environ"])
+        os.environ[INSIDE] = "1"
         signal.signal(signal.SIGTERM, signal.SIG_DFL)
         signal.signal(signal.SIGINT, signal.default_int_handler)
-        sys.argv = [sys.argv[0], *request["argv"]]
+        argv = request["argv"]
         print(f"{SERVED} (pid {os.getppid()}, solver/server.py)", file=sys.stderr, flush=True)
-        code = solver_main(request["argv"])
+        if argv[0] == "script":
+            import runpy
+
+            sys.argv = list(argv[1:])
+            runpy.run_path(argv[1], run_name="__main__")
+            code = 0
+        else:
+            sys.argv = [sys.argv[0], *argv]
+            code = solver_main(argv)
     except SystemExit as exc:
-        code = exc.code if isinstance(exc.code, int) else 1
+        if exc.code is None or isinstance(exc.code, int):
+            code = exc.code or 0
+        else:       # as Python does: the message to standard error, status 1
+            print(exc.code, file=sys.stderr)
+            code = 1
     except BaseException:
         import traceback
 
@@ -304,4 +357,4 @@ def _child(request, fds, sockets, solver_main) -> None:
 
 
 if __name__ == "__main__":
-    serve(sys.argv[1], float(os.environ.get("CAPFIT_SOLVER_SERVER_IDLE", IDLE_S)))
+    serve(sys.argv[1], float(os.environ.get("CAPFIT_SOLVER_SERVER_IDLE", IDLE_S)), tuple(sys.argv[2:]))

@@ -2,7 +2,7 @@
 runs themselves are tested on the coarse workflow in tests/test_workflow.py."""
 import os
 
-from solver.server import _identity, address, enabled
+from solver.server import INSIDE, _identity, address, enabled
 
 BASE = {"NUMBA_CACHE_DIR": ".numba_cache/x", "PATH": "/usr/bin"}
 
@@ -50,3 +50,25 @@ def test_a_server_that_does_not_answer_leaves_the_run_to_the_job(tmp_path, monke
         t0 = time.monotonic()
         assert server.run_remotely(["run", "case.yaml"]) is None
         assert 0.4 < time.monotonic() - t0 < 10
+
+
+def test_scripts_are_served_too_but_never_from_inside_a_served_run():
+    assert enabled(["script", "/tmp/x.py"], BASE)
+    assert not enabled(["script", "/tmp/x.py"], {**BASE, INSIDE: "1"})
+    assert not enabled(["run", "case.yaml"], {**BASE, INSIDE: "1"})
+
+
+def test_a_script_server_is_named_after_its_preloaded_packages_sources(tmp_path, monkeypatch):
+    """Servers that preload modules have their own address, which changes with those packages'
+    source files (a stale warm process is never reused after an edit)."""
+    pkg = tmp_path / "warmpkg"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text("")
+    (pkg / "steps.py").write_text("X = 1\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    env = dict(BASE)
+    plain, pre = _identity(env), _identity(env, ("warmpkg.steps",))
+    assert address("c", plain) != address("c", pre)
+    assert pre == _identity(env, ("warmpkg.steps",))
+    (pkg / "steps.py").write_text("X = 22\n")          # an edit: another size
+    assert address("c", _identity(env, ("warmpkg.steps",))) != address("c", pre)

@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 import yaml
 from report_browser import BrowserUnavailable, ensure_browser, headless_chromium
-from workflow_helpers import CONFIG, ROOT, executed, results, rules_run, snakemake, snakemake_cmd, workdir
+from workflow_helpers import CONFIG, ROOT, RUN_TIMEOUT, executed, results, rules_run, snakemake, snakemake_cmd, workdir
 
 TRUE_R = 0.88
 
@@ -130,6 +130,30 @@ def test_fe_jobs_fork_the_warm_solver_process_bit_identical(coarse, tmp_path):
         floats = [v for v in a.data_vars if a[v].dtype.kind == "f"]
         assert floats and all(np.array_equal(a[v].values, b[v].values, equal_nan=True) for v in floats)
         assert a.attrs["n_newton_iterations"] == b.attrs["n_newton_iterations"]
+
+
+def test_optimiser_steps_fork_the_warm_process_and_write_the_same_state(coarse, tmp_path):
+    """The optimiser's steps after the first run in the warm process (capfit.served; their logs
+    say so); a served step rerun in a process of its own (fe.server false) writes the same state,
+    byte for byte."""
+    from solver.server import SERVED
+
+    wd, _, _ = coarse
+    logs = sorted((wd / "results/coarse/logs/steps").glob("step_*.log"))
+    served = [p for p in logs if SERVED in p.read_text()]
+    assert len(logs) >= 2 and len(served) >= len(logs) - 1, [p.read_text() for p in logs]
+    step = served[-1].stem
+    copy = tmp_path / "copy"
+    shutil.copytree(wd, copy, symlinks=True)
+    (copy / "config/no-server.yaml").write_text("fe: {server: false}\n")
+    target = f"results/coarse/calibration/steps/{step}.json"
+    proc = subprocess.run([sys.executable, "-m", "snakemake", "--cores", "1", target, "--forcerun", target,
+                           "--allowed-rules", "calibration_step", "--configfile", CONFIG, "config/no-server.yaml"],
+                          cwd=copy, capture_output=True, text=True, timeout=RUN_TIMEOUT)
+    assert proc.returncode == 0, (proc.stdout + proc.stderr)[-3000:]
+    assert executed(proc.stdout + proc.stderr, "calibration_step") == [target]
+    assert SERVED not in (copy / f"results/coarse/logs/steps/{step}.log").read_text()
+    assert (copy / target).read_bytes() == (wd / target).read_bytes()
 
 
 def _server_children(server_pid: int) -> list[int]:

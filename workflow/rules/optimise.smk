@@ -17,6 +17,8 @@ checkpoint calibration_step:
         compare={k: v for k, v in comparison_settings().items() if k in ("fit", "order")},
         extractions=step_extractions,
     priority: 20  # the search is the critical path: its steps first, then its FE runs
+    resources:
+        fe_server=int(config["fe"]["server"]),  # the step in the warm process (capfit.served)
     log:
         f"{OUT}/logs/steps/step_{{k}}.log",
     benchmark:
@@ -43,6 +45,8 @@ checkpoint mesh_check_step:
         compare={k: v for k, v in comparison_settings().items() if k in ("fit", "order")},
         extractions=step_extractions,
     priority: 20  # as calibration_step
+    resources:
+        fe_server=int(config["fe"]["server"]),
     log:
         f"{OUT}/logs/mesh_check/step_{{k}}.log",
     benchmark:
@@ -72,6 +76,8 @@ checkpoint calibration:
         refinement=COARSENING,
         numba_cache=NUMBA_CACHE,
     priority: 10
+    resources:
+        fe_server=int(config["fe"]["server"]),
     log:
         f"{OUT}/logs/calibration.log",
     benchmark:

@@ -11,7 +11,10 @@ import os
 
 # the lab tests' material-point kernels come from the workflow's numba cache (rule warm_numba)
 os.environ.setdefault("NUMBA_CACHE_DIR", os.path.abspath(snakemake.params.numba_cache))  # noqa: F821
+# the step in the warm process when one is up (its imports done there once: capfit.served)
+from capfit.served import serve_this_script, served  # noqa: E402
 
+serve_this_script(__real_file__, bool(snakemake.resources.fe_server))  # noqa: F821
 
 from capfit.compare import DamagedResult, measurement_matrix
 from capfit.extraction import correlate, extraction_file, read_plan_file
@@ -22,6 +25,7 @@ from capfit.labtests import LabTestError, case_simulator, lab_measurement, read_
 from capfit.press import press_measurement, read_press_record
 from capfit.rsm.optimizer import Optimizer
 from solver.fe.case import load_case
+from solver.server import SERVED
 
 sm = snakemake  # noqa: F821  (injected by Snakemake)
 p = sm.params
@@ -88,4 +92,6 @@ with open(sm.log[0], "w") as log:
               f"{'done: ' + str(opt.stopping_reason) if opt.done else str(len(opt.ask())) + ' points pending'}\n")
     for line in opt.state["log"][-5:]:
         log.write(f"  {line}\n")
+    if served():
+        log.write(f"  ({SERVED})\n")
 opt.save(sm.output[0])
