@@ -16,6 +16,8 @@ strain of an element after pressing), and the mean element density change of unl
 step; then the same on the default mesh for increasing increment maxima, with the observed order of the
 spring-back's increment convergence (for every three successive maxima; on the mesh of
 --increment-size, default the case's own; with --ejection-only the maxima are the ejection's alone);
+with three or more sizes halving, the maps' mesh convergence (RMS of the successive maps' changes,
+pressed and ejected) and the observed order and extrapolated value of the scalar results;
 with --against-stick, the pressed ring with the elastic slip
 against exact stick; with --corners, every corner of the default config's search box
 through all steps on the first size (converged, or the run's reason).
@@ -144,7 +146,7 @@ def summary(ds):
     push = (t > EJECTION_SPAN[0]) & (t <= EJECTION_SPAN[1])
     lower = [k for k, n in enumerate(ds["punch"].values) if str(n).startswith("lower")]
     force = np.asarray(ds["punch_force"], float)[push][:, lower].sum(axis=1)
-    return {"eject_start": float(force[0]), "eject_peak_t": float(t[push][np.argmax(force)]),
+    return {"pressed_map": pressed, "ejected_map": ejected, "eject_start": float(force[0]), "eject_peak_t": float(t[push][np.argmax(force)]),
             "axial": a["springback_axial_percent"], "radial": a["springback_radial_percent"],
             "eject": a["ejection_force_max_kN"], "crack": a["crack_risk_elements"], "n_el": ds.sizes["element"],
             "rms": float(np.sqrt(np.mean(d ** 2))), "max": float(np.abs(d).max()), "mean": float(d.mean()),
@@ -155,6 +157,25 @@ def summary(ds):
 def order(a, b, c):
     """Observed order of three results at steps h, h/2, h/4."""
     return math.log(abs(a - b) / abs(b - c), 2) if abs(b - c) > 0 else float("nan")
+
+
+def mesh_convergence(sizes, rows):
+    """The maps' convergence with the mesh (sizes halving): RMS of the difference of successive maps
+    (pressed, ejected), and the observed order and Richardson-extrapolated value of the scalar
+    results, for every three successive sizes."""
+    print("\nmesh convergence (successive sizes): RMS of the map's change (g/cm3), pressed / ejected")
+    for i in range(len(rows) - 1):
+        d = [float(np.sqrt(np.mean((rows[i + 1][k] - rows[i][k]) ** 2))) for k in ("pressed_map", "ejected_map")]
+        print(f"  {sizes[i]:g} -> {sizes[i + 1]:g} mm: {d[0]:.4f} / {d[1]:.4f}")
+    for i in range(len(rows) - 2):
+        if not math.isclose(sizes[i] / sizes[i + 1], 2.0) or not math.isclose(sizes[i + 1] / sizes[i + 2], 2.0):
+            continue
+        print(f"  sizes {sizes[i]:g}, {sizes[i + 1]:g}, {sizes[i + 2]:g} mm: observed order, extrapolated value")
+        for key in ("mean", "rms", "d_eject", "axial", "radial", "eject_start"):
+            a, b, c = (r[key] for r in rows[i:i + 3])
+            p = order(a, b, c)
+            limit = c + (c - b) / (2.0 ** p - 1.0) if math.isfinite(p) and p > 0 else float("nan")
+            print(f"    {key:12s} {a:+.4f} {b:+.4f} {c:+.4f}  order {p:5.2f}  extrapolated {limit:+.4f}")
 
 
 def main():
@@ -177,12 +198,13 @@ def main():
     print("size_mm elements press_s steps_s added  axial_% radial_% eject_kN crack  map_d_rms map_d_max map_d_mean"
           "  rho_d_unload rho_d_eject  loosening_min loosening_max")
     run(ring(args.sizes[0], **walls))      # loads the numba kernels, so that the first timing is the solver's
-    efforts = []
+    efforts, by_size = [], []
     for size in args.sizes:
         _, t_press, _, _ = run(ring(size, **walls))
         ds, t_steps, per_step, _ = run(ring(size, steps=STEPS, **walls))
         efforts.append(f"{size:g} mm: {effort(per_step)}")
         s = summary(ds)
+        by_size.append(s)
         print(f"{size:7.4f} {s['n_el']:8d} {t_press:7.2f} {t_steps:7.2f} {t_steps / t_press - 1:5.0%} "
               f"{s['axial']:8.4f} {s['radial']:8.4f} {s['eject']:8.3f} {s['crack']:5d}  "
               f"{s['rms']:9.4f} {s['max']:9.4f} {s['mean']:+10.4f}  {s['d_unload']:+12.4f} {s['d_eject']:+11.4f}"
@@ -190,6 +212,8 @@ def main():
     print("increments/Newton iterations per step (the ejection's include the free part):")
     for line in efforts:
         print("  " + line)
+    if len(by_size) >= 3:
+        mesh_convergence(args.sizes, by_size)
     print(f"\nincrement convergence on the {'default mesh' if args.increment_size is None else f'{args.increment_size:g} mm mesh'}")
     print("maximum  axial_%  radial_%  eject_kN  map_d_rms  eject_start_kN  peak_at")
     rows = []
