@@ -549,3 +549,28 @@ def test_a_die_pressed_compact_breaks_on_the_shear_line_at_its_own_density(tmp_p
     assert got["strength_MPa"] == pytest.approx(
         shear_line_strength(card, "brazilian", got["compact_density_g_cm3"]), rel=2e-6)
     assert card.fill_density < got["compact_density_g_cm3"] < under_load["density_g_cm3"]
+
+
+def test_the_case_simulator_simulates_each_material_once(tmp_path, monkeypatch):
+    """Points that differ only in wall friction, or that come back (the profile intervals), share
+    one simulation of the same material: the same values, and a caller's changes to them do not
+    reach the next caller."""
+    import capfit.labtests as labtests
+    from solver.fe.case import load_case
+
+    sheet = tmp_path / "lab.csv"
+    sheet.write_text(f"{HEADER}\n{GOOD}\n")
+    tests = read_lab_tests(sheet)
+    case = load_case(Path("config/cases/ring.yaml"))
+    calls = []
+    real = labtests.simulate
+    monkeypatch.setattr(labtests, "simulate", lambda card, t: calls.append(card) or real(card, t))
+    at = labtests.case_simulator(case, tests)
+    a = at({"R": 0.8, "alpha": 0.1, "mu": 0.1})
+    b = at({"R": 0.8, "alpha": 0.1, "mu": 0.3})
+    assert len(calls) == 1 and np.array_equal(a, b)
+    a[:] = -1.0
+    assert np.array_equal(at({"R": 0.8, "alpha": 0.1, "mu": 0.1}), b) and len(calls) == 1
+    c = at({"R": 0.9, "alpha": 0.1, "mu": 0.1})
+    assert len(calls) == 2 and not np.array_equal(b, c)
+    assert np.array_equal(b, real(calls[0], tests))
