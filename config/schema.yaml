@@ -315,7 +315,8 @@ properties:
         description: >-
           Run local FE jobs in a warm solver process (solver/server.py, docs/solver-server.md): each
           job forks it instead of importing the solver and loading the numba kernels anew, 1.5 s or more
-          each; results are bit-identical.  Never used inside SLURM jobs.  Changing it reruns nothing.
+          each; results are bit-identical.  The optimiser's steps and the calibration record use a
+          warm process too (capfit.served).  Never used inside SLURM jobs.  Changing it reruns nothing.
     default: {time_limit_s: 600, runtime_min: 15, mem_mb: 1000, server: true}
     additionalProperties: false
   search_space:
