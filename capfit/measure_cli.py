@@ -8,21 +8,20 @@ from .measure.imaging import Segmentation
 from .measure.manifest import Plan, read_plan, with_exclusion
 
 
-def segmentation_from(text: str, min_pore_area: int, background_order: int) -> Segmentation:
-    """--threshold isodata | otsu | fixed:VALUE | rgb:R,G,B."""
+def segmentation_from(text: str, min_pore_area: int, background_order: int, pores: str = "dark") -> Segmentation:
+    """--threshold isodata | otsu | fixed:VALUE | rgb:R,G,B; pores: dark | bright."""
     method, _, arg = text.partition(":")
+    common = {"min_pore_area": min_pore_area, "background_order": background_order, "pores": pores}
     try:
         if method == "fixed":
-            return Segmentation("fixed", value=float(arg), min_pore_area=min_pore_area,
-                                background_order=background_order)
+            return Segmentation("fixed", value=float(arg), **common)
         if method == "rgb":
-            return Segmentation("rgb", rgb=tuple(float(v) for v in arg.split(",")), min_pore_area=min_pore_area,
-                                background_order=background_order)
+            return Segmentation("rgb", rgb=tuple(float(v) for v in arg.split(",")), **common)
     except ValueError:
         raise ValueError(f"--threshold {text!r}: use fixed:VALUE (fraction of the solid brightness) or rgb:R,G,B (0-255)") from None
     if arg:
         raise ValueError(f"--threshold {text!r}: {method} takes no value")
-    return Segmentation(method, min_pore_area=min_pore_area, background_order=background_order)
+    return Segmentation(method, **common)
 
 
 def add_parser(subparsers) -> None:
@@ -40,6 +39,8 @@ def add_parser(subparsers) -> None:
     p.add_argument("--png", help="picture of the map (default: the output's name with .png)")
     p.add_argument("--threshold", default="isodata", help="isodata (default) | otsu | fixed:VALUE | rgb:R,G,B")
     p.add_argument("--scope", choices=("image", "set"), default="image", help="automatic threshold per image or per set")
+    p.add_argument("--pores", choices=("dark", "bright"), default="dark",
+                   help="pores dark on bright solid (default, a bright-field section) or bright (inverted, dark field)")
     p.add_argument("--min-pore-area", type=int, default=0, metavar="PX", help="pores smaller than this count as solid")
     p.add_argument("--background-order", type=int, default=2, help="illumination polynomial order (0: none)")
     p.add_argument("--order", type=int, default=4, help="polynomial map order (default 4, Equation 27)")
@@ -64,7 +65,7 @@ def run(args) -> int:
         if not 0 < args.theoretical_density <= 30:
             raise ValueError(f"--theoretical-density {args.theoretical_density}: allowed (0, 30] g/cm3")
         plan = Plan(theoretical_density=args.theoretical_density)
-    seg = segmentation_from(args.threshold, args.min_pore_area, args.background_order)
+    seg = segmentation_from(args.threshold, args.min_pore_area, args.background_order, args.pores)
     settings = Settings(segmentation=seg, threshold_scope=args.scope, order=args.order,
                         contrast_margin=args.contrast_margin, threshold_margin=args.threshold_margin,
                         outlier_k=args.outlier_k, drop_outliers=args.drop_outliers, workers=args.workers)

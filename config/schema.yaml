@@ -95,6 +95,14 @@ definitions:
         pattern: "^(isodata|otsu|fixed:[0-9.]+|rgb:[0-9]+,[0-9]+,[0-9]+)$"
         default: isodata
         description: Pore threshold (capfit measure --threshold).
+      pores:
+        type: string
+        enum: [dark, bright]
+        default: dark
+        description: >-
+          How pores look on the micrographs: dark on bright solid (a bright-field polished section) or
+          bright (inverted contrast, dark field; the photos are inverted before the analysis).  A photo
+          whose solid fraction reads below 0.5 is refused with this hint (capfit measure --pores).
       order:
         type: integer
         minimum: 1

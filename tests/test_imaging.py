@@ -172,3 +172,69 @@ def test_segmentation_settings_are_checked():
         Segmentation("triangle")
     with pytest.raises(ValueError, match="fixed threshold"):
         Segmentation("fixed", value=None)
+
+
+# ---- what a lab's exports look like ----------------------------------------------------------------
+def _lab_photo(porosity=0.2, seed=5):
+    """(8-bit gray photo with dark pores, true solid fraction)."""
+    rng = np.random.default_rng(seed)
+    pores = render_pores(SHAPE, porosity, GENERATOR_PORES, rng)
+    return render_photo(pores, GENERATOR_OPTICS, rng), 1.0 - pores.mean()
+
+
+def test_bright_pores_are_refused_with_the_setting_that_reads_them(tmp_path):
+    """An inverted photo (bright pores) read as dark pores would report its pore fraction as its
+    density; it is refused with the hint, and read right with pores: bright."""
+    raw, truth = _lab_photo()
+    path = tmp_path / "inverted.png"
+    io.imsave(path, 255 - raw, check_contrast=False)
+    img = imaging.read_image(path)
+    with pytest.raises(ImageError, match=r"inverted.png: solid fraction 0\.[0-4].*pores: bright.*--pores bright"):
+        imaging.analyse(img, Segmentation())
+    got = imaging.analyse(img, Segmentation(pores="bright"))["solid_fraction"]
+    assert abs(got - truth) <= 0.01, (got, truth)
+    with pytest.raises(ValueError, match="pores 'grey': allowed dark, bright"):
+        Segmentation(pores="grey")
+
+
+def test_transparent_pixels_are_not_powder(tmp_path):
+    """A cropped RGBA export whose empty strip is transparent black: the strip is left out, as a
+    mask would, instead of counting as pores; an opaque alpha channel changes nothing."""
+    raw, _ = _lab_photo()
+    rgb = np.repeat(raw[..., None], 3, axis=2)
+    alpha = np.full(SHAPE, 255, np.uint8)
+    opaque = tmp_path / "opaque.png"
+    io.imsave(opaque, np.dstack([rgb, alpha]), check_contrast=False)
+    plain = imaging.analyse(_as_image(raw), Segmentation())
+    assert imaging.read_image(opaque).transparent is None
+    assert imaging.analyse(imaging.read_image(opaque), Segmentation())["solid_fraction"] == plain["solid_fraction"]
+    cropped = rgb.copy()
+    cropped[:, -40:] = 0
+    alpha[:, -40:] = 0
+    path = tmp_path / "cropped.png"
+    io.imsave(path, np.dstack([cropped, alpha]), check_contrast=False)
+    img = imaging.read_image(path)
+    assert img.transparent.sum() == 40 * SHAPE[0]
+    out = imaging.analyse(img, Segmentation())
+    visible = imaging.analyse(_as_image(raw[:, :-40]), Segmentation(), threshold=out["threshold"])
+    assert out["valid_fraction"] == pytest.approx(1 - 40 / SHAPE[1])
+    assert abs(out["solid_fraction"] - visible["solid_fraction"]) <= 0.01
+    # gray + alpha reads the same way
+    la = tmp_path / "la.png"
+    io.imsave(la, np.dstack([cropped[..., 0], alpha]), check_contrast=False)
+    assert imaging.read_image(la).transparent.sum() == 40 * SHAPE[0]
+
+
+def test_a_one_bit_export_reads_as_its_two_levels(tmp_path):
+    """A binary (1-bit) image, as ImageJ or GIMP export a thresholded photo: True is bright (solid)."""
+    raw, _ = _lab_photo()
+    solid = raw > 0.5 * raw.max()
+    path = tmp_path / "binary.png"
+    from PIL import Image as PILImage
+
+    PILImage.fromarray(solid).convert("1").save(path)      # a 1-bit PNG
+    assert io.imread(path).dtype == np.bool_
+    img = imaging.read_image(path)
+    assert img.bit_depth == 1 and img.pixels.max() == 1.0
+    got = imaging.analyse(img, Segmentation(background_order=0))["solid_fraction"]
+    assert got == pytest.approx(solid.mean(), abs=1e-12)

@@ -4,8 +4,10 @@ A photo of a polished section shows bright solid and dark pores.  The local
 relative density is the solid-pixel fraction of the photo (pixels masked as
 not-powder count as neither).  Steps, per photo:
 
-1. ``read_image``: 8/16-bit PNG, TIFF or JPEG, grayscale or RGB, scaled to [0, 1]
-   of the file's full scale.
+1. ``read_image``: 8/16-bit PNG, TIFF or JPEG, grayscale or RGB (an alpha channel's
+   transparent pixels count as not-powder, as a mask's), or a 1-bit image, scaled to
+   [0, 1] of the file's full scale; with ``pores: bright`` (a dark-field or inverted
+   photo) the photo is inverted first.
 2. ``illumination``: the background (the solid phase's brightness) as a smooth
    2-D polynomial over the photo, fitted to the solid pixels only, so that pores
    do not pull it down; ``flatten`` divides it out, so the solid phase reads 1
@@ -41,6 +43,11 @@ FIT_SAMPLES = 16384
 MIN_RANGE = 0.02
 
 METHODS = ("isodata", "otsu", "fixed", "rgb")
+#: how pores look on the photo: dark on bright solid (a bright-field polished section), or bright
+PORES = ("dark", "bright")
+#: a photo whose solid fraction reads below this is refused: a compact's section is mostly solid,
+#: and an inverted photo (bright pores read as dark ones) reads its pore fraction as its density
+MIN_SOLID_FRACTION = 0.5
 
 
 class ImageError(ValueError):
@@ -54,7 +61,8 @@ class Segmentation:
     method: one of METHODS; value: the fixed threshold (fraction of the solid
     brightness, flattened image); rgb: per-channel upper limits of pore (0-255 scale);
     min_pore_area: pores smaller than this (pixels) count as solid specks;
-    background_order: order of the illumination polynomial (0: one brightness for the photo).
+    background_order: order of the illumination polynomial (0: one brightness for the photo);
+    pores: "dark" (on bright solid, the default) or "bright" (the photo is inverted first).
     """
 
     method: str = "isodata"
@@ -62,10 +70,13 @@ class Segmentation:
     rgb: tuple[float, float, float] | None = None
     min_pore_area: int = 0
     background_order: int = 2
+    pores: str = "dark"
 
     def __post_init__(self):
         if self.method not in METHODS:
             raise ValueError(f"threshold method {self.method!r}: allowed {', '.join(METHODS)}")
+        if self.pores not in PORES:
+            raise ValueError(f"pores {self.pores!r}: allowed {', '.join(PORES)}")
         if self.method == "fixed" and not (self.value is not None and 0.0 < self.value < HIST_MAX):
             raise ValueError(f"fixed threshold {self.value!r}: allowed 0 < value < {HIST_MAX} (fraction of the solid brightness)")
         if self.method == "rgb":
@@ -79,11 +90,17 @@ class Segmentation:
 
 @dataclass(frozen=True)
 class Image:
-    """pixels: (H, W) or (H, W, 3) float32 in [0, 1]; bit_depth 8 or 16."""
+    """pixels: (H, W) or (H, W, 3) float32 in [0, 1]; bit_depth 8 or 16 (1 for a two-level image);
+    transparent: (H, W) bool where an alpha channel is below full scale (not powder), or None."""
 
     pixels: np.ndarray
     bit_depth: int
     path: str
+    transparent: np.ndarray | None = None
+
+    def inverted(self) -> "Image":
+        """The photo with its brightness inverted (bright pores become dark ones)."""
+        return Image(np.float32(1.0) - self.pixels, self.bit_depth, self.path, self.transparent)
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -103,7 +120,8 @@ class Image:
 
 
 def read_image(path: str | Path) -> Image:
-    """Read an 8/16-bit grayscale or RGB(A) photo; raise ImageError naming the file."""
+    """Read an 8/16-bit grayscale (with alpha or not), RGB(A) or 1-bit photo; raise ImageError
+    naming the file.  Pixels whose alpha is below full scale are marked transparent."""
     path = str(path)
     if not Path(path).is_file():
         raise ImageError(f"{path}: image not found")
@@ -111,22 +129,28 @@ def read_image(path: str | Path) -> Image:
         raw = io.imread(path)
     except Exception as exc:  # any decoder's failure means the same thing to the user
         raise ImageError(f"{path}: cannot read image ({type(exc).__name__}: {exc})") from None
-    if raw.dtype == np.uint8:
+    if raw.dtype == np.bool_:
+        raw, depth = raw.astype(np.uint8), 1      # a two-level export (ImageJ, GIMP): 0 and 1
+    elif raw.dtype == np.uint8:
         depth = 8
     elif raw.dtype == np.uint16:
         depth = 16
     else:
-        raise ImageError(f"{path}: pixel type {raw.dtype} not supported (8- or 16-bit integer images only)")
-    if raw.ndim == 3 and raw.shape[2] in (3, 4):
-        raw = raw[..., :3]  # alpha carries no powder information
-    elif raw.ndim == 3 and raw.shape[2] == 1:
+        raise ImageError(f"{path}: pixel type {raw.dtype} not supported (8- or 16-bit integer or 1-bit images only)")
+    alpha = None
+    if raw.ndim == 3 and raw.shape[2] in (2, 4):      # gray + alpha, RGB + alpha
+        alpha, raw = raw[..., -1], raw[..., :-1]
+    if raw.ndim == 3 and raw.shape[2] == 1:
         raw = raw[..., 0]
-    elif raw.ndim != 2:
-        raise ImageError(f"{path}: shape {raw.shape} is neither grayscale nor RGB")
+    elif raw.ndim == 3 and raw.shape[2] != 3 or raw.ndim not in (2, 3):
+        raise ImageError(f"{path}: shape {raw.shape} is neither grayscale nor RGB (with or without alpha)")
     if min(raw.shape[:2]) < 8:
         raise ImageError(f"{path}: {raw.shape[1]}x{raw.shape[0]} px is too small to analyse")
-    scale = np.float32(1.0 / (2**depth - 1))
-    return Image(raw.astype(np.float32) * scale, depth, path)
+    full = 2**depth - 1
+    transparent = None
+    if alpha is not None and np.any(alpha < full):
+        transparent = alpha < full        # a cropped export's empty border: no powder there
+    return Image(raw.astype(np.float32) * np.float32(1.0 / full), depth, path, transparent)
 
 
 def read_mask(path: str | Path, shape: tuple[int, int]) -> np.ndarray:
@@ -245,12 +269,17 @@ def analyse(image: Image, seg: Segmentation, mask: np.ndarray | None = None,
     slope (|d solid_fraction / d threshold|, threshold in flattened units),
     histogram (HIST_BINS,) of the flattened photo's every HIST_STRIDE-th row and column.
     """
+    as_taken = image           # saturation is the camera's, before any inversion
+    if seg.pores == "bright":
+        image = image.inverted()
+    if image.transparent is not None:
+        mask = image.transparent if mask is None else (mask | image.transparent)
     valid = None if mask is None else ~mask
     n_valid = gray_size = image.shape[0] * image.shape[1]
     if valid is not None:
         n_valid = int(np.count_nonzero(valid))
         if n_valid == 0:
-            raise ImageError(f"{image.path}: the mask leaves no powder pixels")
+            raise ImageError(f"{image.path}: the mask and the transparent pixels leave no powder pixels")
     gray = image.gray
     _check_contrast(image, valid)
     bg = illumination(gray, valid, seg.background_order, "otsu" if seg.method == "otsu" else "isodata")
@@ -299,9 +328,16 @@ def analyse(image: Image, seg: Segmentation, mask: np.ndarray | None = None,
     slope = float(counts[lo:hi].sum()) / (n_sub * (hi - lo) * HIST_MAX / HIST_BINS) if hi > lo else np.nan
     if seg.method == "rgb":
         slope = np.nan  # the gray histogram says nothing about a per-channel rule
-    raw_max = image.pixels if image.pixels.ndim == 2 else image.pixels.max(axis=2)
+    raw_max = as_taken.pixels if as_taken.pixels.ndim == 2 else as_taken.pixels.max(axis=2)
+    solid = (n_valid - n_pore) / n_valid
+    if solid < MIN_SOLID_FRACTION:
+        other = "bright" if seg.pores == "dark" else "dark"
+        raise ImageError(f"{image.path}: solid fraction {solid:.3f} (threshold {t:.3g}): most of the photo reads as "
+                         f"pore, and a compact's section is mostly solid (above {MIN_SOLID_FRACTION:g}).  If the pores "
+                         f"are {other} on this photo (inverted contrast, dark field), set the measurement's pores: "
+                         f"{other} (capfit measure --pores {other}); otherwise check that this is the photo meant")
     return {
-        "solid_fraction": (n_valid - n_pore) / n_valid,
+        "solid_fraction": solid,
         "threshold": t,
         "contrast": (solid_mean - pore_mean) / solid_mean,
         "saturated_fraction": float(np.count_nonzero(raw_max >= 1.0)) / raw_max.size,

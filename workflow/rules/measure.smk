@@ -86,6 +86,7 @@ rule measure:
     params:
         args=measure_args,
         threshold=lambda wc: measurement(wc.role)["threshold"],
+        pores=lambda wc: measurement(wc.role)["pores"],
         order=lambda wc: measurement(wc.role)["order"],
     # one core by default: on two, the calibration's map is then measured while numba compiles and the
     # verification's in the gaps of the search; more for many photos: --set-threads measure=N
@@ -102,5 +103,5 @@ rule measure:
         "../../envs/capfit.yaml"
     shell:
         "OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 python -m capfit measure {params.args}"
-        " --threshold {params.threshold} --order {params.order} --workers {threads}"
+        " --threshold {params.threshold} --pores {params.pores} --order {params.order} --workers {threads}"
         " -o {output.map} --png {output.png} > {log} 2>&1"
