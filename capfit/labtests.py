@@ -152,6 +152,16 @@ class LabTest:
         return (self.kind,) + tuple(None if x != x else float(x) for x in (self.preload, self.pressure, self.strain))
 
 
+def _empty_or_zero(text: str) -> bool:
+    """An unused cell: empty, or a number equal to 0 (0, 0.00, 0e0)."""
+    if text == "":
+        return True
+    try:
+        return float(text) == 0.0
+    except ValueError:
+        return False
+
+
 def _unused(rec, col, kind, where):
     """An unused path column: empty or 0, else an error naming it."""
     s = rec[col]
@@ -205,7 +215,7 @@ def read_lab_tests(path, require_values: bool = True) -> list[LabTest]:
                               hint=f" (the die's axial stress, MPa, compression positive; {MAX_PRESSURE:g} MPa "
                                    "bounds any die pressing)")
         else:
-            given = [c for c in ("preload_MPa", "pressure_MPa") if rec[c] not in ("", "0", "0.0")]
+            given = [c for c in ("preload_MPa", "pressure_MPa") if not _empty_or_zero(rec[c])]
             if len(given) != 1:
                 raise LabTestError(f"{where}, column preload_MPa: a {kind} test's compact is made by isostatic "
                                    "pre-compaction (preload_MPa) or in a closed die (pressure_MPa, the die's "
@@ -343,11 +353,29 @@ def _cannot_fail(t, card, density) -> str:
 
 
 def check_lab_tests(tests, card) -> None:
-    """Refuse, without simulating (for a check before any work), a strength test that fails on the
+    """Refuse, without simulating (for a check before any work): a test whose compact is made below
+    the card's initial cap pressure (loose fill; a pressure in other units), a compact's density
+    outside the card's fill to theoretical density, and a strength test that fails on the
     card's shear side at no density from fill to theoretical: its path never meets the shear line
     (t1/p1 <= tan beta), or its compact, pre-compacted to pb = preload_MPa, is too weak (pa below
     the corner's, :func:`corner_pa`).  The simulation decides the cases between."""
     densities = np.linspace(card.fill_density, card.theoretical_density, 33)
+    pb0 = card.pb(card.ev_pl0)
+    for t in tests:
+        # a compact is made at a pressure that compacts the powder: below the card's initial cap it is
+        # loose fill (a pressure in GPa or kN read as MPa)
+        col = ("preload_MPa" if t.kind in ("constant_p_shear", "triaxial") or (t.kind in STRENGTH_KINDS and not t.die_pressed)
+               else "pressure_MPa")
+        made = t.preload if col == "preload_MPa" else t.pressure
+        if made < pb0:
+            raise LabTestError(f"{t.where}, column {col}: {made:g} MPa is below the card's initial cap pressure "
+                               f"{pb0:.4g} MPa (pb at ev_pl0 = {card.ev_pl0:g}): it would not compact the powder; "
+                               "give the pressure in MPa (is it in GPa or kN?)")
+        if t.quantity == "density_g_cm3" and t.value == t.value and not (
+                card.fill_density <= t.value <= card.theoretical_density):
+            raise LabTestError(f"{t.where}, column value: a compact's density of {t.value:g} g/cm3 lies outside the "
+                               f"card's fill {card.fill_density:g} to theoretical {card.theoretical_density:g} "
+                               "g/cm3 (a relative density, or other units? give g/cm3)")
     for t in tests:
         if t.kind not in STRENGTH_KINDS:
             continue

@@ -374,7 +374,7 @@ MEASURE = {
     "image: constant, otsu": _image(np.full((64, 64), 90, np.uint8), ["no contrast"], ("--threshold", "otsu")),
     "image: black, set scope": _image(np.zeros((64, 64), np.uint8), ["no contrast"], ("--scope", "set")),
     "image: too small": _image(np.zeros((4, 4), np.uint8), ["too small"]),
-    "image: grey and alpha": _image(np.zeros((64, 64, 2), np.uint8), ["neither grayscale nor RGB"]),
+    "image: grey and alpha, all transparent": _image(np.zeros((64, 64, 2), np.uint8), ["leave no powder pixels"]),
     "image: truncated file": _garbage_image,
 }
 

@@ -574,3 +574,31 @@ def test_the_case_simulator_simulates_each_material_once(tmp_path, monkeypatch):
     c = at({"R": 0.9, "alpha": 0.1, "mu": 0.1})
     assert len(calls) == 2 and not np.array_equal(b, c)
     assert np.array_equal(b, real(calls[0], tests))
+
+
+@pytest.mark.parametrize("row, words", [
+    # pressures typed in GPa: below the card's initial cap pressure, the "compact" is loose fill
+    ("constant_p_shear,0.3,0.04,0.01,q_MPa,178.3,3.0", ["line 2, column preload_MPa", "0.3 MPa", "initial cap pressure", "GPa"]),
+    ("closed_die,,0.3,,radial_stress_MPa,0.2,0.01", ["line 2, column pressure_MPa", "initial cap pressure"]),
+    ("brazilian,,0.3,,strength_MPa,0.02,0.01", ["line 2, column pressure_MPa", "initial cap pressure"]),
+    # a relative density typed in the g/cm3 column
+    ("closed_die,,300,,density_g_cm3,0.69,0.01", ["line 2, column value", "0.69 g/cm3", "fill 3.2", "theoretical 7.85"]),
+])
+def test_impossible_lab_values_are_refused_before_any_work(tmp_path, row, words):
+    from capfit.labtests import check_lab_tests
+
+    sheet = tmp_path / "lab.csv"
+    sheet.write_text(f"{HEADER}\n{row}\n")
+    tests = read_lab_tests(sheet)          # each reads: the check needs the card
+    with pytest.raises(LabTestError) as exc:
+        check_lab_tests(tests, load_material(CARD))
+    for w in words:
+        assert w in str(exc.value), str(exc.value)
+
+
+def test_zero_written_as_0_00_counts_as_an_empty_cell(tmp_path):
+    sheet = tmp_path / "lab.csv"
+    sheet.write_text(f"{HEADER}\nbrazilian,0.00,300,,strength_MPa,37.7,1.5\nbrazilian,300,0e0,,strength_MPa,37.7,1.5\n")
+    die, iso = read_lab_tests(sheet)
+    assert die.die_pressed and die.pressure == 300.0
+    assert not iso.die_pressed and iso.preload == 300.0
