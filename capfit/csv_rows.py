@@ -1,4 +1,4 @@
-"""Rows of a small measurement CSV (lab-test sheets, press records): one reader for the header,
+"""Rows of a small measurement CSV (lab-test sheets, press records, photo manifests): one reader for the header,
 comment and cell checks, and one number check, each error naming the file, line and column.
 
 (The material-test sheets of :mod:`capfit.reductions.sheets` use pandas and allow positive
@@ -6,6 +6,7 @@ numbers only; these sheets allow empty cells in plans and zero where the quantit
 """
 from __future__ import annotations
 
+import csv
 import math
 import re
 from pathlib import Path
@@ -13,37 +14,60 @@ from pathlib import Path
 from solver.validation import in_interval, interval
 
 
-def read_rows(path, columns, what: str, error, units: str = "") -> list[tuple[int, dict]]:
-    """[(line, {column: cell text})] of a CSV with exactly ``columns`` (any order); lines starting
-    with ``#`` and blank lines skipped; ``error`` the exception class; ``what`` names the file kind."""
+def read_rows(path, columns, what: str, error, units: str = "", optional=(), extra_ok: bool = False
+              ) -> list[tuple[int, dict]]:
+    """[(line, {column: cell text})] of a CSV with the ``columns`` (any order), the ``optional`` ones
+    if given ("" where absent) and, with ``extra_ok``, any others (kept); cells may be quoted;
+    lines starting with ``#``, blank lines and rows of empty cells (a spreadsheet's ",,,") skipped;
+    ``error`` the exception class; ``what`` names the file kind.  Line numbers are the file's."""
     path = Path(path)
     try:
         # utf-8-sig: a spreadsheet's "CSV UTF-8" starts with a byte-order mark, invisible in a message
-        text = path.read_text(encoding="utf-8-sig")
-    except (OSError, UnicodeDecodeError) as exc:
+        text = path.read_bytes().decode("utf-8-sig")
+    except OSError as exc:
         raise error(f"{path}: cannot read the {what} ({exc})") from None
+    except UnicodeDecodeError as exc:
+        line = exc.object[:exc.start].count(b"\n") + 1
+        raise error(f"{path}, line {line}: not UTF-8 text (byte 0x{exc.object[exc.start]:02x}); save the {what} as "
+                    "UTF-8 (a spreadsheet's 'CSV UTF-8')") from None
     lines = [(i, ln) for i, ln in enumerate(text.splitlines(), start=1)
              if ln.strip() and not ln.lstrip().startswith("#")]
     if not lines:
         raise error(f"{path}: empty {what}; expected a header {','.join(columns)} and rows")
     header_line, header = lines[0]
-    cols = [c.strip() for c in header.split(",")]
+    expected = ",".join(columns) + (f" (optional: {','.join(optional)})" if optional else "")
+    if "," not in header:
+        for sep, name in ((";", "semicolons"), ("\t", "tabs")):
+            if sep in header:
+                raise error(f"{path}, line {header_line}: the columns are separated by {name}; save the {what} "
+                            f"comma-separated with '.' as the decimal point (expected {expected})")
+    cols = [c.strip() for c in _cells(header)]
     missing = [c for c in columns if c not in cols]
-    unknown = [c for c in cols if c not in columns]
+    unknown = [] if extra_ok else [c for c in cols if c not in columns and c not in optional]
     if missing or unknown:
         problems = [f"missing column(s) {', '.join(missing)}"] if missing else []
         problems += [f"unknown column(s) {', '.join(unknown)}"] if unknown else []
-        raise error(f"{path}, line {header_line}: {'; '.join(problems)}; expected {','.join(columns)} "
-                    f"(units are part of the names{': ' + units if units else ''})")
+        raise error(f"{path}, line {header_line}: {'; '.join(problems)}; expected {expected} "
+                    f"(units are part of the names{': ' + units if units else ''}); the header reads "
+                    f"{','.join(cols)}")
     rows = []
     for line, row in lines[1:]:
-        cells = [c.strip() for c in row.split(",")]
+        cells = [c.strip() for c in _cells(row)]
+        if not any(cells):
+            continue
         if len(cells) != len(cols):
-            raise error(f"{path}, line {line}: {len(cells)} cells, the header has {len(cols)}")
-        rows.append((line, dict(zip(cols, cells))))
+            raise error(f"{path}, line {line}: {len(cells)} cells, the header has {len(cols)}"
+                        + (" (decimal commas? write 3.5, not 3,5)" if len(cells) > len(cols) else ""))
+        rec = dict(zip(cols, cells))
+        rows.append((line, {**{c: "" for c in optional}, **rec}))
     if not rows:
         raise error(f"{path}: the {what} has a header but no rows")
     return rows
+
+
+def _cells(line: str) -> list[str]:
+    """The comma-separated cells of one line, double quotes as in any CSV."""
+    return next(csv.reader([line]))
 
 
 #: a plain decimal number, as a spreadsheet writes it (sign, digits, point, exponent); also inf/nan,
@@ -61,7 +85,8 @@ def number(rec: dict, col: str, where: str, error, lo: float = 0.0, hi: float = 
         return math.nan
     # Python's float() also reads "1_5" as 15 and non-ASCII digits: a CSV number is plain decimal
     if not _DECIMAL.fullmatch(s):
-        raise error(f"{where}, column {col}: {s!r} is not a number")
+        comma = " (a decimal comma? write it with a point)" if re.fullmatch(r"[+-]?[0-9]*,[0-9]+", s) else ""
+        raise error(f"{where}, column {col}: {s!r} is not a number{comma}")
     v = float(s)
     if not math.isfinite(v) or not in_interval(v, lo, hi, lo_open):
         raise error(f"{where}, column {col}: {s} outside {interval(lo, hi, lo_open)}")

@@ -34,8 +34,10 @@ import pandas as pd
 import yaml
 
 from ..csv_rows import number as cell_number
+from ..csv_rows import read_rows
 
 REQUIRED_COLUMNS = ("image", "specimen", "x", "y", "width", "height")
+OPTIONAL_COLUMNS = ("row", "col", "mask")
 BOUNDARIES = ("r_min", "r_max", "z_min", "z_max")
 
 
@@ -174,10 +176,6 @@ def read_plan(case_path: str | Path) -> Plan:
                 specimens=regs, source=src)
 
 
-def _line(i: int) -> int:
-    return i + 2  # the header is line 1
-
-
 def read_manifest(path: str | Path, plan: Plan, check_images: bool = True) -> pd.DataFrame:
     """Validated manifest with section-frame positions.
 
@@ -188,16 +186,19 @@ def read_manifest(path: str | Path, plan: Plan, check_images: bool = True) -> pd
     """
     src = str(path)
     try:
-        df = pd.read_csv(path, dtype=str, keep_default_na=False, skipinitialspace=True)
-    except (OSError, pd.errors.ParserError, UnicodeDecodeError) as exc:
-        raise ManifestError(f"{src}: cannot read manifest ({exc})") from None
-    missing = [c for c in REQUIRED_COLUMNS if c not in df.columns]
-    if missing:
-        raise ManifestError(f"{src}: missing column(s) {', '.join(missing)}; required: {', '.join(REQUIRED_COLUMNS)}")
-    if df.empty:
-        raise ManifestError(f"{src}: no photos listed")
+        rows = read_rows(path, REQUIRED_COLUMNS, "manifest", ManifestError, optional=OPTIONAL_COLUMNS, extra_ok=True)
+    except ManifestError as exc:
+        if "has a header but no rows" in str(exc):
+            raise ManifestError(f"{src}: no photos listed") from None
+        raise
+    lines = [line for line, _ in rows]
+    df = pd.DataFrame([rec for _, rec in rows], dtype=str)
+
+    def _line(i: int) -> int:
+        return lines[i]     # the file's own line (comments and blank lines skipped)
+
     base = Path(path).parent
-    out = pd.DataFrame({"line": [_line(i) for i in range(len(df))]})
+    out = pd.DataFrame({"line": lines})
     for col in ("x", "y", "width", "height"):
         values = []
         for i, text in enumerate(df[col]):
@@ -285,7 +286,7 @@ def _grid_indices(out: pd.DataFrame, df: pd.DataFrame, plan: Plan, src: str) -> 
         for c in given:
             for i, t in enumerate(df[c]):
                 if not t.strip().lstrip("-").isdigit():
-                    raise ManifestError(f"{src}: line {_line(i)}: {c}={t!r} is not an integer")
+                    raise ManifestError(f"{src}: line {out['line'][i]}: {c}={t!r} is not an integer")
             out[c] = [int(t) for t in df[c]]
         return
     if given and any(t.strip() != "" for c in given for t in df[c]):
