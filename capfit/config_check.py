@@ -77,7 +77,21 @@ def schema_error(config: dict, schema_path) -> str | None:
     if error.validator == "additionalProperties":
         allowed = ", ".join(sorted(error.schema.get("properties", {})))
         return f"config {where}: {error.message}" + (f" (allowed keys: {allowed})" if allowed else "")
-    return f"config {where}{value}: {error.message}" + (f" ({' '.join(described.split())})" if described else "")
+    hint = ""
+    if error.validator == "type" and isinstance(error.instance, str) and _yaml_text_number(error.instance):
+        # YAML 1.1 (PyYAML, Snakemake's reader) reads 1e-2 as text: only 1.0e-2 or 0.01 are numbers
+        hint = f"; YAML reads {error.instance} as text: write it with a point, e.g. {float(error.instance)!r}"
+    return (f"config {where}{value}: {error.message}{hint}"
+            + (f" ({' '.join(described.split())})" if described else ""))
+
+
+def _yaml_text_number(text: str) -> bool:
+    """Whether text is a number that YAML 1.1 keeps as a string (an exponent without a point)."""
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return "e" in text.lower() and "." not in text
 
 
 def _exists(path, key):

@@ -526,6 +526,8 @@ CONFIGS = {
                                                  ["calibration.compare.at", "ejected", "pressed"]),
     "press plan given as the record": (_cal(press_record="data/ring/press_plan.csv"),
                                        ["calibration.press_record", "press_plan.csv"]),
+    "precision as YAML text (1e-2)": (lambda c: c["calibration"]["precision"].update(R="1e-2"),
+                                      ["calibration.precision.R", "YAML reads 1e-2 as text", "0.01"]),
     "verification case missing": (lambda c: c["verification"].update(fe_case="hub.yaml"),
                                   ["verification.fe_case", "hub.yaml"]),
     "verification mesh size zero": (lambda c: c["verification"].update(mesh_size=0.0),
