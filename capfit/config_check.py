@@ -187,6 +187,7 @@ def _press_record(cal, case, path, key, require_values=True):
     from capfit.estimate.design import part_density
 
     pb = case.material.pb_at_density(part_density(case))
+    reach: dict[str, tuple[float, float]] = {}      # punch -> (largest displacement read, stroke), mm
     for rd in readings:
         _punch_pressure(case, rd, path, key, pb)
         if rd.punch == EJECTION:
@@ -208,8 +209,19 @@ def _press_record(cal, case, path, key, require_values=True):
             raise ConfigError(f"config calibration.{key}: {path}, line {rd.line}, column "
                               f"displacement_mm: {rd.displacement:g} mm is beyond the stroke of {rd.punch} "
                               f"({stroke:g} mm in {cal['fe_case']})")
+        reach[rd.punch] = (max(rd.displacement, reach.get(rd.punch, (0.0, 0.0))[0]), stroke)
+    for punch, (largest, stroke) in reach.items():
+        # the force rises over the stroke's last part: a record that stops in its first 5 % is one in
+        # other units (metres), not a press record
+        if largest < MIN_RECORDED_STROKE * stroke:
+            raise ConfigError(f"config calibration.{key}: {path}, column displacement_mm: every reading of {punch} "
+                              f"lies within the first {MIN_RECORDED_STROKE:.0%} of its {stroke:g} mm stroke (the "
+                              f"largest {largest:g} mm): give the punch displacement in mm from the fill position "
+                              "(is it in metres?)")
 
 
+#: a punch's readings must reach beyond this fraction of its stroke (a record in metres stays below it)
+MIN_RECORDED_STROKE = 0.05
 #: MPa: a mean punch pressure above this is a force in other units (N for kN); compaction tools
 #: stand about 2000 MPa, and the lab tests' stresses are checked against the same figure
 MAX_PUNCH_PRESSURE = 5000.0

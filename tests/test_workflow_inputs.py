@@ -144,6 +144,9 @@ def test_virtual_lab_plans_refused_at_start(tmp_path, demo, words):
     ("lab_tests", None, ["lab.csv", "cannot read"]),
     ("press_record", "punch,displacement_mm,force_kN,sigma_kN\nmiddle_0,2,20,1", ["column punch", "lower_0, upper_0"]),
     ("press_record", "punch,displacement_mm,force_kN,sigma_kN\nupper_0,9,20,1", ["beyond the stroke of upper_0"]),
+    # displacements in metres: every reading within the first 5 % of the stroke
+    ("press_record", "punch,displacement_mm,force_kN,sigma_kN\nupper_0,0.003,20,1\nupper_0,0.006,40,1",
+     ["press.csv, column displacement_mm", "every reading of upper_0", "first 5%", "metres"]),
     # a force in N: 20,000 "kN" on the ring's upper punch is a mean pressure of about 88,000 MPa
     ("press_record", "punch,displacement_mm,force_kN,sigma_kN\nupper_0,2,20000,400",
      ["press.csv, line 2, column force_kN", "MPa", "in kN"]),
