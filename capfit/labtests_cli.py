@@ -35,12 +35,13 @@ def _card(args):
 
 
 def _run(args) -> int:
-    from .labtests import LabTestError, read_lab_tests, simulate_details, synthesise, write_lab_tests
+    from .labtests import LabTestError, check_lab_tests, read_lab_tests, simulate_details, synthesise, write_lab_tests
 
     try:
         card = _card(args)
+        tests = read_lab_tests(args.sheet, require_values=False)
+        check_lab_tests(tests, card)        # what the workflow refuses before any work
         if args.action == "simulate":
-            tests = read_lab_tests(args.sheet, require_values=False)
             for t, d in zip(tests, simulate_details(card, tests)):
                 q = d[t.quantity]
                 extra = "" if t.value != t.value else f"  measured {t.value:.4g}, residual {(q - t.value) / t.sigma:+.2f} sigma"
@@ -52,7 +53,7 @@ def _run(args) -> int:
             return 0
         if args.output is None or args.seed is None:
             raise UserError("synth needs -o OUT.csv and --seed N")
-        tests = synthesise(card, read_lab_tests(args.sheet, require_values=False), args.seed)
+        tests = synthesise(card, tests, args.seed)
         write_lab_tests(tests, args.output)
         print(f"wrote {len(tests)} tests to {args.output}")
         return 0
