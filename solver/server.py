@@ -211,9 +211,13 @@ def serve(cache: str, idle_s: float, preload=()) -> None:
     with open(os.devnull, "w") as quiet:
         stdout, sys.stdout = sys.stdout, quiet
         try:
-            fe_cli._warm(None)
-            for name in preload:
-                importlib.import_module(name)
+            # best effort: what fails here the runs do themselves (and report), instead of every
+            # client starting a server that dies
+            for warm in (lambda: fe_cli._warm(None), *(lambda n=n: importlib.import_module(n) for n in preload)):
+                try:
+                    warm()
+                except Exception:
+                    pass
         finally:
             sys.stdout = stdout
     # a child's exit wakes the loop at once (its client waits for the status)
