@@ -144,3 +144,19 @@ def test_a_record_the_estimate_does_not_fit_is_a_warning():
     (w,) = misfit_warnings({"press": {"chi2": 1.44e9, "n": 3, "rows": rows}})
     assert "press record's readings (calibration.press_record) are not fitted" in w and "upper_0 at 4 mm" in w
     assert "-3.8e+04 sigma" in w and "units" in w
+
+
+def test_a_map_that_scatters_about_the_fit_more_than_its_specimens_repeat_is_flagged():
+    """The F test of the map's residual variance against its specimens' pure error: the bushing on a
+    5 mm mesh (one element across each column) scattered 5.8 times as much (0.179 against 0.031
+    g/cm3, dof 31 and 36) without a word; a fit like the 0.5 mm mesh's (0.0301 against 0.0311) passes."""
+    from capfit.estimate.report import map_misfit_warnings
+
+    good = {"residual_sd": 0.0301, "specimen_sd": 0.0311, "dof": 31, "specimen_sd_dof": 36}
+    assert map_misfit_warnings(good) == []
+    (w,) = map_misfit_warnings({**good, "residual_sd": 0.179})
+    assert "5.76 times" in w and "mesh resolves the photos" in w
+    # without specimens (no pure error) nothing can be said
+    assert map_misfit_warnings({**good, "residual_sd": 0.179, "specimen_sd": None}) == []
+    # the limit is the F quantile, not a fixed ratio: 1.6 times the variance passes at these dof
+    assert map_misfit_warnings({**good, "residual_sd": 0.0311 * 1.6 ** 0.5}) == []

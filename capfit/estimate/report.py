@@ -34,6 +34,27 @@ def misfit_warnings(entries: dict) -> list[str]:
     return out
 
 
+def map_misfit_warnings(fit: dict) -> list[str]:
+    """A warning when the map scatters about the fit more than its specimens repeat, beyond what
+    chance gives (F test of the residual variance against the specimens' pure error at probability
+    MISFIT_PROBABILITY): a mesh too coarse for the photos, a case that is not the part, a wrong
+    registration; the intervals, computed from that scatter, then describe a model that does not fit."""
+    from scipy.stats import f as f_dist
+
+    res, pe, dof, pe_dof = (fit.get(k) for k in ("residual_sd", "specimen_sd", "dof", "specimen_sd_dof"))
+    if not (res and pe and dof and pe_dof):
+        return []
+    ratio = (res / pe) ** 2
+    limit = float(f_dist.isf(MISFIT_PROBABILITY, dof, pe_dof))
+    if not ratio > limit:
+        return []
+    return [f"the map is not fitted at the estimate: it scatters about the fit {res / pe:.3g} times as much as the "
+            f"specimens repeat ({res:.3g} against {pe:.3g} g/cm3; a variance ratio of {ratio:.3g}, above {limit:.3g}, "
+            f"which chance exceeds with probability {MISFIT_PROBABILITY:g}).  Check that the FE mesh resolves the "
+            "photos, that the case is the part measured and the photos' registration: the intervals assume the "
+            "model reproduces the map"]
+
+
 def _known_entries(opt, summ, name):
     """A known-noise block's fit at the estimate (lab tests, press record): per row its label,
     value, sigma and residual (in sigma)."""
@@ -147,7 +168,7 @@ def calibration_entries(opt: GaussNewton, precision=None, fine: GaussNewton | No
     fit["specimen_sd"] = pe ** 0.5 if pe is not None else None
     fit["specimen_sd_dof"] = summ.get("pure_error_dof")
     known = {"lab": _known_entries(opt, summ, "lab"), "press": _known_entries(opt, summ, "press")}
-    warnings += misfit_warnings(known)
+    warnings += misfit_warnings(known) + map_misfit_warnings(fit)
     return {"parameters": params, "correlation": summ.get("correlation"), "determined": determined,
             "offset": summ.get("offset"), "fit": fit, "discretisation": summ.get("discretisation"),
             "lab_tests": known["lab"], "press_record": known["press"],
