@@ -347,6 +347,35 @@ def _plan_inside(path, key, case, plane=None):
         _inside(plan.edges, case, f"{key} ({path}) measurement.edges", plane)
 
 
+def _manifest_photo_size(path, key) -> tuple[float, float]:
+    """The largest photo width and height (mm) a manifest lists (its other checks come with the plan)."""
+    from capfit.csv_rows import read_rows
+    from capfit.measure.manifest import REQUIRED_COLUMNS, ManifestError
+
+    try:
+        rows = read_rows(path, REQUIRED_COLUMNS, "manifest", ManifestError, extra_ok=True)
+        return tuple(max(float(rec[c]) for _, rec in rows) for c in ("width", "height"))
+    except (ManifestError, ValueError) as exc:
+        raise ConfigError(f"config {key}: {exc}") from None
+
+
+#: an FE mesh more than this many times the photos' size cannot resolve their map
+MESH_OVER_PHOTO = 2.0
+
+
+def _mesh_resolves_photos(case, photo, role, key) -> None:
+    """Refuse an FE mesh much coarser than the photos: its map cannot resolve the measured one (the
+    bushing on a 5 mm mesh, one element across each column, fitted 1 mm photos 6 times worse than
+    their specimens repeat).  A mesh up to MESH_OVER_PHOTO times the photos passes (a quick coarse
+    check; the map misfit warning of calibration.yaml says when it does not fit)."""
+    size = case.mesh.size
+    if size > MESH_OVER_PHOTO * max(photo):
+        raise ConfigError(f"config {role}.fe_case: its mesh.size {size:g} mm ({case.source}) is more than "
+                          f"{MESH_OVER_PHOTO:g} times the photos ({photo[0]:g} x {photo[1]:g} mm, {key}): the FE map "
+                          f"cannot resolve the measured one; give a mesh.size of at most {max(photo):g} mm (the "
+                          "search runs on twice it)")
+
+
 def _demo_grid_fits(demo, m, key):
     """The virtual experiment's photo grid (capfit.synth's own), less the edge exclusion the
     measurement will apply, must hold the map's polynomial (the fit's own test, supported_order):
@@ -379,7 +408,7 @@ def _demo_grid_fits(demo, m, key):
             "order or less exclusion")
 
 
-def _measurement(role, m, case, names, fixed, case_path):
+def _measurement(role, m, case, names, fixed, case_path, bounds=None):
     key = f"{role}.measurement"
     prismatic = getattr(case, "geometry", None) is not None
     if prismatic and "section" not in m:
@@ -397,12 +426,15 @@ def _measurement(role, m, case, names, fixed, case_path):
         for k in ("manifest", "plan"):
             _exists(m[k], f"{key}.{k}")
         _plan_inside(m["plan"], f"{key}.plan", case, plane)
+        _mesh_resolves_photos(case, _manifest_photo_size(m["manifest"], f"{key}.manifest"), role,
+                              f"{key}.manifest ({m['manifest']})")
         return
     demo = m.get("demo")
     if demo is None:
         raise ConfigError(f"config {key}: give manifest + plan (real micrographs) or demo (a virtual experiment)")
     _inside(demo["region"], case, f"{key}.demo.region", plane)
     _demo_grid_fits(demo, m, key)
+    _mesh_resolves_photos(case, tuple(float(v) for v in demo["photo"]), role, f"{key}.demo.photo")
     if ("truth" in demo) == ("truth_parameters" in demo):
         raise ConfigError(f"config {key}.demo: give exactly one of truth (a file) and "
                           "truth_parameters (values the workflow runs the FE case at); an overlay config "
@@ -417,6 +449,12 @@ def _measurement(role, m, case, names, fixed, case_path):
     if missing:
         raise ConfigError(f"config {key}.demo.truth_parameters lacks {', '.join(missing)} "
                           f"(every calibrated parameter needs a true value)")
+    for n in names:
+        lo, hi = (bounds or {}).get(n, (-np.inf, np.inf))
+        if not lo <= truth[n] <= hi:
+            raise ConfigError(f"config {key}.demo.truth_parameters.{n} = {truth[n]:g} lies outside the search's bounds "
+                              f"calibration.parameters.{n} [{lo:g}, {hi:g}]: the calibration cannot reach it (widen the "
+                              "bounds or move the truth)")
     _design_value(case, {**fixed, **truth}, f"{key}.demo.truth_parameters")
     size = demo.get("truth_mesh", 0.5 * case.mesh.size)
     _case(case_path, f"{key}.demo.truth_mesh = {size:g} mm", mesh_size=size)
@@ -469,7 +507,8 @@ def check_config(config: dict) -> None:
     _virtual_lab_plans(cal, case)
     fixed = {k: float(v) for k, v in cal.get("fixed", {}).items()}
     names = list(cal["parameters"])
-    _measurement("calibration", cal["measurement"], case, names, fixed, cal["fe_case"])
+    bounds = {n: (float(q["lower"]), float(q["upper"])) for n, q in cal["parameters"].items()}
+    _measurement("calibration", cal["measurement"], case, names, fixed, cal["fe_case"], bounds)
     if "verification" in config:
         v = config["verification"]
         vcase = _case(v["fe_case"], "verification.fe_case", mesh_size=v.get("mesh_size"))

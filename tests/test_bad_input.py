@@ -517,7 +517,7 @@ CONFIGS = {
                                 ["truth_parameters", "R"]),
     "truth outside the card": (lambda c: (c["calibration"]["measurement"]["demo"].pop("truth"),
                                           _demo(truth_parameters={"R": -1.0})(c)),
-                               ["calibration.measurement.demo.truth_parameters", "'R'"]),
+                               ["calibration.measurement.demo.truth_parameters.R = -1", "outside"]),
     "truth mesh in micrometres": (lambda c: (c["calibration"]["measurement"]["demo"].pop("truth"),
                                              _demo(truth_parameters={"R": 0.6}, truth_mesh=0.0007)(c)),
                                   ["truth_mesh", "elements"]),
@@ -533,6 +533,15 @@ CONFIGS = {
     "verification mesh size zero": (lambda c: c["verification"].update(mesh_size=0.0),
                                     ["verification", "mesh_size"]),
     "calibration mesh size in micrometres": (_cal(mesh_size=0.0002), ["calibration.fe_case", "elements"]),
+    # 500 "mm" for 0.5 mm: named as the mesh size, not as a fill level too close for it
+    "calibration mesh size given in micrometres as mm": (_cal(mesh_size=500.0),
+                                                         ["mesh.size", "larger than the part", "micrometres"]),
+    # a mesh five times the photos (the bushing on 5 mm with 1 mm photos fitted silently, 6x misfit)
+    "mesh much coarser than the photos": (_cal(mesh_size=2.5), ["calibration.fe_case", "mesh.size 2.5 mm",
+                                                                "demo.photo", "cannot resolve"]),
+    "virtual truth outside the search bounds": (lambda c: (c["calibration"]["measurement"]["demo"].pop("truth"),
+                                                           _demo(truth_parameters={"R": 1.8})(c)),
+                                                ["demo.truth_parameters.R = 1.8", "calibration.parameters.R [0.01, 1.5]"]),
     "a scale factor out of range": (lambda c: c["calibration"]["parameters"].update(
         hardening_scale={"lower": 0.0, "upper": 2.0, "start": 1.0}), ["hardening_scale", "0.1"]),
     "material test sheet missing": (lambda c: c.update(material_tests={

@@ -536,6 +536,12 @@ class _CaseValidator(Validator):
         if "size" not in value:
             self.fail("mesh.size", "is required (target element size, mm)")
         size = self.number("mesh.size", value["size"], 0.0, math.inf, lo_open=True, unit="mm")
+        r0, r1 = min(c.r0 for c in columns), max(c.r1 for c in columns)
+        z0, z1 = min(c.fill_lo for c in columns), max(c.fill_hi for c in columns)
+        if size > max(r1 - r0, z1 - z0):
+            # before the checks that measure in element sizes (a level gap of 0.05 x mesh.size)
+            self.fail("mesh.size", f"= {size:g} mm is larger than the part itself (r {r0:g} to {r1:g} mm, fill z "
+                                   f"{z0:g} to {z1:g} mm): is the size in micrometres? (give mm)")
         limit = self.integer("mesh.max_elements", value.get("max_elements", MAX_ELEMENTS), 1, 10**9)
         n = element_count(columns, size)
         if n > limit:
