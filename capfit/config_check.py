@@ -204,7 +204,8 @@ def _press_record(cal, case, path, key, require_values=True):
         if stroke <= 1e-12:
             raise ConfigError(f"config calibration.{key}: {path}, line {rd.line}, column punch: {rd.punch} does not "
                               f"move in {cal['fe_case']} (a single-action case's lower punch holds still), so "
-                              "its force has no displacement of its own to be read at; record the punches that move")
+                              "its force has no displacement of its own to be read at; record the punches that move "
+                              f"(or calibrate without this record: calibration.{key}: null in an overlay)")
         if rd.displacement > stroke + 1e-9:
             raise ConfigError(f"config calibration.{key}: {path}, line {rd.line}, column "
                               f"displacement_mm: {rd.displacement:g} mm is beyond the stroke of {rd.punch} "
@@ -471,7 +472,7 @@ def _virtual_lab_plans(cal, case):
         if cal.get(measured):
             raise ConfigError(f"config calibration.{key} and calibration.{measured} both give the {measured}: "
                               f"keep one (the plan measures them on the virtual lab's truth, the other is a "
-                              "measured sheet)")
+                              f"measured sheet; an overlay drops an earlier file's with calibration.{measured}: null)")
         if "truth_parameters" not in demo:
             raise ConfigError(f"config calibration.{key} needs calibration.measurement.demo.truth_parameters "
                               "(the values its tests are measured at)")
