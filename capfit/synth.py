@@ -164,6 +164,10 @@ def specimens_with_scatter(names, scatter: float, seed: int) -> tuple[Specimen, 
                  for k, name in enumerate(names))
 
 
+#: points per side of the midpoint rule that averages the field over a photo's footprint
+FOOTPRINT_SAMPLES = 9
+
+
 @dataclass
 class VirtualExperiment:
     """Synthetic micrographs of `density(r, z)` (vectorised, g/cm3, r and z in mm)."""
@@ -179,6 +183,10 @@ class VirtualExperiment:
     edges: dict | None = None  # section edges for the case file; default: the grid's region
     symmetry: tuple[str, ...] = ()
     exclude: dict = field(default_factory=lambda: {"columns": 0, "rows": 0})  # the case file's edge exclusion
+    #: (r, z, width, height) (n,) each, mm -> (n,) the field's average over those photos (g/cm3): the
+    #: FE result's own area average (capfit.compare.area_average), as the calibration's extraction
+    #: takes it; None: the midpoint rule over ``density``
+    photo_average: Callable | None = None
 
     def frames(self) -> list[dict]:
         """One dict per photo, without its content: specimen, image name, x, y (photo frame, mm),
@@ -196,9 +204,13 @@ class VirtualExperiment:
         return out
 
     def photos(self) -> list[dict]:
-        """:meth:`frames` with each photo's target relative density (the field plus its specimen's offset)."""
+        """:meth:`frames` with each photo's target relative density: the field averaged over the photo's
+        footprint, as a photo measures it (and as the calibration's extraction averages the FE field),
+        plus its specimen's offset.  (The field at the photo's centre instead differs from that average
+        where the gradient bends, systematically: on a bushing photographed in 1 mm photos it biased
+        the combination of R and alpha the map determines by about one half-width.)"""
         r, z = self.grid.centres()
-        rel = np.asarray(self.density(r, z), float) / self.theoretical_density
+        rel = self.footprint_average(r, z) / self.theoretical_density
         offset = {spec.name: spec.relative_offset for spec in self.specimens}
         return [{**f, "target_relative_density": float(rel[f["k"]] + offset[f["specimen"]])} for f in self.frames()]
 
@@ -208,6 +220,21 @@ class VirtualExperiment:
         w, h = self.grid.pixels
         pores = render_pores((h, w), 1.0 - photo["target_relative_density"], self.pores, rng)
         return render_photo(pores, self.optics, rng), 1.0 - float(pores.mean())
+
+    def footprint_average(self, r, z) -> np.ndarray:
+        """(n,) the field (g/cm3) averaged over the photos centred at r, z (n,): the midpoint rule on
+        FOOTPRINT_SAMPLES x FOOTPRINT_SAMPLES points of each width x height footprint."""
+        if self.photo_average is not None:
+            r = np.asarray(r, float)
+            return np.asarray(self.photo_average(r, np.asarray(z, float), np.full(r.shape, self.grid.width),
+                                                 np.full(r.shape, self.grid.height)), float)
+        n = FOOTPRINT_SAMPLES
+        u = (np.arange(n) + 0.5) / n - 0.5
+        rr = np.asarray(r, float)[:, None, None] + (u * self.grid.width)[None, :, None]
+        zz = np.asarray(z, float)[:, None, None] + (u * self.grid.height)[None, None, :]
+        rr, zz = np.broadcast_arrays(rr, zz)
+        values = np.asarray(self.density(rr.ravel(), zz.ravel()), float)
+        return values.reshape(len(rr), n * n).mean(axis=1)
 
     def case(self) -> dict:
         """The case-file `measurement:` mapping that registers these photos (docs/micrographs.md)."""
@@ -282,6 +309,22 @@ def field_from_netcdf(path: str, variable: str):
         out = lin(rq, zq)
         return np.where(np.isfinite(out), out, near(rq, zq))
     return density
+
+
+def photo_average_from_netcdf(path: str, variable: str):
+    """(r, z, width, height) -> the photos' area average of a dataset's element field, by the
+    calibration's own operator (capfit.compare.area_average: the element-constant field where the
+    dataset has its mesh, an FE result; interpolated between element centres otherwise)."""
+    import xarray as xr
+
+    from .compare import area_average
+
+    with xr.open_dataset(path) as ds:
+        data = ds.load()
+
+    def average(r, z, width, height):
+        return area_average(data, r, z, width, height, variable=variable)
+    return average
 
 
 def demo_experiment(demo: dict, exclude: dict, theoretical_density: float, density=None) -> VirtualExperiment:

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .synth import Grid, Optics, PoreModel, VirtualExperiment, field_from_netcdf, specimens_with_scatter
+from .synth import (Grid, Optics, PoreModel, VirtualExperiment, field_from_netcdf, photo_average_from_netcdf,
+                    specimens_with_scatter)
 
 #: Names an --field expression may use besides r and z (mm).
 FIELD_NAMES = {name: getattr(np, name) for name in
@@ -79,7 +80,8 @@ def run(args) -> int:
     exp = VirtualExperiment(density=density, theoretical_density=args.theoretical_density,
                             grid=Grid(tuple(args.r), tuple(args.z), args.photo[0], args.photo[1], tuple(args.pixels)),
                             specimens=specimens, pores=PoreModel(median_radius=args.pore_radius), optics=optics,
-                            seed=args.seed, image_format=args.format, symmetry=tuple(args.symmetry))
+                            seed=args.seed, image_format=args.format, symmetry=tuple(args.symmetry),
+                            photo_average=None if args.field else photo_average_from_netcdf(args.field_nc, args.variable))
     manifest = exp.write(args.outdir)
     print(f"{manifest}: {len(exp.photos())} photos; truth in {manifest.with_name('truth.csv')}, "
           f"registration in {manifest.with_name('case.yaml')}")

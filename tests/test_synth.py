@@ -131,3 +131,27 @@ def test_synth_cli_then_measure(tmp_path, capsys):
            for r, z, v in zip(ds["r"], ds["z"], ds["relative_density"])}
     err = [abs(got[(round(r, 6), round(z, 6))] - v) for (r, z), v in truth.items()]
     assert max(err) <= 0.015 and np.mean(err) <= 0.005
+
+
+def test_a_photo_shows_the_field_averaged_over_its_footprint():
+    """Each photo's target density is the field's average over the photo (the calibration's extraction
+    averages the FE field the same way), not its value at the centre: exact for a field linear in r
+    and z, and for a field quadratic in r the average adds curvature x width^2 / 12 (the midpoint rule
+    of FOOTPRINT_SAMPLES points: (1 - 1 / n^2) of it)."""
+    from capfit.synth import FOOTPRINT_SAMPLES
+
+    grid = Grid(r=(0.0, 1.3), z=(0.0, 1.0), width=0.65, height=0.5, pixels=(160, 120))
+    r, z = grid.centres()
+    linear = _exp(grid=grid, density=lambda r, z: 6.0 + 0.3 * r - 0.2 * z)
+    assert np.allclose(linear.footprint_average(r, z), 6.0 + 0.3 * r - 0.2 * z, rtol=0, atol=1e-12)
+    bent = _exp(grid=grid, density=lambda r, z: 6.0 + 0.4 * r ** 2)
+    n = FOOTPRINT_SAMPLES
+    expected = 6.0 + 0.4 * (r ** 2 + grid.width ** 2 / 12 * (1 - 1 / n ** 2))
+    assert np.allclose(bent.footprint_average(r, z), expected, rtol=0, atol=1e-12)
+    targets = [p["target_relative_density"] * 7.85 for p in bent.photos() if p["specimen"] == "A"]
+    assert np.allclose(targets, expected, rtol=0, atol=1e-12)
+    # an area-average operator given (the FE result's own): used as it is, with each photo's size
+    seen = []
+    op = _exp(grid=grid, photo_average=lambda r, z, w, h: seen.append((w, h)) or np.full(r.shape, 6.3))
+    assert np.all(op.footprint_average(r, z) == 6.3)
+    assert np.all(seen[0][0] == 0.65) and np.all(seen[0][1] == 0.5)

@@ -9,7 +9,7 @@ from pathlib import Path
 import xarray as xr
 
 from capfit.run_store import quarantine
-from capfit.synth import demo_experiment, field_from_netcdf
+from capfit.synth import demo_experiment, field_from_netcdf, photo_average_from_netcdf
 from solver.fe.case import load_case
 
 sm = snakemake  # noqa: F821  (injected by Snakemake)
@@ -40,6 +40,8 @@ if sm.params.section is not None:
     field = str(out / "truth_section.nc")
     write_result(on_section(read_result(sm.input.truth), sm.params.section), field)
 experiment = demo_experiment(demo, sm.params.exclude, rho_th, field_from_netcdf(field, "density"))
+# each photo shows the truth averaged over its footprint, by the extraction's own operator
+experiment.photo_average = photo_average_from_netcdf(field, "density")
 manifest = experiment.write(out)
 with open(sm.log[0], "w") as log:
     log.write(f"{manifest}: {len(experiment.photos())} photos of {field}; truth in {manifest.with_name('truth.csv')}, "
