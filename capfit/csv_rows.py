@@ -14,12 +14,13 @@ from pathlib import Path
 from solver.validation import in_interval, interval
 
 
-def read_rows(path, columns, what: str, error, units: str = "", optional=(), extra_ok: bool = False
-              ) -> list[tuple[int, dict]]:
+def read_rows(path, columns, what: str, error, units: str = "", optional=(), extra_ok: bool = False,
+              rows_are: str = "rows") -> list[tuple[int, dict]]:
     """[(line, {column: cell text})] of a CSV with the ``columns`` (any order), the ``optional`` ones
     if given ("" where absent) and, with ``extra_ok``, any others (kept); cells may be quoted;
     lines starting with ``#``, blank lines and rows of empty cells (a spreadsheet's ",,,") skipped;
-    ``error`` the exception class; ``what`` names the file kind.  Line numbers are the file's."""
+    ``error`` the exception class; ``what`` names the file kind, ``rows_are`` what its rows are (for
+    the message of a sheet without any).  Line numbers are the file's."""
     path = Path(path)
     try:
         # utf-8-sig: a spreadsheet's "CSV UTF-8" starts with a byte-order mark, invisible in a message
@@ -61,7 +62,7 @@ def read_rows(path, columns, what: str, error, units: str = "", optional=(), ext
         rec = dict(zip(cols, cells))
         rows.append((line, {**{c: "" for c in optional}, **rec}))
     if not rows:
-        raise error(f"{path}: the {what} has a header but no rows")
+        raise error(f"{path}: the {what} has a header but no {rows_are}")
     return rows
 
 

@@ -137,9 +137,16 @@ class LabTest:
         return self.kind in STRENGTH_KINDS and self.pressure == self.pressure
 
     @property
+    def making_column(self) -> str:
+        """The sheet's column of the pressure the test's compact was made at: the isostatic
+        pre-compaction (shear tests, isostatic strength compacts) or the die's axial stress."""
+        isostatic = self.kind in ("constant_p_shear", "triaxial") or (self.kind in STRENGTH_KINDS and not self.die_pressed)
+        return "preload_MPa" if isostatic else "pressure_MPa"
+
+    @property
     def making_pressure(self) -> float:
-        """The pressure the strength test's compact was made at (MPa): the die's or the isostatic."""
-        return self.pressure if self.die_pressed else self.preload
+        """The pressure the test's compact was made at (MPa), the value of :attr:`making_column`."""
+        return self.preload if self.making_column == "preload_MPa" else self.pressure
 
     @property
     def where(self) -> str:
@@ -165,16 +172,15 @@ def _empty_or_zero(text: str) -> bool:
 def _unused(rec, col, kind, where):
     """An unused path column: empty or 0, else an error naming it."""
     s = rec[col]
-    if s == "":
+    if _empty_or_zero(s):
         return
     try:
-        v = float(s)
+        float(s)
     except ValueError:
         raise LabTestError(f"{where}, column {col}: {s!r} is not a number") from None
-    if v != 0.0:
-        uses = ", ".join(USES[kind])
-        raise LabTestError(f"{where}, column {col}: {s} given, but a {kind} test does not use {col} "
-                           f"(it uses {uses}); leave the cell empty")
+    uses = ", ".join(USES[kind])
+    raise LabTestError(f"{where}, column {col}: {s} given, but a {kind} test does not use {col} "
+                       f"(it uses {uses}); leave the cell empty")
 
 
 def read_lab_tests(path, require_values: bool = True) -> list[LabTest]:
@@ -364,11 +370,8 @@ def check_lab_tests(tests, card) -> None:
     for t in tests:
         # a compact is made at a pressure that compacts the powder: below the card's initial cap it is
         # loose fill (a pressure in GPa or kN read as MPa)
-        col = ("preload_MPa" if t.kind in ("constant_p_shear", "triaxial") or (t.kind in STRENGTH_KINDS and not t.die_pressed)
-               else "pressure_MPa")
-        made = t.preload if col == "preload_MPa" else t.pressure
-        if made < pb0:
-            raise LabTestError(f"{t.where}, column {col}: {made:g} MPa is below the card's initial cap pressure "
+        if t.making_pressure < pb0:
+            raise LabTestError(f"{t.where}, column {t.making_column}: {t.making_pressure:g} MPa is below the card's initial cap pressure "
                                f"{pb0:.4g} MPa (pb at ev_pl0 = {card.ev_pl0:g}): it would not compact the powder; "
                                "give the pressure in MPa (is it in GPa or kN?)")
         if t.quantity == "density_g_cm3" and t.value == t.value and not (
@@ -382,14 +385,14 @@ def check_lab_tests(tests, card) -> None:
         if all(math.isinf(shear_line_strength(card, t.kind, r)) for r in densities):
             raise LabTestError(_cannot_fail(t, card, card.fill_density))
         # a die-pressed compact's pb is below the die's axial stress: that bound refuses only the impossible
-        pb = max(t.making_pressure, card.pb(card.ev_pl0))
+        pb = max(t.making_pressure, pb0)
         margins = []
         for r in densities:
             row = {"exx": -math.log(r / card.fill_density), "eyy": 0.0, "ezz": 0.0, "pb": pb}
             pa = _cap_state(card, row)[0]
             margins.append(pa - corner_pa(card, t.kind, row))
         if max(margins) < 0.0:
-            raise LabTestError(f"{t.where}, column {'pressure_MPa' if t.die_pressed else 'preload_MPa'}: a compact "
+            raise LabTestError(f"{t.where}, column {t.making_column}: a compact "
                                f"pre-compacted to {t.making_pressure:g} MPa is too "
                                f"weak for a {t.kind} test with this card at any density: its stress path reaches the "
                                f"compact's cap before the shear side (see the simulation's message for the preload "
@@ -475,9 +478,8 @@ def _strength(card, t) -> dict:
     pa_min = corner_pa(card, t.kind, compact)
     if pa < pa_min:
         need = pa_min + R * (d + pa_min * tb)     # the isostatic preload = pb that puts pa there
-        column = "pressure_MPa" if t.die_pressed else "preload_MPa"
         raise LabTestError(
-            f"{t.where}, column {column}: a compact pre-compacted to {P:g} MPa is too weak for a {t.kind} test "
+            f"{t.where}, column {t.making_column}: a compact pre-compacted to {P:g} MPa is too weak for a {t.kind} test "
             f"with this card: its stress path reaches the compact's cap (pa = {pa:.4g} MPa) before the shear side, "
             f"so the test would compact and distort it further (tens of % strain before the cap's corner stops "
             f"it) instead of breaking it; the path leaves on the shear side only for pa above {pa_min:.4g} MPa, "

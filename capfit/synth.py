@@ -206,9 +206,8 @@ class VirtualExperiment:
     def photos(self) -> list[dict]:
         """:meth:`frames` with each photo's target relative density: the field averaged over the photo's
         footprint, as a photo measures it (and as the calibration's extraction averages the FE field),
-        plus its specimen's offset.  (The field at the photo's centre instead differs from that average
-        where the gradient bends, systematically: on a bushing photographed in 1 mm photos it biased
-        the combination of R and alpha the map determines by about one half-width.)"""
+        plus its specimen's offset (the field at the photo's centre differs from that average where the
+        gradient bends)."""
         r, z = self.grid.centres()
         rel = self.footprint_average(r, z) / self.theoretical_density
         offset = {spec.name: spec.relative_offset for spec in self.specimens}
@@ -222,19 +221,17 @@ class VirtualExperiment:
         return render_photo(pores, self.optics, rng), 1.0 - float(pores.mean())
 
     def footprint_average(self, r, z) -> np.ndarray:
-        """(n,) the field (g/cm3) averaged over the photos centred at r, z (n,): the midpoint rule on
-        FOOTPRINT_SAMPLES x FOOTPRINT_SAMPLES points of each width x height footprint."""
+        """(n,) the field (g/cm3) averaged over the photos centred at r, z (n,): ``photo_average``, or
+        the midpoint rule on FOOTPRINT_SAMPLES x FOOTPRINT_SAMPLES points of each width x height footprint
+        (the extraction's sub-cells, capfit.compare.sample_points)."""
+        from .compare import sample_points
+
+        r, z = np.asarray(r, float), np.asarray(z, float)
+        w, h = np.full(r.shape, self.grid.width), np.full(r.shape, self.grid.height)
         if self.photo_average is not None:
-            r = np.asarray(r, float)
-            return np.asarray(self.photo_average(r, np.asarray(z, float), np.full(r.shape, self.grid.width),
-                                                 np.full(r.shape, self.grid.height)), float)
-        n = FOOTPRINT_SAMPLES
-        u = (np.arange(n) + 0.5) / n - 0.5
-        rr = np.asarray(r, float)[:, None, None] + (u * self.grid.width)[None, :, None]
-        zz = np.asarray(z, float)[:, None, None] + (u * self.grid.height)[None, None, :]
-        rr, zz = np.broadcast_arrays(rr, zz)
-        values = np.asarray(self.density(rr.ravel(), zz.ravel()), float)
-        return values.reshape(len(rr), n * n).mean(axis=1)
+            return np.asarray(self.photo_average(r, z, w, h), float)
+        pts = sample_points(r, z, w, h, FOOTPRINT_SAMPLES)
+        return np.asarray(self.density(pts[..., 0].ravel(), pts[..., 1].ravel()), float).reshape(pts.shape[:2]).mean(axis=1)
 
     def case(self) -> dict:
         """The case-file `measurement:` mapping that registers these photos (docs/micrographs.md)."""

@@ -30,8 +30,8 @@ its own and refuses one that differs.  Every run takes its own process instead w
 
 The same process serves Python scripts (``run_remotely(["script", path], preload)``: a
 Snakemake ``script:`` job's file, run with ``runpy`` in the child): such a server also imports
-the modules ``preload`` names before it listens, and their packages' sources (sizes and
-modification times) join its identity, so the optimiser's steps skip their imports as the FE
+the modules ``preload`` names before it listens, and their packages' source hash joins its
+identity, so the optimiser's steps skip their imports as the FE
 runs do.  The solver knows nothing of what the scripts are.
 
 This module imports only the standard library until the server itself starts: the client
@@ -90,20 +90,19 @@ def _identity(env, preload=()) -> dict:
 
 
 def _package_stamps(modules) -> str:
-    """A hash of the sizes and modification times of the .py files of the modules' top-level
-    packages (found without importing them)."""
+    """The source hash (solver.atomic_io.sha256_of, as solver.build) of the .py files of the modules'
+    top-level packages, found without importing them."""
     import importlib.util
     from pathlib import Path
 
-    h = hashlib.sha1()
+    from .atomic_io import sha256_of
+
+    files = []
     for top in sorted({m.split(".")[0] for m in modules}):
         spec = importlib.util.find_spec(top)
-        roots = list(spec.submodule_search_locations or []) if spec else []
-        for root in roots:
-            for f in sorted(Path(root).rglob("*.py")):
-                st = f.stat()
-                h.update(f"{f}:{st.st_size}:{st.st_mtime_ns}\n".encode())
-    return h.hexdigest()
+        for root in (spec.submodule_search_locations or []) if spec else []:
+            files += sorted(Path(root).rglob("*.py"))
+    return sha256_of(files)
 
 
 #: set in a served child: a script that asks to be served from inside one runs where it is
@@ -213,9 +212,13 @@ def serve(cache: str, idle_s: float, preload=()) -> None:
         try:
             # best effort: what fails here the runs do themselves (and report), instead of every
             # client starting a server that dies
-            for warm in (lambda: fe_cli._warm(None), *(lambda n=n: importlib.import_module(n) for n in preload)):
+            try:
+                fe_cli._warm(None)
+            except Exception:
+                pass
+            for name in preload:
                 try:
-                    warm()
+                    importlib.import_module(name)
                 except Exception:
                     pass
         finally:

@@ -185,18 +185,10 @@ def read_manifest(path: str | Path, plan: Plan, check_images: bool = True) -> pd
     positions only; the image and mask files need not exist (the measurement plan).
     """
     src = str(path)
-    try:
-        rows = read_rows(path, REQUIRED_COLUMNS, "manifest", ManifestError, optional=OPTIONAL_COLUMNS, extra_ok=True)
-    except ManifestError as exc:
-        if "has a header but no rows" in str(exc):
-            raise ManifestError(f"{src}: no photos listed") from None
-        raise
-    lines = [line for line, _ in rows]
+    rows = read_rows(path, REQUIRED_COLUMNS, "manifest", ManifestError, optional=OPTIONAL_COLUMNS, extra_ok=True,
+                     rows_are="photos")
+    lines = [line for line, _ in rows]      # the file's own lines (comments and blank lines skipped)
     df = pd.DataFrame([rec for _, rec in rows], dtype=str)
-
-    def _line(i: int) -> int:
-        return lines[i]     # the file's own line (comments and blank lines skipped)
-
     base = Path(path).parent
     out = pd.DataFrame({"line": lines})
     for col in ("x", "y", "width", "height"):
@@ -204,23 +196,23 @@ def read_manifest(path: str | Path, plan: Plan, check_images: bool = True) -> pd
         for i, text in enumerate(df[col]):
             text = text.strip()
             if text == "":
-                raise ManifestError(f"{src}: line {_line(i)}: missing {col}")
+                raise ManifestError(f"{src}: line {lines[i]}: missing {col}")
             size = col in ("width", "height")
-            values.append(cell_number({col: text}, col, f"{src}: line {_line(i)}", ManifestError,
+            values.append(cell_number({col: text}, col, f"{src}: line {lines[i]}", ManifestError,
                                       0.0 if size else -math.inf, lo_open=size))
         out[col] = values
     out["specimen"] = [s.strip() for s in df["specimen"]]
     images, masks = [], []
     for i, (img, msk) in enumerate(zip(df["image"], df["mask"] if "mask" in df.columns else [""] * len(df))):
         if not img.strip():
-            raise ManifestError(f"{src}: line {_line(i)}: missing image")
+            raise ManifestError(f"{src}: line {lines[i]}: missing image")
         if out["specimen"][i] == "":
-            raise ManifestError(f"{src}: line {_line(i)}: missing specimen")
+            raise ManifestError(f"{src}: line {lines[i]}: missing specimen")
         for name, lst in ((img, images), (msk, masks)):
             if name.strip():
                 p = (base / name.strip()).resolve()
                 if check_images and not p.is_file():
-                    raise ManifestError(f"{src}: line {_line(i)}: image file {name.strip()!r} not found (looked in {base})")
+                    raise ManifestError(f"{src}: line {lines[i]}: image file {name.strip()!r} not found (looked in {base})")
                 lst.append(str(p))
             else:
                 lst.append("")

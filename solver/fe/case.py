@@ -459,6 +459,7 @@ class _CaseValidator(Validator):
         """Each column's powder compressed to its smallest height (the faces' breakpoints: motions are
         piecewise linear) must stay below the card's theoretical density; a fill and final giving more
         cannot be pressed (the run fails late, its densities past the theoretical)."""
+        table_end = _hardening_table_end(material)
         for k, c in enumerate(columns):
             times = c.breakpoints()
             heights = [float(c.upper_z(t) - c.lower_z(t)) for t in times]
@@ -473,7 +474,6 @@ class _CaseValidator(Validator):
                           f"density {material.theoretical_density:g} g/cm3")
             self._tables_reached(material, k, density / material.theoretical_density)
             self._stiff_enough(material, k, density)
-            table_end = _hardening_table_end(material)
             if table_end is not None and density > table_end:
                 self.fail(f"columns[{k}]", f"presses the powder to a mean {density:.4g} g/cm3 {when}, past the end of "
                           f"the material card's hardening table (ev_pl {material.hardening.ev_pl[-1]:g}, plastic "
