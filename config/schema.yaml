@@ -34,14 +34,14 @@ definitions:
             description: >
               calibration only, with truth_parameters: a lab-test sheet whose value column may be empty
               (docs/estimation.md); the workflow measures its tests on the truth's material (the simulated
-              value plus Gaussian noise of each row's sigma, seed demo.seed + 1) and fits them with the
+              value plus Gaussian noise of each row's sigma, seeded from demo.seed's own stream for them) and fits them with the
               map, as calibration.lab_tests would.  Not together with calibration.lab_tests.
           press_plan:
             type: string
             description: >
               calibration only, with truth_parameters: a press-record sheet whose force_kN column may be
               empty; the workflow reads the truth run's punch forces at its travels (plus Gaussian noise of
-              each row's sigma_kN, seed demo.seed + 2) and fits them with the map, as
+              each row's sigma_kN, seeded from demo.seed's own stream for it) and fits them with the map, as
               calibration.press_record would.  Not together with calibration.press_record.
           region:
             type: object

@@ -315,3 +315,30 @@ def test_a_virtual_press_plan_beyond_a_stroke_is_refused_naming_the_plan(tmp_pat
     assert code != 0 and "Traceback" not in out, out[-2000:]
     assert "config calibration.measurement.demo.press_plan: plan.csv, line 2" in out, out[-2000:]
     assert "beyond the stroke of upper_0" in out
+
+
+def test_virtual_lab_noise_streams_are_apart_for_neighbouring_seeds(tmp_path):
+    """The material tests' and press record's seeds of configs seeded 1, 2 and 3 are six different
+    numbers, none of them a demo seed: numpy's default_rng(s) is the stream of photo 0 of seed s,
+    and the former demo.seed + 1 and + 2 gave one replicate's press record the next one's
+    material-test noise."""
+    wd = workdir(tmp_path / "wd")
+    cfg = yaml.safe_load((wd / CONFIG).read_text())
+    d = cfg["calibration"]["measurement"]["demo"]
+    d.pop("truth")
+    d.update(truth_parameters={"R": 0.6, "alpha": 0.06}, lab_test_plan="data/ring/lab_tests_plan.csv",
+             press_plan="data/ring/press_plan.csv")
+    seeds = {}
+    for demo_seed in (1, 2, 3):
+        d["seed"] = demo_seed
+        (wd / f"config/tests/seed{demo_seed}.yaml").write_text(yaml.safe_dump(cfg))
+        code, out = _dry_run(wd, "-p", "results/coarse/calibration/virtual_lab/lab_tests.csv",
+                             "results/coarse/calibration/virtual_lab/press_record.csv",
+                             config=f"config/tests/seed{demo_seed}.yaml")
+        assert code == 0, out[-3000:]
+        for kind in ("labtests synth", "press synth"):
+            found = re.findall(kind + r" .*?--seed (\d+)", out)
+            assert len(set(found)) == 1, (kind, found)
+            seeds[demo_seed, kind] = int(found[0])
+    assert len(set(seeds.values())) == 6, seeds
+    assert not set(seeds.values()) & {0, 1, 2, 3, 4, 5}, seeds

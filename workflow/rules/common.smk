@@ -6,6 +6,7 @@ import os
 import sys
 from pathlib import Path
 
+import numpy as np
 import yaml
 from snakemake.utils import validate
 
@@ -80,6 +81,15 @@ VIRTUAL_PRESS_RECORD = f"{OUT}/calibration/virtual_lab/press_record.csv"
 LAB_TESTS = CAL.get("lab_tests") or (VIRTUAL_LAB_TESTS if "lab_test_plan" in DEMO else None)
 # punch forces fitted with the map (extracted by the compare jobs)
 PRESS_RECORD = CAL.get("press_record") or (VIRTUAL_PRESS_RECORD if "press_plan" in DEMO else None)
+
+
+def virtual_lab_seed(generator):
+    """The seed of the virtual lab's material tests or press record ("lab_tests", "press_record"):
+    drawn from demo.seed's own stream for that generator.  demo.seed + 1 and + 2 were the streams of
+    the photos and material tests of the configs seeded one and two higher (numpy's default_rng(s)
+    is default_rng([s, 0]), the stream of photo 0), so replicates seeded 1, 2, 3, ... shared noise."""
+    stream = {"lab_tests": 2**31 + 1, "press_record": 2**31 + 2}[generator]
+    return int(np.random.SeedSequence([DEMO.get("seed", 0), stream]).generate_state(1)[0])
 
 
 def photos_priority(wc):

@@ -35,7 +35,7 @@ rule virtual_lab_tests:
         VIRTUAL_LAB_TESTS,
     params:
         sets=lambda wc: " ".join(f"--set {n}={v!r}" for n, v in {**FIXED, **DEMO["truth_parameters"]}.items()),
-        seed=DEMO.get("seed", 0) + 1,
+        seed=virtual_lab_seed("lab_tests"),
     resources:
         runtime=10,
         mem_mb=1000,
@@ -58,7 +58,7 @@ rule virtual_press_record:
     output:
         VIRTUAL_PRESS_RECORD,
     params:
-        seed=DEMO.get("seed", 0) + 2,
+        seed=virtual_lab_seed("press_record"),
     resources:
         runtime=10,
         mem_mb=1000,
