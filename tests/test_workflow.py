@@ -6,6 +6,7 @@ checkpoint.  FE jobs executed are counted from Snakemake's log.
 """
 from __future__ import annotations
 
+import json
 import os
 import re
 import shutil
@@ -154,6 +155,30 @@ def test_optimiser_steps_fork_the_warm_process_and_write_the_same_state(coarse, 
     assert executed(proc.stdout + proc.stderr, "calibration_step") == [target]
     assert SERVED not in (copy / f"results/coarse/logs/steps/{step}.log").read_text()
     assert (copy / target).read_bytes() == (wd / target).read_bytes()
+
+
+def test_a_step_past_where_the_search_stopped_carries_its_state_over(coarse, tmp_path):
+    """A rerun whose search stops sooner than the earlier run's can keep a step past the new stop in
+    Snakemake's DAG (seen in a bench rerun after changed inputs): such a step, asked for here
+    directly, writes the stopped search's state instead of failing the workflow with "no pending
+    points: the optimiser is done"."""
+    wd, _, _ = coarse
+    states = sorted((wd / "results/coarse/calibration/steps").glob("step_*.json"),
+                    key=lambda p: int(p.stem.split("_")[1]))
+    last = json.loads(states[-1].read_text())
+    assert last["done"], states[-1]
+    copy = tmp_path / "copy"
+    shutil.copytree(wd, copy, symlinks=True)
+    k = len(states)
+    target = f"results/coarse/calibration/steps/step_{k}.json"
+    proc = subprocess.run(snakemake_cmd(target), cwd=copy, capture_output=True, text=True,
+                          timeout=RUN_TIMEOUT)
+    assert proc.returncode == 0, (proc.stdout + proc.stderr)[-3000:]
+    assert executed(proc.stdout + proc.stderr, "calibration_step") == [target]
+    after = json.loads((copy / target).read_text())
+    assert after["done"] and after["pending"] == [] and after["evaluations"] == last["evaluations"]
+    assert after["stopping_reason"] == last["stopping_reason"]
+    assert f"the search had stopped at step {k - 1}" in (copy / f"results/coarse/logs/steps/step_{k}.log").read_text()
 
 
 def _server_children(server_pid: int) -> list[int]:

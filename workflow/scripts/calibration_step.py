@@ -76,6 +76,12 @@ if k == 0:
         opt.abandon("mesh check not run: the search has no estimate")
 else:
     opt = load_optimiser(sm.input.state)
+if k > 0 and opt.done:
+    # a step past where the search stopped: one of an earlier run's longer search, which Snakemake can
+    # keep in the DAG of a rerun whose search stops sooner.  It has nothing to tell: the state is
+    # carried over, with a note in its log (the workflow reads the first state that is done)
+    opt.state["log"].append(f"[{opt.n_evaluations}] step {k}: the search had stopped at step {k - 1}; state carried over")
+elif k > 0:
     mp = read_map(sm.input.map)
     press = sm.input.press_record if "press_record" in sm.input.keys() else None
     plan = read_plan_file(sm.input.plan)
