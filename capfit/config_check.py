@@ -184,9 +184,7 @@ def _press_record(cal, case, path, key, require_values=True):
         ejection_row = f"{EJECTION!r} is not a punch" in str(exc)
         hint = " (an ejection row needs steps [pressing, unloading, ejection])" if ejection_row else ""
         raise ConfigError(f"config calibration.{key}: {exc}{hint}") from None
-    from capfit.estimate.design import part_density
-
-    pb = case.material.pb_at_density(part_density(case))
+    pb = case.material.pb_at_density(case.part_density)
     reach: dict[str, tuple[float, float]] = {}      # punch -> (largest displacement read, stroke), mm
     for rd in readings:
         _punch_pressure(case, rd, path, key, pb)

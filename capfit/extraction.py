@@ -71,7 +71,7 @@ def plan_from_manifest(manifest, case_file, exclude=None, exclude_given_as="the 
     """The plan of a manifest's photos registered by a case file's ``measurement:`` (no image read):
     the footprints ``python -m capfit measure`` gives the map of those photos; ``exclude``: the
     edge exclusion where the case file gives none (:func:`.measure.manifest.with_exclusion`)."""
-    from .measure.densitymap_measure import photo_positions
+    from .measure.densitymap import photo_positions
     from .measure.manifest import read_manifest, read_plan, with_exclusion
 
     registration = with_exclusion(read_plan(case_file), exclude, exclude_given_as)

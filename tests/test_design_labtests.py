@@ -182,12 +182,12 @@ def test_the_candidate_grids_scale_with_the_parts_compaction_pressure():
     """The shear and closed-die grids and the shear sigma were chosen for the bundled ring (pb 481 MPa
     at its 6.4 g/cm3): the ring gets them unchanged, a part compacted at a third of that pressure gets
     them scaled to round numbers (an iron grid of 200-400 MPa pre-compactions is out of a tablet's reach)."""
-    from capfit.estimate.design import CANDIDATE_DIE_PRESSURES, CANDIDATE_PRELOADS, part_density, scaled
+    from capfit.estimate.design import CANDIDATE_DIE_PRESSURES, CANDIDATE_PRELOADS, scaled
     from solver.fe.case import load_case
 
     ring = load_case(ROOT / "config" / "cases" / "ring.yaml")
-    assert part_density(ring) == pytest.approx(6.4, rel=1e-12)
-    pressure = ring.material.pb_at_density(part_density(ring))
+    assert ring.part_density == pytest.approx(6.4, rel=1e-12)
+    pressure = ring.material.pb_at_density(ring.part_density)
     assert pressure == pytest.approx(481.2, abs=0.05)
     assert scaled(CANDIDATE_PRELOADS, pressure) == CANDIDATE_PRELOADS
     assert scaled(CANDIDATE_DIE_PRESSURES, pressure) == CANDIDATE_DIE_PRESSURES

@@ -14,8 +14,15 @@ finite-difference and secant FE sensitivities, and linearised confidence interva
 
 See ``docs/estimation.md``.
 """
-from .gauss_newton import GaussNewton
-from .inference import summarise
-from .observables import MapObservable
+import importlib
 
-__all__ = ["GaussNewton", "MapObservable", "summarise"]
+#: the package's names, imported on first use: the workflow's parser reads the search settings of
+#: .discretisation, and importing the search (scipy.optimize) there cost every snakemake call 0.1 s
+_EXPORTS = {"GaussNewton": ".gauss_newton", "summarise": ".inference", "MapObservable": ".observables"}
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name):
+    if name in _EXPORTS:
+        return getattr(importlib.import_module(_EXPORTS[name], __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -258,11 +258,6 @@ def _round_preload(P, lo, hi) -> float:
 
 
 # ---- the candidates ----------------------------------------------------------------------------
-def part_density(case) -> float:
-    """The mean density (g/cm3) of the case's most compacted column at the end of pressing."""
-    return max(case.material.fill_density * c.compression_ratio for c in case.columns)
-
-
 def nice(value: float) -> float:
     """``value`` rounded to the nearest (in ratio) of NICE times a power of ten."""
     exp = math.floor(math.log10(value))

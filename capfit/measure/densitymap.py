@@ -115,6 +115,20 @@ def edge_exclusion(r, z, plan: Plan) -> np.ndarray:
     return out
 
 
+def photo_positions(table, plan: Plan) -> dict:
+    """Where the map's photos are, from the manifest table alone (read_manifest; no image is read):
+    pos (n,) the map point of each manifest row; r, z (m,) mm, the points; ref, the manifest rows of
+    the first specimen (alphabetical) at each point, whose width and height are the map's; excluded
+    (m,) bool, the edge photos.  The measurement plan the FE results are extracted at
+    (capfit.extraction) is this, so new micrographs at the same positions extract nothing again."""
+    pos, r, z = match_positions(table["r"], table["z"], table["specimen"], plan.tolerance)
+    first = {}  # position -> manifest row of the first specimen (alphabetical) that has it
+    for i in np.lexsort((table["specimen"].to_numpy(), pos)):
+        first.setdefault(int(pos[i]), i)
+    ref = table.iloc[[first[p] for p in range(len(r))]]
+    return {"pos": pos, "r": r, "z": z, "ref": ref, "excluded": edge_exclusion(r, z, plan)}
+
+
 def grid_indices(r, z, tol: float) -> tuple[np.ndarray, np.ndarray]:
     """(m,) row (0 = top, largest z) and col (0 = smallest r) of map points in the section frame."""
     zr = cluster(z, tol)

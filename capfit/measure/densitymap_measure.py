@@ -15,6 +15,7 @@ import numpy as np
 import xarray as xr
 
 from . import densitymap as dm
+from .densitymap import photo_positions
 from . import densitymap_poly as poly
 from .imaging import Segmentation
 from .imaging_batch import analyse_set
@@ -48,20 +49,6 @@ class Settings:
 def _departs(values: np.ndarray, margin: float) -> np.ndarray:
     med = np.nanmedian(values)
     return np.abs(values - med) > margin * abs(med)
-
-
-def photo_positions(table, plan: Plan) -> dict:
-    """Where the map's photos are, from the manifest table alone (read_manifest; no image is read):
-    pos (n,) the map point of each manifest row; r, z (m,) mm, the points; ref, the manifest rows of
-    the first specimen (alphabetical) at each point, whose width and height are the map's; excluded
-    (m,) bool, the edge photos.  The measurement plan the FE results are extracted at
-    (capfit.extraction) is this, so new micrographs at the same positions extract nothing again."""
-    pos, r, z = dm.match_positions(table["r"], table["z"], table["specimen"], plan.tolerance)
-    first = {}  # position -> manifest row of the first specimen (alphabetical) that has it
-    for i in np.lexsort((table["specimen"].to_numpy(), pos)):
-        first.setdefault(int(pos[i]), i)
-    ref = table.iloc[[first[p] for p in range(len(r))]]
-    return {"pos": pos, "r": r, "z": z, "ref": ref, "excluded": dm.edge_exclusion(r, z, plan)}
 
 
 def measure(manifest_path: str | Path, plan: Plan, settings: Settings = Settings()) -> tuple[xr.Dataset, list[str]]:

@@ -295,6 +295,11 @@ class Case(Punches):
         """Volume of the whole (360 degree) part at the end of pressing, mm3."""
         return sum(a * (c.final_hi - c.final_lo) for a, c in zip(self.column_areas(), self.columns))
 
+    @property
+    def part_density(self) -> float:
+        """The mean density (g/cm3) of the most compacted column at the end of pressing."""
+        return max(self.material.fill_density * c.compression_ratio for c in self.columns)
+
     def to_dict(self) -> dict:
         """A plain mapping that ``load_case`` reads back to an equal Case (material inlined)."""
         cols = [{"r": [c.r0, c.r1], **d} for c, d in zip(self.columns, columns_dict(self.columns))]

@@ -1,7 +1,7 @@
 """Snakemake script: the measurement-design table and figure (capfit.estimate.design) at the calibration's estimate."""
 import yaml
 
-from capfit.estimate.design import design_csv, design_figure, design_table, part_density
+from capfit.estimate.design import design_csv, design_figure, design_table
 from capfit.estimate.loading import load_optimiser
 from solver.atomic_io import write_text_atomic
 from solver.fe.case import load_case, with_design_values
@@ -14,7 +14,7 @@ with open(sm.input.calibration) as fh:
 allowance = (cal.get("discretisation") or {}).get("half_width_95")
 case = load_case(sm.input.case)
 out = design_table(opt, lambda v: with_design_values(case, {**p.fixed, **v}).material,
-                   precision=dict(p.precision), allowance=allowance, part_density=part_density(case))
+                   precision=dict(p.precision), allowance=allowance, part_density=case.part_density)
 write_text_atomic(sm.output.summary, yaml.safe_dump(out, sort_keys=False))
 write_text_atomic(sm.output.table, design_csv(out))
 if "figure" in sm.output.keys():
