@@ -36,18 +36,42 @@ def _lab_model(inputs, params):
     return case_simulator(load_case(inputs.case), read_lab_tests(lab_tests), params.fixed)
 
 
-def calibration_document(opt, fine, params, rounds: int, checksums, lab_model=None) -> dict:
+def third_mesh_fields(inputs) -> tuple[tuple[dict, dict] | None, list[dict], list[str]]:
+    """The FE fields ({'sim', 'press'}) of the mesh check's third mesh from the comparison files
+    inputs.coarse_fields and inputs.finest_fields, or None (with why, for the warnings) when either is
+    missing or its FE run failed; and the comparisons read (for evaluations.csv)."""
+    import json
+
+    paths = [getattr(inputs, k, None) for k in ("coarse_fields", "finest_fields")]
+    if None in paths:
+        return None, [], []
+    comparisons = []
+    for path in paths:
+        with open(path) as fh:
+            comparisons.append(json.load(fh))
+    for path, comparison in zip(paths, comparisons):
+        if comparison.get("status") != "ok":
+            return None, comparisons, [f"the mesh check's third mesh is not used: {path}: {comparison.get('reason')}"]
+    fields = tuple({k: c[k] for k in ("sim", "press") if k in c} for c in comparisons)
+    return fields, comparisons, []
+
+
+def calibration_document(opt, fine, params, rounds: int, checksums, lab_model=None, third_mesh=None,
+                         third_mesh_runs: int | None = None) -> dict:
     """calibration.yaml as data: the record of search ``opt``, with ``fine`` the
     mesh check's search (Gauss-Newton) or None; ``params``: case, fixed, n_boot, precision,
-    refinement; ``checksums``: the input files whose SHA-256 the record keeps."""
+    refinement; ``checksums``: the input files whose SHA-256 the record keeps; third_mesh: the FE
+    fields at the refined estimate on the coarse and the finest mesh (:func:`third_mesh_fields`), from
+    ``third_mesh_runs`` FE runs (default: 2 with third_mesh, else 0)."""
     gauss_newton = isinstance(opt, GaussNewton)
     if gauss_newton:
         entries = calibration_entries(opt, params.precision, fine=fine, refinement=params.refinement,
-                                      lab_model=lab_model)
+                                      lab_model=lab_model, third_mesh=third_mesh)
         best = entries["estimator"].best()     # the refined search's estimate when the mesh check ran
     else:
         entries, best = rsm_entries(opt, params.n_boot), opt.best()
     values = best["values"] if best else {}
+    n_third = third_mesh_runs if third_mesh_runs is not None else 2 if third_mesh is not None else 0
     doc = {
         "case": params.case,
         "parameters": entries["parameters"],
@@ -60,8 +84,9 @@ def calibration_document(opt, fine, params, rounds: int, checksums, lab_model=No
         "fe_evaluations": opt.n_evaluations,
         "fe_failed": sum(e["status"] != "ok" for e in opt.state["evaluations"]),
         "mesh_check_evaluations": fine.n_evaluations if fine is not None else 0,
-        # every FE run of the calibration, both searches (issue 12's count)
-        "fe_evaluations_total": opt.n_evaluations + (fine.n_evaluations if fine is not None else 0),
+        "third_mesh_evaluations": n_third,
+        # every FE run of the calibration, both searches and the third mesh (issue 12's count)
+        "fe_evaluations_total": opt.n_evaluations + (fine.n_evaluations if fine is not None else 0) + n_third,
         "rounds": rounds,
         "stopping_reason": opt.stopping_reason,
         # why the search whose estimate is reported (the mesh check's, when it ran) stopped
@@ -80,31 +105,39 @@ def calibration_document(opt, fine, params, rounds: int, checksums, lab_model=No
     return doc
 
 
-def evaluations_csv(opt, fine) -> str:
-    """One row per FE evaluation: the search's, then the mesh check's."""
+def evaluations_csv(opt, fine, third_mesh=()) -> str:
+    """One row per FE evaluation: the search's, then the mesh check's, then its third mesh's
+    (``third_mesh``: the comparisons at the refined estimate on the coarse and the finest mesh)."""
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(["evaluation", "stage", "round", *opt.names, "status", *VALUE_COLUMNS, "reason"])
     stages = [("search", opt)] + ([("mesh_check", fine)] if fine is not None else [])
-    number = 0
-    for stage, search in stages:
-        for e in search.state["evaluations"]:
-            number += 1
-            v = e["values"]
-            w.writerow([number, stage, e["round"], *[repr(x) for x in e["point"]], e["status"],
-                        *["" if v.get(k) is None else v[k] for k in VALUE_COLUMNS], e["reason"]])
+    rows = [(stage, e["round"], e["point"], e["status"], e["values"], e["reason"])
+            for stage, search in stages for e in search.state["evaluations"]]
+    last = fine.state["rounds"] if fine is not None else ""
+    rows += [("third_mesh", last, [c.get("point", {}).get(n) for n in opt.names], c.get("status"), c,
+              c.get("reason", "")) for c in third_mesh]
+    for number, (stage, rnd, point, status, v, reason) in enumerate(rows, 1):
+        w.writerow([number, stage, rnd, *[repr(x) for x in point], status,
+                    *["" if v.get(k) is None else v[k] for k in VALUE_COLUMNS], reason])
     return buf.getvalue()
 
 
 def write_calibration(inputs, outputs, params) -> None:
     """The calibration rule: inputs state (the last step's optimiser state, named ``step_<k>``),
-    optional fine_state (the mesh check), lab_tests and case, checksums; outputs calibration,
-    evaluations."""
+    optional fine_state (the mesh check), coarse_fields and finest_fields (its third mesh's
+    comparisons), lab_tests and case, checksums; outputs calibration, evaluations."""
+    if "state" not in inputs.keys():
+        # Snakemake (--forcerun of an optimiser step) started the job before its inputs were known
+        raise SystemExit("the calibration record was started before the optimiser's final state was known "
+                         "(a --forcerun of an optimiser step?): run snakemake again")
     opt = load_optimiser(inputs.state)
     fine_state = getattr(inputs, "fine_state", None)
     fine = load_optimiser(fine_state) if fine_state is not None else None
     lab_model = _lab_model(inputs, params) if isinstance(opt, GaussNewton) else None
     rounds = int(Path(inputs.state).stem.split("_")[-1])
-    doc = calibration_document(opt, fine, params, rounds, inputs.checksums, lab_model)
+    third_mesh, comparisons, why = third_mesh_fields(inputs)
+    doc = calibration_document(opt, fine, params, rounds, inputs.checksums, lab_model, third_mesh, len(comparisons))
+    doc["warnings"] += why
     write_text_atomic(outputs.calibration, yaml.safe_dump(to_builtins(doc, nonfinite_to_none=True), sort_keys=False))
-    write_text_atomic(outputs.evaluations, evaluations_csv(opt, fine))
+    write_text_atomic(outputs.evaluations, evaluations_csv(opt, fine, comparisons))

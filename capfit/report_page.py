@@ -12,14 +12,18 @@ from pathlib import Path
 import jinja2
 
 
-def significant(x, digits: int = 3) -> str:
-    """A number to `digits` significant digits; a missing one as 'n/a'."""
-    return "n/a" if x is None else f"{x:.{digits}g}"
+def significant(x, digits: int = 3, sign: str = "") -> str:
+    """A number to `digits` significant digits, trailing zeros kept (a bound 0.01 shows as 0.0100,
+    as precise as the estimate beside it); a missing one as 'n/a'."""
+    if x is None:
+        return "n/a"
+    text = f"{x:{sign}#.{digits}g}"
+    return text[:-1] if text.endswith(".") else text.replace(".e", "e")
 
 
 def signed(x, digits: int = 3) -> str:
     """As `significant`, with its sign: a bias or a residual."""
-    return "n/a" if x is None else f"{x:+.{digits}g}"
+    return significant(x, digits, "+")
 
 
 def png_data_uri(path: Path, indent: int = 3) -> str:

@@ -254,6 +254,15 @@ properties:
           enabled: {type: boolean, default: true, description: run the search on two meshes}
           search_coarsening: {type: number, minimum: 1.5, maximum: 4, default: 2,
                               description: "element size of the search mesh / that of the case's mesh"}
+          third_mesh:
+            type: boolean
+            default: true
+            description: >
+              also run the case at the reported estimate on the search's mesh and on the case's mesh
+              refined by search_coarsening (two more FE runs, the finer one the dearest of the
+              calibration): their changes give the map's observed order of convergence there, and the
+              discretisation allowance is the estimate's shift that the extrapolated error of the case's
+              mesh would cause, where larger than the two searches' (docs/estimation.md)
         additionalProperties: false
         default: {enabled: true, search_coarsening: 2}
       max_rounds: {type: integer, minimum: 1, maximum: 200, default: 60,
@@ -306,10 +315,12 @@ properties:
     type: object
     properties:
       time_limit_s:
-        type: number
-        exclusiveMinimum: 0
+        type: integer
+        minimum: 1
         default: 600
-        description: Wall-clock limit of one FE run; past it the run is recorded as failed.
+        description: >
+          Wall-clock limit of one FE run, whole seconds (a Snakemake resource, and resources are
+          integers: 0.3 became 0); past it the run is recorded as failed.
       runtime_min:
         type: integer
         minimum: 1

@@ -498,6 +498,8 @@ CONFIGS = {
     "fe_case missing": (_cal(fe_case="config/cases/nowhere.yaml"), ["calibration.fe_case", "nowhere.yaml"]),
     "fe_case not a case": (_cal(fe_case="config/tests/coarse.yaml"), ["calibration.fe_case", "coarse.yaml"]),
     "objective wrong for method": (_cal(objective="r"), ["calibration.objective", "gauss_newton"]),
+    # a Snakemake resource is an integer: 0.3 s became --time-limit 0 and every FE job failed
+    "FE time limit below a second": (lambda c: c.setdefault("fe", {}).update(time_limit_s=0.3), ["fe.time_limit_s"]),
     "lab tests with rsm": (_cal(method="rsm", objective="ssr", lab_tests="data/ring/lab_tests.csv"),
                            ["calibration.lab_tests", "gauss_newton"]),
     "precision of an uncalibrated parameter": (_cal(precision={"alpha": 0.01}), ["calibration.precision", "alpha"]),

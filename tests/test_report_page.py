@@ -41,7 +41,7 @@ def test_rsm_run_with_an_unidentifiable_parameter_and_a_failed_verification(tmp_
     verification = {"fe_case": "hub.yaml", "status": "failed", "reason": "maximum number of increments"}
     html = published(calibration, verification, tmp_path)
     assert "System Message" not in html, html
-    for text in ("0.812", "0.71 to 0.93", "not determined", "fix alpha (calibration.fixed: {alpha: VALUE})",
+    for text in ("0.812", "0.710 to 0.930", "not determined", "fix alpha (calibration.fixed: {alpha: VALUE})",
                  "17 FE runs (1 failed)", "Stopped: MAXDES", "maximum number of increments",
                  "the search did not converge {R: 1}", "results/x/calibration.yaml"):
         assert text in html, text

@@ -61,14 +61,16 @@ def test_end_to_end_recovers_R(coarse):
     R = cal["parameters"]["R"]
     assert cal["fixed"] == {"alpha": 0.09}
     lo, hi = R["interval_95"]
-    # on this coarse case the search's 1.4 mm mesh is far from converged: the allowance of the
-    # 1.4 -> 0.7 mm pair (about +-0.5) decides whether R meets the precision, and the advice says so
-    assert R["identifiable"] == (hi - lo <= 2 * cal["precision"]["R"]), R
+    # on this coarse case the meshes are far from converged (the map's changes 1.4 -> 0.7 -> 0.35 mm
+    # do not shrink): the discretisation allowance decides whether R meets the precision, and the
+    # advice says so
+    assert R["identifiable"] == (hi - lo <= 2 * cal["precision"]["R"] and lo > 0.01 and hi < 1.5), R
     if not R["identifiable"]:
-        assert "precision" in R["reason"] and "discretisation dominates" in R["advice"], R
+        assert ("precision" in R["reason"] or "reaches the bounds" in R["reason"]) \
+            and "discretisation dominates" in R["advice"], R
     # the truth was computed on the case's own mesh, where the mesh check's second search runs:
     # its estimate is close to the truth (statistical SE about 0.05), the interval covers it,
-    # and the interval is dominated by the discretisation allowance of the 1.4 -> 0.7 mm pair
+    # and the interval is dominated by the discretisation allowance
     assert abs(R["value"] - TRUE_R) <= 0.1, R
     assert lo <= TRUE_R <= hi, R
     assert lo <= R["value"] <= hi, R
@@ -82,9 +84,19 @@ def test_end_to_end_recovers_R(coarse):
     disc = cal["discretisation"]
     assert cal["mesh_check_evaluations"] >= 2 and disc["refinement"] == 2.0
     assert disc["coarse_estimate"]["R"] + disc["shift"]["R"] == pytest.approx(R["value"], abs=0.02)
-    assert R["discretisation_95"] == pytest.approx(1.25 * abs(disc["shift"]["R"]))
+    # the allowance is the larger (in noise units) of the two searches' and the third mesh's
+    third = disc["third_mesh"]
+    two = 1.25 * abs(disc["shift"]["R"])
+    assert third["two_searches_half_width_95"]["R"] == pytest.approx(two)
+    from_third = abs(third["safety_factor"] * third["shift"]["R"])
+    assert R["discretisation_95"] == pytest.approx(from_third if disc["used"] == "third mesh" else two)
+    assert R["discretisation_95"] == pytest.approx(max(two, from_third))     # one parameter: the larger
+    assert third["safety_factor"] == (1.25 if 0.5 <= third["observed_order"] <= 2.0 else 3.0)
     rows = (wd / "results/coarse/evaluations.csv").read_text().strip().splitlines()
-    assert len(rows) - 1 == cal["fe_evaluations"] + cal["mesh_check_evaluations"] == cal["fe_evaluations_total"]
+    assert cal["third_mesh_evaluations"] == 2
+    runs = cal["fe_evaluations"] + cal["mesh_check_evaluations"] + cal["third_mesh_evaluations"]
+    assert len(rows) - 1 == runs == cal["fe_evaluations_total"]
+    assert [r.split(",")[1] for r in rows[-2:]] == ["third_mesh", "third_mesh"]
     # the reported estimate is the second search's: the record says why that search stopped too
     assert cal["mesh_check_stopping_reason"].startswith("CONVERGED"), cal["mesh_check_stopping_reason"]
     ver = yaml.safe_load((wd / "results/coarse/verification.yaml").read_text())
@@ -179,6 +191,53 @@ def test_a_step_past_where_the_search_stopped_carries_its_state_over(coarse, tmp
     assert after["done"] and after["pending"] == [] and after["evaluations"] == last["evaluations"]
     assert after["stopping_reason"] == last["stopping_reason"]
     assert f"the search had stopped at step {k - 1}" in (copy / f"results/coarse/logs/steps/step_{k}.log").read_text()
+
+
+def test_a_missing_optimiser_step_makes_the_record_again(coarse, tmp_path):
+    """An optimiser step deleted from the chain (by hand, or by the recovery of a damaged run): the
+    record is made again from the chain, with today's config (precision changed here), by the
+    calibration target as well.  Before, Snakemake took calibration.yaml as done ("Nothing to be
+    done") and it kept the old precision."""
+    wd, _, _ = coarse
+    copy = tmp_path / "copy"
+    shutil.copytree(wd, copy, symlinks=True)
+    (copy / "results/coarse/calibration/steps/step_0.json").unlink()
+    cfg = yaml.safe_load((copy / CONFIG).read_text())
+    cfg["calibration"]["precision"] = {"R": 0.25}
+    (copy / "config/tests/precision.yaml").write_text(yaml.safe_dump(cfg))
+    proc = subprocess.run(snakemake_cmd("results/coarse/calibration.yaml", config="config/tests/precision.yaml"),
+                          cwd=copy, capture_output=True, text=True, timeout=RUN_TIMEOUT)
+    out = proc.stdout + proc.stderr
+    assert proc.returncode == 0, out[-3000:]
+    assert "calibration/steps/step_0.json is missing; removed, and made again" in out, out[-3000:]
+    assert not executed(out, "fe_run"), "the FE runs are all there"
+    cal = yaml.safe_load((copy / "results/coarse/calibration.yaml").read_text())
+    assert cal["precision"] == {"R": 0.25}
+    # the same estimate from the same runs
+    first = yaml.safe_load((wd / "results/coarse/calibration.yaml").read_text())
+    assert cal["parameters"]["R"]["value"] == first["parameters"]["R"]["value"]
+
+
+def test_a_changed_fixed_value_and_back_recomputes_nothing_and_deletes_nothing(coarse, tmp_path):
+    """calibration.fixed changed and changed back: the second run reuses every FE run and makes
+    the record again.  Before, the check for damaged runs read the steps' points with today's fixed
+    value, found "missing" runs that never were, and removed the steps (a rerun audit)."""
+    wd, _, _ = coarse
+    copy = tmp_path / "copy"
+    shutil.copytree(wd, copy, symlinks=True)
+    cfg = yaml.safe_load((copy / CONFIG).read_text())
+    cfg["calibration"]["fixed"] = {"alpha": 0.1}
+    (copy / "config/tests/alpha.yaml").write_text(yaml.safe_dump(cfg))
+    for config in ("config/tests/alpha.yaml", CONFIG):
+        proc = subprocess.run(snakemake_cmd("results/coarse/calibration.yaml", config=config), cwd=copy,
+                              capture_output=True, text=True, timeout=RUN_TIMEOUT)
+        out = proc.stdout + proc.stderr
+        assert proc.returncode == 0, out[-3000:]
+        assert "is recomputed" not in out, [line for line in out.splitlines() if "recomputed" in line][:5]
+    assert not executed(out, "fe_run")
+    cal = yaml.safe_load((copy / "results/coarse/calibration.yaml").read_text())
+    assert cal["fixed"] == {"alpha": 0.09}
+    assert cal["parameters"]["R"] == yaml.safe_load((wd / "results/coarse/calibration.yaml").read_text())["parameters"]["R"]
 
 
 def _server_children(server_pid: int) -> list[int]:

@@ -21,11 +21,24 @@ with the density map's observed order p = 1 (the ring's map differences 0.7 -> 0
 1.25 for an order established on three or more grids.  The allowance joins the statistical
 half-width in quadrature (:func:`.inference.summarise`).
 
+The two searches' estimates can agree while both are far from the continuum's: on the default ring
+(0.49 and 0.245 mm) at R 1.25, alpha 0.14, mu 0.09 their R differed by 0.01 to 0.06 while a truth
+on 0.1225 mm lay 0.4 away, since the map there converges at an observed order of about 0.25, not
+1 (RMS changes 0.0161 then 0.0135 g/cm3 per halving).  So the check also runs the case at the
+refined estimate on the coarse mesh and on the mesh refined once more (``third mesh``,
+:func:`three_mesh_allowance`): the FE observables' changes there (in noise units) give the
+observed order p, the refined model's error is extrapolated from the finest change,
+e = (f_ff - f_f) r^p / (r^p - 1), and the estimate's shift that e would cause, -J^+ e, times the
+safety factor (1.25 where p lies in ORDER_RANGE, Roache's 3 where it does not and is clipped to
+it), is the allowance, where it is larger (in noise units) than the two searches' one.
+
 A one-step correction with the coarse sensitivities is not enough: the map's sensitivity to R
 is small against the bias it is projected off, so on coarse meshes it changes with the mesh
 and the step overshoots (R 0.73 for an estimate of 0.96 on the refined mesh, ring at 0.7 mm).
 """
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -40,6 +53,10 @@ REFINED_SEARCH = {"start_central": True}
 ORDER = 1.0
 #: Roache's GCI safety factor for an order established on three or more grids
 SAFETY = 1.25
+#: ... and for one that is not (the third mesh's observed order outside ORDER_RANGE)
+SAFETY_UNSETTLED = 3.0
+#: observed orders taken as asymptotic (the third mesh); outside, the order is clipped to this range
+ORDER_RANGE = (0.5, 2.0)
 
 
 def mesh_allowance(x_coarse, x_fine, refinement: float = 2.0, order: float = ORDER,
@@ -53,19 +70,50 @@ def mesh_allowance(x_coarse, x_fine, refinement: float = 2.0, order: float = ORD
     return safety * d / (refinement ** order - 1.0)
 
 
-def mesh_check_summary(coarse, fine, precision=None, refinement: float = 2.0, lab_model=None) -> dict | None:
+def three_mesh_allowance(fine, coarse_fields, finest_fields, refinement: float = 2.0) -> tuple[np.ndarray, dict]:
+    """95 % allowance (k,), signed, for the discretisation error of the refined estimate of ``fine``
+    (a GaussNewton search), from the FE fields at its estimate on the mesh coarser and on the mesh
+    finer by ``refinement`` (``coarse_fields``, ``finest_fields``: {'sim': (P,), 'press': ...} as the
+    comparisons give them), and what it was computed from."""
+    x, r, J = fine.centre_linearisation()
+    coarse_change = r - fine.centre_residual(coarse_fields)
+    finest_change = fine.centre_residual(finest_fields) - r
+    n1, n2 = float(np.linalg.norm(coarse_change)), float(np.linalg.norm(finest_change))
+    p = math.log(n1 / n2) / math.log(refinement) if n1 > 0 and n2 > 0 else float("nan")
+    settled = ORDER_RANGE[0] <= p <= ORDER_RANGE[1]
+    p_used = float(np.clip(p, *ORDER_RANGE)) if math.isfinite(p) else ORDER_RANGE[0]
+    error = finest_change * refinement ** p_used / (refinement ** p_used - 1.0)
+    shift = -np.linalg.lstsq(J, error, rcond=None)[0]
+    safety = SAFETY if settled else SAFETY_UNSETTLED
+    info = {"coarse_change": n1, "finest_change": n2, "observed_order": p, "order_used": p_used,
+            "safety_factor": safety, "shift": dict(zip(fine.names, shift.tolist()))}
+    return safety * shift, info
+
+
+def mesh_check_summary(coarse, fine, precision=None, refinement: float = 2.0, lab_model=None,
+                       third_mesh=None) -> dict | None:
     """Inference at the refined estimate of ``fine`` (a GaussNewton run on the refined mesh from
     the estimate of ``coarse``), its intervals widened by the discretisation allowance;
-    lab_model: as for :meth:`.GaussNewton.summary`."""
+    lab_model: as for :meth:`.GaussNewton.summary`; third_mesh: (coarse_fields, finest_fields) of
+    :func:`three_mesh_allowance`, or None (the two searches' allowance alone)."""
     xc, xf = coarse.optimum(), fine.optimum()
     if xc is None or xf is None:
         return None
     allowance = mesh_allowance(xc, xf, refinement)
+    disc = {"refinement": float(refinement), "order": ORDER, "safety_factor": SAFETY,
+            "coarse_estimate": dict(zip(coarse.names, xc.tolist())),
+            "shift": dict(zip(coarse.names, (xf - xc).tolist())),
+            "coarse_evaluations": coarse.n_evaluations, "refined_evaluations": fine.n_evaluations,
+            "used": "two searches"}
+    if third_mesh is not None:
+        three, info = three_mesh_allowance(fine, *third_mesh, refinement=refinement)
+        J = fine.centre_linearisation()[2]
+        info["two_searches_half_width_95"] = dict(zip(coarse.names, np.abs(allowance).tolist()))
+        disc["third_mesh"] = info
+        # the larger in noise units: what the data would see of either error
+        if np.linalg.norm(J @ three) > np.linalg.norm(J @ allowance):
+            allowance, disc["used"] = three, "third mesh"
     out = fine.summary(precision=precision, systematic=allowance, lab_model=lab_model)
-    out["discretisation"] = {
-        "refinement": float(refinement), "order": ORDER, "safety_factor": SAFETY,
-        "coarse_estimate": dict(zip(coarse.names, xc.tolist())),
-        "shift": dict(zip(coarse.names, (xf - xc).tolist())),
-        "half_width_95": dict(zip(coarse.names, np.abs(allowance).tolist())),
-        "coarse_evaluations": coarse.n_evaluations, "refined_evaluations": fine.n_evaluations}
+    disc["half_width_95"] = dict(zip(coarse.names, np.abs(allowance).tolist()))
+    out["discretisation"] = disc
     return out

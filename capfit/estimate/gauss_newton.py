@@ -196,6 +196,17 @@ class GaussNewton(StateOptimiser):
         r, J = self._linearise()[:2]
         return np.array(c["point"]), r, J
 
+    def centre_residual(self, fields: Mapping | None = None) -> np.ndarray | None:
+        """The stacked residual (n,) at the accepted centre in its noise units (the rows of
+        :meth:`centre_linearisation`), with the FE fields of ``fields`` ({'sim': (P,), 'press': ...},
+        e.g. the same point on another mesh) in place of the centre's own; None before a centre."""
+        c = self.state["centre"]
+        if c is None:
+            return None
+        e0 = self._ev(c["point"])["values"]
+        s2 = e0["wls"] / self._dof()
+        return self._stacked({**e0, **(fields or {})}, math.sqrt(s2) if s2 > 0 else 1.0)
+
     def sensitivities(self) -> dict | None:
         """The raw sensitivities at the centre, {'sim': (P, k), 'lab': (n, k)} (natural units), and
         how they were obtained ('kind': forward, central, secant or inherited)."""

@@ -22,10 +22,14 @@ RANK_TOL = 1e-12
 CORRELATION_AT_BOUND = 0.5
 
 
+#: coefficients of a determined combination below this (relative to its leading 1) are left out
+SHOWN_COEFFICIENT = 5e-3
+
+
 def _combination_text(names, c, value, half) -> str:
     terms = []
     for i, (n, v) in enumerate(zip(names, c)):
-        if abs(v) < 5e-3:
+        if abs(v) < SHOWN_COEFFICIENT:
             continue
         mag = "" if abs(abs(v) - 1) < 5e-4 else f"{abs(v):.3g} "
         sign = ("-" if v < 0 else "") if not terms else (" - " if v < 0 else " + ")
@@ -159,7 +163,10 @@ def summarise(x, residual, jacobian, names, bounds, precision=None, level=0.95,
             v = V[:, j]
             lead = int(np.argmax(np.abs(v) * span))
             c = v / v[lead]
-            h_stat = tq * np.sqrt(s2 / lam[j]) / abs(v[lead])
+            # the terms the text leaves out are left out of the value too (a combination printed as
+            # "mu = 0.0915" had a value with -0.0036 alpha in it, where mu's estimate was 0.0879)
+            c = np.where(np.abs(c) < SHOWN_COEFFICIENT, 0.0, c)
+            h_stat = tq * (np.sqrt(max(float(c @ cov @ c), 0.0)) if finite.all() else np.sqrt(s2 / lam[j]) / abs(v[lead]))
             h_sys = abs(float(c @ sys_signed))
             h = float(np.hypot(h_stat, h_sys))
             value = float(c @ x)

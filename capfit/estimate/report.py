@@ -104,11 +104,12 @@ def reported_search(opt: GaussNewton, fine: GaussNewton | None = None) -> GaussN
 
 
 def calibration_entries(opt: GaussNewton, precision=None, fine: GaussNewton | None = None,
-                        refinement: float = 2.0, lab_model=None) -> dict:
+                        refinement: float = 2.0, lab_model=None, third_mesh=None) -> dict:
     """{'parameters': {name: {...}}, 'correlation', 'determined', 'offset', 'fit', 'discretisation',
     'warnings'}.  ``fine``: the mesh check's search on the refined mesh (:mod:`.discretisation`),
     whose estimate is then the one reported; lab_model: the material tests' simulator
-    ({name: value} -> (n,) or None), which the profile-likelihood intervals evaluate exactly.
+    ({name: value} -> (n,) or None), which the profile-likelihood intervals evaluate exactly;
+    third_mesh: the FE fields at the refined estimate on the coarse and the finest mesh (or None).
 
     Every reported interval contains its value (asserted); a parameter not identifiable keeps
     its estimate and interval, with the reason and the combinations the data do determine.
@@ -116,7 +117,8 @@ def calibration_entries(opt: GaussNewton, precision=None, fine: GaussNewton | No
     summ, warnings = None, []
     if fine is not None:
         if reported_search(opt, fine) is fine:
-            summ = mesh_check_summary(opt, fine, precision, refinement, lab_model=lab_model)
+            summ = mesh_check_summary(opt, fine, precision, refinement, lab_model=lab_model,
+                                      third_mesh=third_mesh)
             if not str(fine.stopping_reason).startswith("CONVERGED"):
                 warnings.append(f"the mesh check's search did not converge ({fine.stopping_reason})")
             opt = fine
@@ -131,7 +133,8 @@ def calibration_entries(opt: GaussNewton, precision=None, fine: GaussNewton | No
         params = {n: {"value": None, "interval_95": None, "identifiable": None, "bounds": [lo[n], hi[n]],
                       "reason": f"no estimate: {opt.stopping_reason}"} for n in opt.names}
         return {"parameters": params, "correlation": None, "determined": [], "offset": None, "fit": None,
-                "discretisation": None, "warnings": warnings + [f"no estimate: {opt.stopping_reason}"]}
+                "discretisation": None, "lab_tests": None, "press_record": None, "estimator": opt,
+                "warnings": warnings + [f"no estimate: {opt.stopping_reason}"]}
     if not str(opt.stopping_reason).startswith("CONVERGED"):
         warnings.append(f"the search did not converge ({opt.stopping_reason}); the estimate is the last "
                         "accepted point and its interval is computed there")

@@ -100,10 +100,12 @@ def noisy_map(truth, specimens: int, photo_sigma: float, specimen_sigma: float, 
 
 
 def calibrate(model, measurement, parameters: dict, start: dict, precision=None, fine_model=None,
-              refinement: float = 2.0, lab_tests=None, press_record=None, **settings) -> dict:
+              refinement: float = 2.0, lab_tests=None, press_record=None, third_mesh: bool = True,
+              **settings) -> dict:
     """Run the Gauss-Newton search to the end with ``model`` (values -> map or None) in process;
     with ``fine_model`` (the same on the mesh refined by ``refinement``), repeat it there from the
-    estimate and include the discretisation allowance (:mod:`.discretisation`); ``lab_tests``:
+    estimate and include the discretisation allowance (:mod:`.discretisation`; ``third_mesh``: with
+    the runs at the refined estimate on the coarse mesh and on the mesh refined once more); ``lab_tests``:
     measured material tests (capfit.labtests), simulated with ``model.card(values)``;
     ``press_record``: measured press readings (capfit.press), from each run's force history."""
     from ..labtests import LabTestError, lab_measurement, simulate
@@ -147,13 +149,22 @@ def calibrate(model, measurement, parameters: dict, start: dict, precision=None,
         start = lab_start(list(parameters), parameters, start, [t.value for t in lab_tests],
                           [t.sigma for t in lab_tests], lab_values)[0]
     opt = search(model, start, **(COARSE_SEARCH if fine_model is not None else {}))
-    out, fine = None, None
+    out, fine, extra_runs = None, None, 0
     if fine_model is not None and opt.best() is not None:
         fine = search(fine_model, opt.best()["point"], **REFINED_SEARCH)
-        out = mesh_check_summary(opt, fine, precision, refinement, lab_model=lab_values if lab_tests else None)
+        fields = None
+        if third_mesh and fine.best() is not None:
+            at = fine.best()["point"]
+            fields = (evaluate(model, at), evaluate(fine_model.refined(refinement), at))
+            extra_runs = 2
+            if any(f is None or f.get("status") == "failed" for f in fields):
+                fields = None
+        out = mesh_check_summary(opt, fine, precision, refinement, lab_model=lab_values if lab_tests else None,
+                                 third_mesh=fields)
     if out is None:
         out = opt.summary(precision=precision, lab_model=lab_values if lab_tests else None) or {}
     out["evaluations"] = opt.n_evaluations
     out["refined_evaluations"] = fine.n_evaluations if fine is not None else 0
+    out["third_mesh_evaluations"] = extra_runs
     out["log"] = opt.state["log"] + (fine.state["log"] if fine is not None else [])
     return out

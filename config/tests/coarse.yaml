@@ -21,8 +21,9 @@ calibration:
     R: {lower: 0.01, upper: 1.5, start: 0.5}
   fixed: {alpha: 0.09}                     # the map alone cannot separate R and alpha
   # The search runs on the ring coarsened to 1.4 mm, where R comes out near 0.5: the mesh check
-  # (repeating it on the case's 0.7 mm) moves it by about 0.37, and its allowance, 1.25 times
-  # that, dominates the interval.  An honest answer for a mesh this coarse.
+  # (repeating it on the case's 0.7 mm) moves it by about 0.4, and the third mesh (0.35 mm) shows
+  # the map not converging there, so the allowance covers the bounds.  An honest answer for a mesh
+  # this coarse.
   precision: {R: 0.5}
 
 verification:

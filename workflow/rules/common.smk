@@ -71,6 +71,8 @@ METHOD = CAL["method"]
 # repeated from its estimate on the case's own mesh
 MESH_CHECK = METHOD == "gauss_newton" and CAL["mesh_check"]["enabled"]
 COARSENING = float(CAL["mesh_check"]["search_coarsening"])
+# ... and the runs at its estimate on the search's mesh and on the case's mesh refined by COARSENING
+THIRD_MESH = MESH_CHECK and CAL["mesh_check"]["third_mesh"]
 SEARCH_REFINEMENT = 1.0 / COARSENING if MESH_CHECK else 1.0   # mesh of the search, relative to the case's
 DEMO = CAL["measurement"].get("demo", {})
 # a virtual lab (demo.truth_parameters) may measure its own material tests and press record on the
@@ -497,10 +499,24 @@ def search_states(wc):
     return out
 
 
+def third_mesh_comparisons():
+    """With calibration.mesh_check.third_mesh, the comparisons of the refined search's estimate on
+    the search's mesh and on the case's mesh refined by search_coarsening ({} before an estimate)."""
+    from capfit.estimate.loading import load_optimiser
+
+    best = load_optimiser(final_step(None, "mesh_check")).best() if THIRD_MESH else None
+    if best is None:
+        return {}
+    point = {**best["point"], **FIXED}
+    return {"coarse_fields": compare_path("calibration", point, SEARCH_REFINEMENT),
+            "finest_fields": compare_path("calibration", point, COARSENING)}
+
+
 def final_states(wc):
-    """The search's final state and, with the mesh check, the refined search's; with lab tests, the
-    sheet and the case they are simulated on."""
+    """The search's final state and, with the mesh check, the refined search's (and the comparisons
+    of its third mesh); with lab tests, the sheet and the case they are simulated on."""
     out = search_states(wc)
+    out.update(third_mesh_comparisons())
     if LAB_TESTS and METHOD == "gauss_newton":
         # the profile-likelihood intervals simulate the material tests (the frozen case's card)
         out.update(lab_tests=LAB_TESTS, case=frozen_case("calibration")[1], numba=ancient(NUMBA_READY))
@@ -587,16 +603,55 @@ def search_space_results(wc):
 
 
 # ---- recovery of finished runs ------------------------------------------------------------------
-def step_consumers():
-    """(optimiser step file, the FE results it compared): step k compares step k - 1's pending points."""
-    out = []
-    stages = [(STEP, SEARCH_REFINEMENT)] + ([(FINE_STEP, 1.0)] if MESH_CHECK else [])
-    for pattern, refinement in stages:
-        k = 1
-        while Path(pattern.format(k=k)).exists() and Path(pattern.format(k=k - 1)).exists():
-            out.append((pattern.format(k=k), pending_results(pattern.format(k=k - 1), refinement)))
-            k += 1
+def step_files():
+    """The optimiser step files on disk, per stage: {pattern: [k, ...]}."""
+    out = {}
+    for pattern in [STEP] + ([FINE_STEP] if MESH_CHECK else []):
+        steps = Path(pattern.format(k=0)).parent
+        found = [p.stem.split("_")[-1] for p in steps.glob("step_*.json")] if steps.is_dir() else []
+        out[pattern] = sorted(int(k) for k in found if k.isdigit())
     return out
+
+
+def step_consumers():
+    """(optimiser step file, the FE results it compared, as its state records them): a step whose state
+    does not say (written before 2026-12-25) or cannot be read is left out; a damaged one is removed,
+    named, so that it is made again."""
+    out = []
+    for pattern, ks in step_files().items():
+        for k in ks:
+            path = Path(pattern.format(k=k))
+            try:
+                with open(path) as fh:
+                    compared = json.load(fh).get("compared_results")
+            except (OSError, ValueError) as exc:
+                if not dry_run_requested(sys.argv):
+                    path.unlink()
+                print(f"optimiser step {path}: damaged ({type(exc).__name__}: {exc}); "
+                      f"{'would be' if dry_run_requested(sys.argv) else 'removed and'} made again", file=sys.stderr)
+                continue
+            if compared:
+                out.append((str(path), compared))
+    return out
+
+
+def remove_stale_record():
+    """calibration.yaml made from a chain of optimiser steps one of which is gone (deleted, damaged, or
+    removed by the recovery of a damaged run): removed, so that any target that needs it makes the chain
+    and the record again (Snakemake takes an existing target whose checkpoint is missing as done)."""
+    record = Path(f"{OUT}/calibration.yaml")
+    if not record.exists():
+        return
+    for pattern, ks in step_files().items():
+        gap = next((k for k in range(max(ks) + 1) if k not in ks), None) if ks else 0
+        if gap is not None:
+            why = f"optimiser step {pattern.format(k=gap)} is missing"
+            if dry_run_requested(sys.argv):
+                print(f"{record}: {why}; it would be made again", file=sys.stderr)
+            else:
+                record.unlink()
+                print(f"{record}: {why}; removed, and made again", file=sys.stderr)
+            return
 
 
 # a finished run deleted or damaged since a comparison or an optimiser step read it is recomputed
@@ -617,6 +672,7 @@ if workflow.is_main_process:
         print(_line, file=sys.stderr)
         if _path not in RECOMPARE:
             RECOMPARE.append(_path)
+    remove_stale_record()
 
 
 # the micrographs' checksums: after the plans' checks above (a refused plan writes nothing) and while the

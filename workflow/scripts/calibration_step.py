@@ -93,6 +93,9 @@ elif k > 0:
             raise SystemExit(str(exc)) from None
         results.append(with_lab(point, v) if v["status"] == "ok" else {"status": "failed", "reason": v.get("reason")})
     opt.tell(results)
+# the FE results this step compared, as the workflow named them: a rerun checks these for damage
+# (with the config of then; today's fixed values or mesh would name other runs)
+opt.state["compared_results"] = list(sm.input.results) if "results" in sm.input.keys() else []
 with open(sm.log[0], "w") as log:
     log.write(f"step {k}: {opt.n_evaluations} evaluations, "
               f"{'done: ' + str(opt.stopping_reason) if opt.done else str(len(opt.ask())) + ' points pending'}\n")
