@@ -507,6 +507,14 @@ def third_mesh_comparisons():
     best = load_optimiser(final_step(None, "mesh_check")).best() if THIRD_MESH else None
     if best is None:
         return {}
+    from solver.fe.case import element_count, load_case
+
+    case = load_case(frozen_case("calibration")[1])     # the refined one is refused past max_elements
+    if element_count(case.columns, case.mesh.size / COARSENING) > case.mesh.max_elements:
+        print(f"calibration.mesh_check.third_mesh: the case's mesh refined by {COARSENING:g} would have more than "
+              f"mesh.max_elements = {case.mesh.max_elements} elements; the allowance is the two searches'",
+              file=sys.stderr)
+        return {}
     point = {**best["point"], **FIXED}
     return {"coarse_fields": compare_path("calibration", point, SEARCH_REFINEMENT),
             "finest_fields": compare_path("calibration", point, COARSENING)}
