@@ -64,4 +64,7 @@ rule all:
         f"{OUT}/plots/maps.png",
         FIRST_PAGE,
         RECOMPARE,
+        # the mesh check's third-mesh run, asked for as soon as the search has its estimate: it then
+        # runs beside the refined search instead of after it
+        unpack(third_mesh_comparisons),
     default_target: True

@@ -36,24 +36,19 @@ def _lab_model(inputs, params):
     return case_simulator(load_case(inputs.case), read_lab_tests(lab_tests), params.fixed)
 
 
-def third_mesh_fields(inputs) -> tuple[tuple[dict, dict] | None, list[dict], list[str]]:
-    """The FE fields ({'sim', 'press'}) of the mesh check's third mesh from the comparison files
-    inputs.coarse_fields and inputs.finest_fields, or None (with why, for the warnings) when either is
-    missing or its FE run failed; and the comparisons read (for evaluations.csv)."""
+def finest_comparison(inputs) -> tuple[dict | None, list[str]]:
+    """The comparison of the mesh check's third-mesh run (inputs.finest_fields), or None (with why,
+    for the warnings) when there is none or its FE run failed."""
     import json
 
-    paths = [getattr(inputs, k, None) for k in ("coarse_fields", "finest_fields")]
-    if None in paths:
-        return None, [], []
-    comparisons = []
-    for path in paths:
-        with open(path) as fh:
-            comparisons.append(json.load(fh))
-    for path, comparison in zip(paths, comparisons):
-        if comparison.get("status") != "ok":
-            return None, comparisons, [f"the mesh check's third mesh is not used: {path}: {comparison.get('reason')}"]
-    fields = tuple({k: c[k] for k in ("sim", "press") if k in c} for c in comparisons)
-    return fields, comparisons, []
+    path = getattr(inputs, "finest_fields", None)
+    if path is None:
+        return None, []
+    with open(path) as fh:
+        comparison = json.load(fh)
+    if comparison.get("status") != "ok":
+        return comparison, [f"the mesh check's third mesh is not used: {path}: {comparison.get('reason')}"]
+    return comparison, []
 
 
 def calibration_document(opt, fine, params, rounds: int, checksums, lab_model=None, third_mesh=None,
@@ -61,8 +56,8 @@ def calibration_document(opt, fine, params, rounds: int, checksums, lab_model=No
     """calibration.yaml as data: the record of search ``opt``, with ``fine`` the
     mesh check's search (Gauss-Newton) or None; ``params``: case, fixed, n_boot, precision,
     refinement; ``checksums``: the input files whose SHA-256 the record keeps; third_mesh: the FE
-    fields at the refined estimate on the coarse and the finest mesh (:func:`third_mesh_fields`), from
-    ``third_mesh_runs`` FE runs (default: 2 with third_mesh, else 0)."""
+    fields at the coarse estimate on three meshes (capfit.estimate.discretisation.third_mesh_fields),
+    from ``third_mesh_runs`` FE runs (default: 1 with third_mesh, else 0)."""
     gauss_newton = isinstance(opt, GaussNewton)
     if gauss_newton:
         entries = calibration_entries(opt, params.precision, fine=fine, refinement=params.refinement,
@@ -71,7 +66,7 @@ def calibration_document(opt, fine, params, rounds: int, checksums, lab_model=No
     else:
         entries, best = rsm_entries(opt, params.n_boot), opt.best()
     values = best["values"] if best else {}
-    n_third = third_mesh_runs if third_mesh_runs is not None else 2 if third_mesh is not None else 0
+    n_third = third_mesh_runs if third_mesh_runs is not None else 1 if third_mesh is not None else 0
     doc = {
         "case": params.case,
         "parameters": entries["parameters"],
@@ -107,7 +102,7 @@ def calibration_document(opt, fine, params, rounds: int, checksums, lab_model=No
 
 def evaluations_csv(opt, fine, third_mesh=()) -> str:
     """One row per FE evaluation: the search's, then the mesh check's, then its third mesh's
-    (``third_mesh``: the comparisons at the refined estimate on the coarse and the finest mesh)."""
+    (``third_mesh``: the comparison of the run at the coarse estimate on the finest mesh)."""
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(["evaluation", "stage", "round", *opt.names, "status", *VALUE_COLUMNS, "reason"])
@@ -125,8 +120,8 @@ def evaluations_csv(opt, fine, third_mesh=()) -> str:
 
 def write_calibration(inputs, outputs, params) -> None:
     """The calibration rule: inputs state (the last step's optimiser state, named ``step_<k>``),
-    optional fine_state (the mesh check), coarse_fields and finest_fields (its third mesh's
-    comparisons), lab_tests and case, checksums; outputs calibration, evaluations."""
+    optional fine_state (the mesh check), finest_fields (its third mesh's comparison), lab_tests
+    and case, checksums; outputs calibration, evaluations."""
     if "state" not in inputs.keys():
         # Snakemake (--forcerun of an optimiser step) started the job before its inputs were known
         raise SystemExit("the calibration record was started before the optimiser's final state was known "
@@ -136,8 +131,14 @@ def write_calibration(inputs, outputs, params) -> None:
     fine = load_optimiser(fine_state) if fine_state is not None else None
     lab_model = _lab_model(inputs, params) if isinstance(opt, GaussNewton) else None
     rounds = int(Path(inputs.state).stem.split("_")[-1])
-    third_mesh, comparisons, why = third_mesh_fields(inputs)
-    doc = calibration_document(opt, fine, params, rounds, inputs.checksums, lab_model, third_mesh, len(comparisons))
+    finest, why = finest_comparison(inputs)
+    third_mesh = None
+    if finest is not None and not why and fine is not None and isinstance(opt, GaussNewton):
+        from .estimate.discretisation import third_mesh_fields
+
+        third_mesh = third_mesh_fields(opt, fine, finest)
+    doc = calibration_document(opt, fine, params, rounds, inputs.checksums, lab_model, third_mesh,
+                               int(finest is not None))
     doc["warnings"] += why
     write_text_atomic(outputs.calibration, yaml.safe_dump(to_builtins(doc, nonfinite_to_none=True), sort_keys=False))
-    write_text_atomic(outputs.evaluations, evaluations_csv(opt, fine, comparisons))
+    write_text_atomic(outputs.evaluations, evaluations_csv(opt, fine, [finest] if finest is not None else []))

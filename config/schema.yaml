@@ -258,11 +258,12 @@ properties:
             type: boolean
             default: true
             description: >
-              also run the case at the reported estimate on the search's mesh and on the case's mesh
-              refined by search_coarsening (two more FE runs, the finer one the dearest of the
-              calibration): their changes give the map's observed order of convergence there, and the
-              discretisation allowance is the estimate's shift that the extrapolated error of the case's
-              mesh would cause, where larger than the two searches' (docs/estimation.md)
+              also run the case at the search's estimate on the case's mesh refined by
+              search_coarsening (one more FE run, the dearest of the calibration, beside the refined
+              search): with the two searches' runs there, its changes give the map's observed order of
+              convergence, and the discretisation allowance is the estimate's shift that the
+              extrapolated error of the case's mesh would cause, where larger than the two searches'
+              (docs/estimation.md)
         additionalProperties: false
         default: {enabled: true, search_coarsening: 2}
       max_rounds: {type: integer, minimum: 1, maximum: 200, default: 60,

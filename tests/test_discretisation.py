@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from capfit.estimate import GaussNewton
-from capfit.estimate.discretisation import ORDER_RANGE, SAFETY, SAFETY_UNSETTLED, three_mesh_allowance
+from capfit.estimate.discretisation import (ORDER_RANGE, SAFETY, SAFETY_UNSETTLED, three_mesh_allowance,
+                                            third_mesh_fields)
 
 T = np.linspace(0.0, 1.0, 40)
 BOUNDS = {"a": (0.1, 3.0), "b": (-1.0, 1.0)}
@@ -31,6 +32,25 @@ def search(meas, f):
     return opt
 
 
+def test_third_mesh_fields_are_the_two_searches_runs_at_the_coarse_estimate():
+    """The coarse search's evaluation at its estimate, the refined search's start there, and the
+    finest run's fields; None without the refined search's run at that point."""
+    truth = {"a": 1.7, "b": -0.4}
+    meas = continuum(truth)[None, :] + np.random.default_rng(6).normal(0, 0.003, (3, T.size))
+    coarse = search(meas, on_mesh(2.0, 1.0))
+    at = coarse.best()["point"]
+    fine = GaussNewton.create(BOUNDS, at, meas, scale=False, start_central=True)
+    while not fine.done:
+        fine.tell([{"sim": on_mesh(1.0, 1.0)(p).tolist()} for p in fine.ask()])
+    finest = {"sim": on_mesh(0.5, 1.0)(at).tolist(), "status": "ok"}
+    fields = third_mesh_fields(coarse, fine, finest)
+    np.testing.assert_allclose(fields["coarse"]["sim"], on_mesh(2.0, 1.0)(at))
+    np.testing.assert_allclose(fields["case"]["sim"], on_mesh(1.0, 1.0)(at))
+    assert fields["finest"] == {"sim": finest["sim"]}
+    other = GaussNewton.create(BOUNDS, {"a": 0.5, "b": 0.0}, meas, scale=False)
+    assert third_mesh_fields(coarse, other, finest) is None
+
+
 @pytest.mark.parametrize("order", [1.0, 0.3])
 def test_third_mesh_allowance_bounds_the_shift_to_the_continuum(order):
     """Order 1: the observed order is 1, the factor 1.25, and the allowance is 1.25 times the
@@ -42,8 +62,8 @@ def test_third_mesh_allowance_bounds_the_shift_to_the_continuum(order):
     meas = continuum(truth)[None, :] + 0.02 + rng.normal(0, 0.003, (3, T.size))
     fine = search(meas, on_mesh(1.0, order))
     at = fine.best()["point"]
-    coarse_fields, finest_fields = {"sim": on_mesh(2.0, order)(at).tolist()}, {"sim": on_mesh(0.5, order)(at).tolist()}
-    allowance, info = three_mesh_allowance(fine, coarse_fields, finest_fields, refinement=2.0)
+    fields = {m: {"sim": on_mesh(h, order)(at).tolist()} for m, h in (("coarse", 2.0), ("case", 1.0), ("finest", 0.5))}
+    allowance, info = three_mesh_allowance(fine, fields, refinement=2.0)
     assert info["observed_order"] == pytest.approx(order, abs=1e-6)
     exact = np.array([search(meas, continuum).optimum()[i] for i in range(2)]) - fine.optimum()
     if order == 1.0:

@@ -93,10 +93,10 @@ def test_end_to_end_recovers_R(coarse):
     assert R["discretisation_95"] == pytest.approx(max(two, from_third))     # one parameter: the larger
     assert third["safety_factor"] == (1.25 if 0.5 <= third["observed_order"] <= 2.0 else 3.0)
     rows = (wd / "results/coarse/evaluations.csv").read_text().strip().splitlines()
-    assert cal["third_mesh_evaluations"] == 2
+    assert cal["third_mesh_evaluations"] == 1
     runs = cal["fe_evaluations"] + cal["mesh_check_evaluations"] + cal["third_mesh_evaluations"]
     assert len(rows) - 1 == runs == cal["fe_evaluations_total"]
-    assert [r.split(",")[1] for r in rows[-2:]] == ["third_mesh", "third_mesh"]
+    assert rows[-1].split(",")[1] == "third_mesh" and rows[-2].split(",")[1] == "mesh_check"
     # the reported estimate is the second search's: the record says why that search stopped too
     assert cal["mesh_check_stopping_reason"].startswith("CONVERGED"), cal["mesh_check_stopping_reason"]
     ver = yaml.safe_load((wd / "results/coarse/verification.yaml").read_text())

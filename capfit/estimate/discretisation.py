@@ -25,8 +25,9 @@ The two searches' estimates can agree while both are far from the continuum's: o
 (0.49 and 0.245 mm) at R 1.25, alpha 0.14, mu 0.09 their R differed by 0.01 to 0.06 while a truth
 on 0.1225 mm lay 0.4 away, since the map there converges at an observed order of about 0.25, not
 1 (RMS changes 0.0161 then 0.0135 g/cm3 per halving).  So the check also runs the case at the
-refined estimate on the coarse mesh and on the mesh refined once more (``third mesh``,
-:func:`three_mesh_allowance`): the FE observables' changes there (in noise units) give the
+coarse estimate on the mesh refined once more (``third mesh``, :func:`three_mesh_allowance`;
+with the two searches' runs there, three meshes at one point): the FE observables' changes (in
+noise units) give the
 observed order p, the refined model's error is extrapolated from the finest change,
 e = (f_ff - f_f) r^p / (r^p - 1), and the estimate's shift that e would cause, -J^+ e, times the
 safety factor (1.25 where p lies in ORDER_RANGE, Roache's 3 where it does not and is clipped to
@@ -70,14 +71,28 @@ def mesh_allowance(x_coarse, x_fine, refinement: float = 2.0, order: float = ORD
     return safety * d / (refinement ** order - 1.0)
 
 
-def three_mesh_allowance(fine, coarse_fields, finest_fields, refinement: float = 2.0) -> tuple[np.ndarray, dict]:
+def third_mesh_fields(coarse, fine, finest_fields) -> dict | None:
+    """The FE fields ({'sim', 'press'}) at the coarse search's estimate on the three meshes: the coarse
+    search's own evaluation there, the refined search's (its start), and ``finest_fields`` (the run
+    on the mesh refined once more); None where one is missing."""
+    best = coarse.best()
+    at_start = fine.evaluation_at(best["point"]) if best is not None else None
+    if best is None or at_start is None or at_start["status"] != "ok" or finest_fields is None:
+        return None
+    pick = lambda values: {k: values[k] for k in ("sim", "press") if k in values}  # noqa: E731
+    return {"coarse": pick(best["values"]), "case": pick(at_start["values"]), "finest": pick(finest_fields)}
+
+
+def three_mesh_allowance(fine, fields: dict, refinement: float = 2.0) -> tuple[np.ndarray, dict]:
     """95 % allowance (k,), signed, for the discretisation error of the refined estimate of ``fine``
-    (a GaussNewton search), from the FE fields at its estimate on the mesh coarser and on the mesh
-    finer by ``refinement`` (``coarse_fields``, ``finest_fields``: {'sim': (P,), 'press': ...} as the
-    comparisons give them), and what it was computed from."""
-    x, r, J = fine.centre_linearisation()
-    coarse_change = r - fine.centre_residual(coarse_fields)
-    finest_change = fine.centre_residual(finest_fields) - r
+    (a GaussNewton search), from the FE fields at one point on three meshes (``fields``: coarse,
+    case, finest, as :func:`third_mesh_fields` gives them), and what it was computed from.  The
+    changes are taken in the noise units of the refined estimate's residual; the point is the coarse
+    search's estimate, the refined search's start (within about half a standard error of its end),
+    so that the finest run can start while the refined search runs."""
+    J = fine.centre_linearisation()[2]
+    r_coarse, r_case, r_finest = (fine.centre_residual(fields[m]) for m in ("coarse", "case", "finest"))
+    coarse_change, finest_change = r_case - r_coarse, r_finest - r_case
     n1, n2 = float(np.linalg.norm(coarse_change)), float(np.linalg.norm(finest_change))
     p = math.log(n1 / n2) / math.log(refinement) if n1 > 0 and n2 > 0 else float("nan")
     settled = ORDER_RANGE[0] <= p <= ORDER_RANGE[1]
@@ -94,7 +109,7 @@ def mesh_check_summary(coarse, fine, precision=None, refinement: float = 2.0, la
                        third_mesh=None) -> dict | None:
     """Inference at the refined estimate of ``fine`` (a GaussNewton run on the refined mesh from
     the estimate of ``coarse``), its intervals widened by the discretisation allowance;
-    lab_model: as for :meth:`.GaussNewton.summary`; third_mesh: (coarse_fields, finest_fields) of
+    lab_model: as for :meth:`.GaussNewton.summary`; third_mesh: the fields of
     :func:`three_mesh_allowance`, or None (the two searches' allowance alone)."""
     xc, xf = coarse.optimum(), fine.optimum()
     if xc is None or xf is None:
@@ -106,7 +121,7 @@ def mesh_check_summary(coarse, fine, precision=None, refinement: float = 2.0, la
             "coarse_evaluations": coarse.n_evaluations, "refined_evaluations": fine.n_evaluations,
             "used": "two searches"}
     if third_mesh is not None:
-        three, info = three_mesh_allowance(fine, *third_mesh, refinement=refinement)
+        three, info = three_mesh_allowance(fine, third_mesh, refinement=refinement)
         J = fine.centre_linearisation()[2]
         info["two_searches_half_width_95"] = dict(zip(coarse.names, np.abs(allowance).tolist()))
         disc["third_mesh"] = info

@@ -170,6 +170,10 @@ class GaussNewton(StateOptimiser):
         self.state.update(done=True, stopping_reason=reason, pending=[], batch=None)
         self._log("stop: " + reason)
 
+    def evaluation_at(self, point: Mapping) -> dict | None:
+        """The evaluation record at ``point`` ({name: value}), or None where none was made."""
+        return self._ev([point[n] for n in self.names])
+
     def evaluation(self, key: str) -> dict:
         return self._index[key]
 

@@ -109,7 +109,7 @@ def calibration_entries(opt: GaussNewton, precision=None, fine: GaussNewton | No
     'warnings'}.  ``fine``: the mesh check's search on the refined mesh (:mod:`.discretisation`),
     whose estimate is then the one reported; lab_model: the material tests' simulator
     ({name: value} -> (n,) or None), which the profile-likelihood intervals evaluate exactly;
-    third_mesh: the FE fields at the refined estimate on the coarse and the finest mesh (or None).
+    third_mesh: the FE fields at the coarse estimate on three meshes (or None).
 
     Every reported interval contains its value (asserted); a parameter not identifiable keeps
     its estimate and interval, with the reason and the combinations the data do determine.

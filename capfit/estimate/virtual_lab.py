@@ -105,12 +105,12 @@ def calibrate(model, measurement, parameters: dict, start: dict, precision=None,
     """Run the Gauss-Newton search to the end with ``model`` (values -> map or None) in process;
     with ``fine_model`` (the same on the mesh refined by ``refinement``), repeat it there from the
     estimate and include the discretisation allowance (:mod:`.discretisation`; ``third_mesh``: with
-    the runs at the refined estimate on the coarse mesh and on the mesh refined once more); ``lab_tests``:
+    a run at the coarse estimate on the mesh refined once more); ``lab_tests``:
     measured material tests (capfit.labtests), simulated with ``model.card(values)``;
     ``press_record``: measured press readings (capfit.press), from each run's force history."""
     from ..labtests import LabTestError, lab_measurement, simulate
     from ..press import press_measurement, simulate_press
-    from .discretisation import COARSE_SEARCH, REFINED_SEARCH, mesh_check_summary
+    from .discretisation import COARSE_SEARCH, REFINED_SEARCH, mesh_check_summary, third_mesh_fields
     from .gauss_newton import GaussNewton
 
     lab = lab_measurement(lab_tests) if lab_tests else None
@@ -153,12 +153,11 @@ def calibrate(model, measurement, parameters: dict, start: dict, precision=None,
     if fine_model is not None and opt.best() is not None:
         fine = search(fine_model, opt.best()["point"], **REFINED_SEARCH)
         fields = None
-        if third_mesh and fine.best() is not None:
-            at = fine.best()["point"]
-            fields = (evaluate(model, at), evaluate(fine_model.refined(refinement), at))
-            extra_runs = 2
-            if any(f is None or f.get("status") == "failed" for f in fields):
-                fields = None
+        if third_mesh:
+            finest = evaluate(fine_model.refined(refinement), opt.best()["point"])
+            extra_runs = 1
+            ok = finest is not None and finest.get("status") != "failed"
+            fields = third_mesh_fields(opt, fine, finest) if ok else None
         out = mesh_check_summary(opt, fine, precision, refinement, lab_model=lab_values if lab_tests else None,
                                  third_mesh=fields)
     if out is None:

@@ -499,12 +499,14 @@ def search_states(wc):
     return out
 
 
-def third_mesh_comparisons():
-    """With calibration.mesh_check.third_mesh, the comparisons of the refined search's estimate on
-    the search's mesh and on the case's mesh refined by search_coarsening ({} before an estimate)."""
+def third_mesh_comparisons(wc=None):
+    """With calibration.mesh_check.third_mesh, the comparison of the search's estimate on the case's mesh
+    refined by search_coarsening ({} before an estimate): with the two searches' runs at that point
+    (the refined search starts there), three meshes at one point.  Needs only the search, so that
+    rule all asks for it while the refined search runs."""
     from capfit.estimate.loading import load_optimiser
 
-    best = load_optimiser(final_step(None, "mesh_check")).best() if THIRD_MESH else None
+    best = load_optimiser(final_step(None)).best() if THIRD_MESH else None
     if best is None:
         return {}
     from solver.fe.case import element_count, load_case
@@ -515,9 +517,7 @@ def third_mesh_comparisons():
               f"mesh.max_elements = {case.mesh.max_elements} elements; the allowance is the two searches'",
               file=sys.stderr)
         return {}
-    point = {**best["point"], **FIXED}
-    return {"coarse_fields": compare_path("calibration", point, SEARCH_REFINEMENT),
-            "finest_fields": compare_path("calibration", point, COARSENING)}
+    return {"finest_fields": compare_path("calibration", best["point"], COARSENING)}
 
 
 def final_states(wc):
