@@ -87,12 +87,13 @@ def main() -> None:
     hits = {n: [r["hit"][n] for r in results] for n in names}
     ident_hits = {n: [r["hit"][n] for r in results if r["identifiable"][n]] for n in names}
     evals = [r["evaluations"] for r in results]
-    evals_fine = [r["refined_evaluations"] for r in results]
+    # the refined search's runs and the third mesh's
+    evals_fine = [r["refined_evaluations"] + r["third_mesh_evaluations"] for r in results]
     n = len(results)
     lo_b, hi_b = stats.binom.ppf([0.025, 0.975], n, 0.95) / n
     print(f"\n{n} replicates, {time.perf_counter() - t0:.0f} s; FE runs per calibration: median "
           f"{int(np.median(evals))}, max {max(evals)} on the search mesh; median {int(np.median(evals_fine))}, "
-          f"max {max(evals_fine)} on the refined mesh; total median {int(np.median(np.add(evals, evals_fine)))}")
+          f"max {max(evals_fine)} on the refined meshes (the third mesh's run included); total median {int(np.median(np.add(evals, evals_fine)))}")
     totals = np.add(evals, evals_fine)
     goal = EFFICIENCY_GOAL.get(len(names))
     if goal is not None:
@@ -125,7 +126,8 @@ def replicate(job) -> dict:
                     fine_model=None if args.no_mesh_check else model.refined(2.0), lab_tests=tests,
                     press_record=press)
     res = {"hit": {}, "identifiable": {}, "evaluations": out["evaluations"],
-           "refined_evaluations": out["refined_evaluations"]}
+           "refined_evaluations": out["refined_evaluations"],
+           "third_mesh_evaluations": out.get("third_mesh_evaluations", 0)}
     row = []
     for n in names:
         lo, hi = out["interval"][n]
@@ -145,6 +147,7 @@ def replicate(job) -> dict:
     why = sorted({out["reason"][n] for n in names if out.get("reason", {}).get(n)})
     print(f"{i:3d}  " + ("start " + ", ".join(f"{n} {start[n]:g}" for n in names) + "; " if start != START else "")
           + "; ".join(row) + f"; chi2 {out['chi2']:.4f}; {out['evaluations']} FE runs + {out['refined_evaluations']} refined"
+          + f" + {out.get('third_mesh_evaluations', 0)} third mesh"
           + "".join(f"\n       not identifiable: {w}" for w in why), flush=True)
     return res
 
