@@ -17,18 +17,20 @@ where the fields are read, and :func:`quarantine` serves there too.
 """
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 from solver.fe.result import result_damage
 
 
-def quarantine(result: str | Path) -> Path:
-    """Move a damaged result aside (``result.nc.damaged``, numbered if taken); the new path."""
+def quarantine(result: str | Path, suffix: str = "damaged") -> Path:
+    """Move a damaged result aside (``result.nc.damaged``, numbered if taken; or another ``suffix``);
+    the new path."""
     result = Path(result)
-    target = result.with_name(result.name + ".damaged")
+    target = result.with_name(f"{result.name}.{suffix}")
     n = 1
     while target.exists():
-        target = result.with_name(f"{result.name}.damaged.{n}")
+        target = result.with_name(f"{result.name}.{suffix}.{n}")
         n += 1
     result.rename(target)
     return target
@@ -45,14 +47,40 @@ def dry_run_requested(argv) -> bool:
     return False
 
 
-def recover_runs(out_dir, runs_dir, dry_run: bool = False, consumers=(), plan_dirs=()) -> list[tuple[str, str]]:
+#: how a run that stopped at its wall-clock limit says so (solver.fe.solve)
+TIME_LIMIT_MESSAGE = re.compile(r"wall-clock limit of ([0-9.eE+-]+) s reached")
+
+
+def timed_out_below(result: Path, limit_s: float | None) -> str | None:
+    """Why a finished run is to be made again under today's ``limit_s``: it failed at a wall-clock
+    limit lower than that (the message says "raise time_limit_s"); None otherwise."""
+    if limit_s is None:
+        return None
+    import netCDF4
+
+    try:
+        with netCDF4.Dataset(result, "r") as nc:
+            status = nc.getncattr("status") if "status" in nc.ncattrs() else None
+            message = nc.getncattr("message") if "message" in nc.ncattrs() else ""
+    except (OSError, RuntimeError):
+        return None
+    m = TIME_LIMIT_MESSAGE.search(str(message)) if status == "failed" else None
+    if m and float(m.group(1)) < float(limit_s):
+        return f"failed at the wall-clock limit of {float(m.group(1)):g} s, below fe.time_limit_s = {float(limit_s):g}"
+    return None
+
+
+def recover_runs(out_dir, runs_dir, dry_run: bool = False, consumers=(), plan_dirs=(),
+                 time_limit_s: float | None = None) -> list[tuple[str, str]]:
     """Find derived files whose FE result is missing or damaged; unless ``dry_run``, quarantine the
     damaged results and remove those files.  The derived files are the comparisons under
     ``out_dir`` (``<role>/compare/<key>/<point>.json``, one run each), the extractions in
     ``plan_dirs`` (the current measurement plans' ``<key>/<point>.nc``, of run keys whose folder
     still exists: removed too, so that the FE run, which is the part's record, is made again
     rather than left aside) and ``consumers``: (optimiser step, [the FE results it compared])
-    pairs.  (derived path, report line) per removed file."""
+    pairs.  A run that failed at a wall-clock limit below ``time_limit_s`` is set aside
+    (``result.nc.timed_out``) and made again like a damaged one.  (derived path, report line) per
+    removed file."""
     pairs = []
     for comparison in sorted(Path(out_dir).glob("*/compare/*/*.json")):
         pairs.append((comparison, [Path(runs_dir) / comparison.parent.name / comparison.stem / "result.nc"]))
@@ -72,11 +100,14 @@ def recover_runs(out_dir, runs_dir, dry_run: bool = False, consumers=(), plan_di
                 bad.append((result, moved[result]))
                 continue
             reason = "missing" if not result.exists() else result_damage(result)
+            suffix = "damaged"
+            if reason is None:
+                reason, suffix = timed_out_below(result, time_limit_s), "timed_out"
             if reason is None:
                 continue
             action = "would be recomputed (dry run)" if dry_run else "is recomputed"
             if not dry_run and result.exists():
-                action = f"moved to {quarantine(result).name}; the run {action}"
+                action = f"moved to {quarantine(result, suffix).name}; the run {action}"
             moved[result] = (reason, action)
             bad.append((result, moved[result]))
         if not bad:

@@ -230,6 +230,27 @@ def test_cli_recorded_failure_exits_zero(tmp_path):
     assert ds.attrs["status"] == "failed" and "time_limit_s" in ds.attrs["message"]
 
 
+def test_a_run_timed_out_below_todays_limit_is_made_again(tmp_path):
+    """fe.time_limit_s raised, as a timed-out run's message advises: the rerun's check at start sets
+    the run aside (result.nc.timed_out) and removes its comparison, so that it is made again.
+    Before, the failed result was reused and the advice did nothing (a rerun audit)."""
+    from solver.cli import main
+    from capfit.run_store import recover_runs
+
+    case = _coarse_ring(tmp_path, time_limit_s=1e-9)
+    run = tmp_path / "runs" / "abc123abc123" / "R=0.88"
+    run.mkdir(parents=True)
+    assert main(["run", str(case), "-o", str(run / "result.nc"), "--quiet"]) == 0
+    comparison = tmp_path / "out" / "calibration" / "compare" / "abc123abc123" / "R=0.88.json"
+    comparison.parent.mkdir(parents=True)
+    comparison.write_text("{}")
+    # the same limit: the failure stands
+    assert recover_runs(tmp_path / "out", tmp_path / "runs", time_limit_s=1e-9) == []
+    lines = recover_runs(tmp_path / "out", tmp_path / "runs", time_limit_s=600)
+    assert len(lines) == 1 and "below fe.time_limit_s = 600" in lines[0][1], lines
+    assert not comparison.exists() and not (run / "result.nc").exists() and (run / "result.nc.timed_out").exists()
+
+
 @pytest.mark.parametrize("args, words", [
     (["run", "{case}", "-o", "{tmp}/missing/r.nc"], ["-o", "does not exist"]),
     (["run", "{case}", "-o", "{tmp}/r.csv"], ["-o", ".nc"]),

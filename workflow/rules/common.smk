@@ -676,7 +676,8 @@ if workflow.is_main_process:
                   f"the virtual experiment ({_role}.measurement.demo) is not used", file=sys.stderr)
 
     for _path, _line in recover_runs(OUT, RUNS, dry_run=dry_run_requested(sys.argv), consumers=step_consumers(),
-                                     plan_dirs=[Path(measurement_plan(r)[1]).parent for r in ROLES]):
+                                     plan_dirs=[Path(measurement_plan(r)[1]).parent for r in ROLES],
+                                     time_limit_s=config["fe"]["time_limit_s"]):
         print(_line, file=sys.stderr)
         if _path not in RECOMPARE:
             RECOMPARE.append(_path)
