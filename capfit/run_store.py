@@ -70,6 +70,24 @@ def timed_out_below(result: Path, limit_s: float | None) -> str | None:
     return None
 
 
+def derived_damage(path: Path) -> str | None:
+    """Why a comparison (JSON) or an extraction (netCDF) cannot be read, or None (only opened)."""
+    try:
+        if path.suffix == ".json":
+            import json
+
+            with open(path) as fh:
+                json.load(fh)
+        elif path.suffix == ".nc":
+            import netCDF4
+
+            with netCDF4.Dataset(path, "r"):
+                pass
+    except (OSError, RuntimeError, ValueError) as exc:
+        return f"not readable ({type(exc).__name__}: {exc})"
+    return None
+
+
 def recover_runs(out_dir, runs_dir, dry_run: bool = False, consumers=(), plan_dirs=(),
                  time_limit_s: float | None = None) -> list[tuple[str, str]]:
     """Find derived files whose FE result is missing or damaged; unless ``dry_run``, quarantine the
@@ -93,6 +111,12 @@ def recover_runs(out_dir, runs_dir, dry_run: bool = False, consumers=(), plan_di
     lines, moved = [], {}
     for derived, results in pairs:
         if not derived.exists():
+            continue
+        own = derived_damage(derived)
+        if own is not None:     # the derived file itself cut short: made again from its run
+            if not dry_run:
+                derived.unlink()
+            lines.append((str(derived), f"{derived}: {own}; {'would be' if dry_run else 'removed and'} made again"))
             continue
         bad = []
         for result in results:

@@ -425,8 +425,16 @@ def test_damaged_and_deleted_runs_are_recomputed_by_a_rerun(coarse, tmp_path):
     damaged, deleted = wd / used[0], wd / used[-1]
     damaged.write_bytes(damaged.read_bytes()[:20000])
     deleted.unlink()
+    # and a comparison and an extraction cut short themselves (they broke the plots and the
+    # verification's correlation with a traceback, a rerun audit)
+    comparison = sorted((wd / "results/coarse").glob("*/compare/*/*.json"))[0]
+    comparison.write_text(comparison.read_text()[:50])
+    extraction = sorted((wd / "results/plans").glob("*/*/*.nc"))[-1]
+    extraction.write_bytes(extraction.read_bytes()[:3000])
     t0 = time.perf_counter()
     log = snakemake(wd)
+    for cut in (comparison, extraction):
+        assert f"{cut.relative_to(wd)}: not readable" in log and cut.exists(), log[-3000:]
     ran = {r: len(executed(log, r)) for r in ("fe_run", "extract", "correlate", "measure", "virtual_experiment", "calibration_step",
                                               "mesh_check_step", "calibration", "verification", "plots")}
     print(f"rerun after damage: {time.perf_counter() - t0:.1f} s, jobs {ran}")
