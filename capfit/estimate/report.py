@@ -69,9 +69,9 @@ def _known_entries(opt, summ, name):
 #: the data that determine a parameter the map does not (docs/identifiability.md, docs/estimation.md)
 WHAT_DETERMINES = {
     "R": "a Brazilian disc or constant-p shear test of a compact whose peak lies on the transition arc "
-         "(calibration.lab_tests) separates R from alpha",
+         "(calibration.lab_tests; a virtual lab's demo.lab_test_plan) separates R from alpha",
     "alpha": "a Brazilian disc or constant-p shear test of a compact whose peak lies on the transition arc "
-             "(calibration.lab_tests) separates alpha from R",
+             "(calibration.lab_tests; a virtual lab's demo.lab_test_plan) separates alpha from R",
     "mu": "the press record of the punch forces (calibration.press_record) determines the wall friction",
     "mu_scale": "the press record of the punch forces (calibration.press_record) determines the wall friction",
     "hardening_scale": "the press record (calibration.press_record) or a closed-die test (calibration.lab_tests) "
