@@ -150,7 +150,9 @@ def _parameters(cal, case):
 def _method(cal):
     allowed = {"gauss_newton": ["wls"], "rsm": ["ssr", "r"]}[cal["method"]]
     if cal["objective"] not in allowed:
-        raise ConfigError(f"config calibration.objective = {cal['objective']!r} does not go with method "
+        default = " (the schema's default, which is gauss_newton's: give calibration.objective)" \
+            if cal["objective"] == "wls" else ""
+        raise ConfigError(f"config calibration.objective = {cal['objective']!r}{default} does not go with method "
                           f"{cal['method']!r}; allowed: {', '.join(allowed)}")
     demo = cal["measurement"].get("demo", {})
     for key, given in (("lab_tests", cal.get("lab_tests")), ("press_record", cal.get("press_record")),

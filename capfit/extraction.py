@@ -145,8 +145,9 @@ def correlate(extraction: xr.Dataset, map_ds: xr.Dataset, *, press_record=None, 
     """The extraction against the measured map (JSON-ready): what
     :func:`capfit.compare.compare_result_file` gives for the FE result itself."""
     ex = extraction.attrs
-    fe = {"status": ex["status"], "message": ex["message"], "wall_time_s": float(ex["wall_time_s"]),
-          "n_increments": int(ex["n_increments"])}
+    # no wall time: the comparison (and verification.yaml, made from it) are the same files when a
+    # run is made again (the run's own wall time stays in its result.nc)
+    fe = {"status": ex["status"], "message": ex["message"], "n_increments": int(ex["n_increments"])}
     if ex["status"] != "converged":
         return {"status": "failed", "reason": f"FE run failed: {ex['message']}", "fe": fe}
     fp = photo_footprints(map_ds)

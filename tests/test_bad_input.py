@@ -498,6 +498,9 @@ CONFIGS = {
     "fe_case missing": (_cal(fe_case="config/cases/nowhere.yaml"), ["calibration.fe_case", "nowhere.yaml"]),
     "fe_case not a case": (_cal(fe_case="config/tests/coarse.yaml"), ["calibration.fe_case", "coarse.yaml"]),
     "objective wrong for method": (_cal(objective="r"), ["calibration.objective", "gauss_newton"]),
+    # the schema fills in wls, gauss_newton's: the message said so nowhere (a rerun audit)
+    "rsm with the default objective": (_cal(method="rsm"), ["calibration.objective = 'wls' (the schema's default",
+                                                             "give calibration.objective", "ssr, r"]),
     # a Snakemake resource is an integer: 0.3 s became --time-limit 0 and every FE job failed
     "FE time limit below a second": (lambda c: c.setdefault("fe", {}).update(time_limit_s=0.3), ["fe.time_limit_s"]),
     "lab tests with rsm": (_cal(method="rsm", objective="ssr", lab_tests="data/ring/lab_tests.csv"),

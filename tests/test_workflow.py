@@ -431,10 +431,14 @@ def test_damaged_and_deleted_runs_are_recomputed_by_a_rerun(coarse, tmp_path):
     comparison.write_text(comparison.read_text()[:50])
     extraction = sorted((wd / "results/plans").glob("*/*/*.nc"))[-1]
     extraction.write_bytes(extraction.read_bytes()[:3000])
+    plan = sorted((wd / "results/plans").glob("*/plan.json"))[0]
+    plan_text = plan.read_text()
+    plan.write_text(plan_text[:40])         # written only when absent: every later step failed on it
     t0 = time.perf_counter()
     log = snakemake(wd)
     for cut in (comparison, extraction):
         assert f"{cut.relative_to(wd)}: not readable" in log and cut.exists(), log[-3000:]
+    assert f"{plan.relative_to(wd)}: damaged" in log and plan.read_text() == plan_text
     ran = {r: len(executed(log, r)) for r in ("fe_run", "extract", "correlate", "measure", "virtual_experiment", "calibration_step",
                                               "mesh_check_step", "calibration", "verification", "plots")}
     print(f"rerun after damage: {time.perf_counter() - t0:.1f} s, jobs {ran}")

@@ -322,9 +322,21 @@ def _measurement_plan(role, stamps):
             plan = plan_from_manifest(manifest, Path(tmp) / "case.yaml", **settings)
     key = plan_key(plan)
     path = Path(PLANS) / key / "plan.json"
-    if not path.exists():
+    if not path.exists() or _unreadable_json(path):
+        # written when absent only (its mtime then changes with its content), and again when cut short
         write_json(path, plan)
     return key, str(path)
+
+
+def _unreadable_json(path):
+    """Whether a JSON file cannot be read (cut short by a full disk, say): named, to be written again."""
+    try:
+        with open(path) as fh:
+            json.load(fh)
+        return False
+    except (OSError, ValueError) as exc:
+        print(f"{path}: damaged ({type(exc).__name__}: {exc}); written again", file=sys.stderr)
+        return True
 
 
 def extraction_path(role, fekey, point):
