@@ -27,8 +27,7 @@ on 0.1225 mm lay 0.4 away, since the map there converges at an observed order of
 1 (RMS changes 0.0161 then 0.0135 g/cm3 per halving).  So the check also runs the case at the
 coarse estimate on the mesh refined once more (``third mesh``, :func:`three_mesh_allowance`;
 with the two searches' runs there, three meshes at one point): the FE observables' changes (in
-noise units) give the
-observed order p, the refined model's error is extrapolated from the finest change,
+noise units) give the observed order p, the refined model's error is extrapolated from the finest change,
 e = (f_ff - f_f) r^p / (r^p - 1), and the estimate's shift that e would cause, -J^+ e, times the
 safety factor (1.25 where p lies in ORDER_RANGE, Roache's 3 where it does not and is clipped to
 it), is the allowance, where it is larger (in noise units) than the two searches' one.
@@ -79,8 +78,13 @@ def third_mesh_fields(coarse, fine, finest_fields) -> dict | None:
     at_start = fine.evaluation_at(best["point"]) if best is not None else None
     if best is None or at_start is None or at_start["status"] != "ok" or finest_fields is None:
         return None
-    pick = lambda values: {k: values[k] for k in ("sim", "press") if k in values}  # noqa: E731
-    return {"coarse": pick(best["values"]), "case": pick(at_start["values"]), "finest": pick(finest_fields)}
+    return {"coarse": _fe_fields(best["values"]), "case": _fe_fields(at_start["values"]),
+            "finest": _fe_fields(finest_fields)}
+
+
+def _fe_fields(values: dict) -> dict:
+    """The FE blocks of an evaluation's values (the material tests do not depend on the mesh)."""
+    return {k: values[k] for k in ("sim", "press") if k in values}
 
 
 def three_mesh_allowance(fine, fields: dict, refinement: float = 2.0) -> tuple[np.ndarray, dict]:
