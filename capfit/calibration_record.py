@@ -52,12 +52,12 @@ def finest_comparison(inputs) -> tuple[dict | None, list[str]]:
 
 
 def calibration_document(opt, fine, params, rounds: int, checksums, lab_model=None, third_mesh=None,
-                         third_mesh_runs: int | None = None) -> dict:
+                         third_mesh_runs: int = 0) -> dict:
     """calibration.yaml as data: the record of search ``opt``, with ``fine`` the
     mesh check's search (Gauss-Newton) or None; ``params``: case, fixed, n_boot, precision,
     refinement; ``checksums``: the input files whose SHA-256 the record keeps; third_mesh: the FE
     fields at the coarse estimate on three meshes (capfit.estimate.discretisation.third_mesh_fields),
-    from ``third_mesh_runs`` FE runs (default: 1 with third_mesh, else 0)."""
+    from ``third_mesh_runs`` FE runs (one where it ran, used or not)."""
     gauss_newton = isinstance(opt, GaussNewton)
     if gauss_newton:
         entries = calibration_entries(opt, params.precision, fine=fine, refinement=params.refinement,
@@ -66,7 +66,6 @@ def calibration_document(opt, fine, params, rounds: int, checksums, lab_model=No
     else:
         entries, best = rsm_entries(opt, params.n_boot), opt.best()
     values = best["values"] if best else {}
-    n_third = third_mesh_runs if third_mesh_runs is not None else 1 if third_mesh is not None else 0
     doc = {
         "case": params.case,
         "parameters": entries["parameters"],
@@ -79,9 +78,10 @@ def calibration_document(opt, fine, params, rounds: int, checksums, lab_model=No
         "fe_evaluations": opt.n_evaluations,
         "fe_failed": sum(e["status"] != "ok" for e in opt.state["evaluations"]),
         "mesh_check_evaluations": fine.n_evaluations if fine is not None else 0,
-        "third_mesh_evaluations": n_third,
+        "third_mesh_evaluations": third_mesh_runs,
         # every FE run of the calibration, both searches and the third mesh (issue 12's count)
-        "fe_evaluations_total": opt.n_evaluations + (fine.n_evaluations if fine is not None else 0) + n_third,
+        "fe_evaluations_total": opt.n_evaluations + (fine.n_evaluations if fine is not None else 0)
+        + third_mesh_runs,
         "rounds": rounds,
         "stopping_reason": opt.stopping_reason,
         # why the search whose estimate is reported (the mesh check's, when it ran) stopped

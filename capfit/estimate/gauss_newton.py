@@ -208,8 +208,7 @@ class GaussNewton(StateOptimiser):
         if c is None:
             return None
         e0 = self._ev(c["point"])["values"]
-        s2 = e0["wls"] / self._dof()
-        return self._stacked({**e0, **(fields or {})}, math.sqrt(s2) if s2 > 0 else 1.0)
+        return self._stacked({**e0, **(fields or {})}, self._map_sd(e0)[1])
 
     def sensitivities(self) -> dict | None:
         """The raw sensitivities at the centre, {'sim': (P, k), 'lab': (n, k)} (natural units), and
@@ -397,12 +396,16 @@ class GaussNewton(StateOptimiser):
         e0 = self._ev(c["point"])["values"]
         sim0 = np.array(e0["sim"], float)
         raw = np.array(c["sens"]["sim"], float)
-        s2 = e0["wls"] / self._dof()
-        sd = math.sqrt(s2) if s2 > 0 else 1.0
+        s2, sd = self._map_sd(e0)
         J = obs.jacobian(raw, sim0) / sd
         for name, block in self.known_observables().items():
             J = np.vstack([J, block.jacobian(np.array(c["sens"][name], float))])
         return self._stacked(e0, sd), J, raw, sim0, s2
+
+    def _map_sd(self, values) -> tuple[float, float]:
+        """The map's residual variance s^2 = wls / dof of an evaluation's values, and s (1 where 0)."""
+        s2 = values["wls"] / self._dof()
+        return s2, math.sqrt(s2) if s2 > 0 else 1.0
 
     def _block_rows(self) -> dict:
         """{block name: slice} of the stacked residual's rows (:meth:`_stacked`): 'map', then the known
@@ -686,7 +689,7 @@ class GaussNewton(StateOptimiser):
     def _merits_in_centre_units(self, values) -> tuple[float, list[float]]:
         """chi2 of the centre and of each run's values, all in units of the centre's residual variance."""
         vc = self._ev(self.state["centre"]["point"])["values"]
-        s2 = vc["wls"] / self._dof()
+        s2 = self._map_sd(vc)[0]
         return self._merit(vc, s2), [self._merit(v, s2) for v in values]
 
     def _move_centre(self, point, age: int, note: str, promised=None) -> None:

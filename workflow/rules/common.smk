@@ -71,7 +71,7 @@ METHOD = CAL["method"]
 # repeated from its estimate on the case's own mesh
 MESH_CHECK = METHOD == "gauss_newton" and CAL["mesh_check"]["enabled"]
 COARSENING = float(CAL["mesh_check"]["search_coarsening"])
-# ... and the runs at its estimate on the search's mesh and on the case's mesh refined by COARSENING
+# ... and one run at the search's estimate on the case's mesh refined by COARSENING (the third mesh)
 THIRD_MESH = MESH_CHECK and CAL["mesh_check"]["third_mesh"]
 SEARCH_REFINEMENT = 1.0 / COARSENING if MESH_CHECK else 1.0   # mesh of the search, relative to the case's
 DEMO = CAL["measurement"].get("demo", {})
@@ -330,13 +330,12 @@ def _measurement_plan(role, stamps):
 
 def _unreadable_json(path):
     """Whether a JSON file cannot be read (cut short by a full disk, say): named, to be written again."""
-    try:
-        with open(path) as fh:
-            json.load(fh)
-        return False
-    except (OSError, ValueError) as exc:
-        print(f"{path}: damaged ({type(exc).__name__}: {exc}); written again", file=sys.stderr)
-        return True
+    from capfit.run_store import derived_damage
+
+    why = derived_damage(path)
+    if why is not None:
+        print(f"{path}: damaged, {why}; written again", file=sys.stderr)
+    return why is not None
 
 
 def extraction_path(role, fekey, point):
