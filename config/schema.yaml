@@ -192,6 +192,17 @@ properties:
                  description: "gauss_newton: stop when the next step predicts a chi2 decrease below this many residual variances"}
       max_evaluations: {type: integer, minimum: 2, maximum: 500,
                         description: "gauss_newton: most FE evaluations (default 8 steps of k + 1 runs)"}
+      profile_checks:
+        type: integer
+        minimum: 0
+        maximum: 6
+        default: 3
+        description: >
+          gauss_newton: rounds of FE runs at the ends of the profile-likelihood intervals (the
+          search's final mesh; one optimiser step each): the intervals expand the FE at the
+          estimate, and where the FE finds an end lower than that expansion puts it, the end is
+          moved out along the valley (never in).  0 leaves the intervals on the expansion
+          (docs/estimation.md)
       rmse_max:
         type: number
         exclusiveMinimum: 0

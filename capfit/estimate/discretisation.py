@@ -45,7 +45,7 @@ import numpy as np
 #: settings of the first, coarse search: it only has to bring the second one close (within about
 #: half a standard error); it confirms its convergence with forward differences (a stop on secant
 #: sensitivities alone left R 0.5 from the truth with alpha on its bound, coarse ring, R 0.9 / alpha 0.06)
-COARSE_SEARCH = {"chi2_tol": 0.25, "central_at_estimate": False, "curvature_probe": False}
+COARSE_SEARCH = {"chi2_tol": 0.25, "central_at_estimate": False, "curvature_probe": False, "profile_checks": 0}
 #: settings of the second search, on the refined mesh: central differences at its start (the coarse
 #: estimate; the coarse mesh's sensitivities differ from the refined one's too much to step with)
 REFINED_SEARCH = {"start_central": True}

@@ -53,7 +53,8 @@ __all__ = ["GaussNewton", "DEFAULTS", "FORMAT", "default_max_evaluations"]
 FORMAT = "capfit.gauss_newton.state/1"
 DEFAULTS = {"fd_step": 0.01, "trust_radius": 0.25, "chi2_tol": 0.01, "max_evaluations": None,
             "round_rel": 1e-6, "offset": True, "scale": True, "central_at_estimate": True,
-            "confirm_convergence": True, "start_central": False, "curvature_probe": True}
+            "confirm_convergence": True, "start_central": False, "curvature_probe": True,
+            "profile_checks": 3}
 
 
 #: measured blocks with a stated noise beside the map: material tests, press records
@@ -77,6 +78,9 @@ class GaussNewton(StateOptimiser):
         if state.get("format") != FORMAT:
             raise ValueError(f"not a Gauss-Newton state: format {state.get('format')!r}, expected {FORMAT!r}")
         self._adopt(state)
+        #: {name: value} -> the material tests simulated there, or None: the profile checks evaluate the
+        #: lab block exactly with it (set by the caller; not part of the state)
+        self.lab_model = None
 
     # ------------------------------------------------------------------ construction and I/O
     @classmethod
@@ -278,22 +282,68 @@ class GaussNewton(StateOptimiser):
                 return None if sim is None else lab.residual(sim)
 
         sensitive = np.any(J[~rows] != 0.0, axis=0) if exact is not None else None
-        curvature = self._curvature(x, r)
+        J, curvature = self._profile_model(x, r, J)
         if curvature is not None:
-            g, slope, c, a = curvature
-            # the probe's central difference replaces the Jacobian's slope along the least determined
-            # direction: over its 2a it sees past the FE outputs' roughness at the difference step
-            # (the map and forces move by a fraction of chi2 at 1 % of the bounds; along the valley
-            # that roughness is all the finite differences see)
-            span = hi - lo
-            J = J + np.outer(slope - J @ (g * span * span), g)
-            curvature = (g, c[rows], a)
+            curvature = (curvature[0], curvature[1][rows], curvature[2])
 
         def run(threshold, wald_half):
-            return profile_intervals(np.asarray(x, float), r[rows], J[rows], list(zip(lo, hi)), threshold,
-                                     np.asarray(wald_half, float), J, exact=exact, curvature=curvature,
-                                     exact_sensitive=sensitive)
+            from .profile_check import widen
+
+            out = profile_intervals(np.asarray(x, float), r[rows], J[rows], list(zip(lo, hi)), threshold,
+                                    np.asarray(wald_half, float), J, exact=exact, curvature=curvature,
+                                    exact_sensitive=sensitive)
+            return widen(out, self._check_rays(threshold, J), x, lo, hi)
         return run
+
+    def _profile_model(self, x, r, J):
+        """(J', curvature): the stacked Jacobian with the probe's slope along the least determined
+        direction g, and the probe's curvature (g, c (n,), a), or (J, None) without a probe."""
+        curvature = self._curvature(x, r)
+        if curvature is None:
+            return J, None
+        g, slope, c, a = curvature
+        # the probe's central difference replaces the Jacobian's slope along the least determined
+        # direction: over its 2a it sees past the FE outputs' roughness at the difference step
+        # (the map and forces move by a fraction of chi2 at 1 % of the bounds; along the valley
+        # that roughness is all the finite differences see)
+        lo, hi = self._bounds
+        span = hi - lo
+        return J + np.outer(slope - J @ (g * span * span), g), (g, c, a)
+
+    def _check_rays(self, threshold, J) -> list[dict]:
+        """The centre's profile checks (:meth:`_profile_check`), each run with its (s, rho, point*):
+        the profile's rise at the run's value of the parameter estimated from its FE residual, the
+        others moved to their least-squares optimum with the Jacobian J (n, k) (linear about the
+        run, box-constrained), and that point (:mod:`.profile_check`)."""
+        from .profile_check import rho
+
+        checks = self.state["centre"].get("checks")
+        if not checks:
+            return []
+        lo, hi = self._bounds
+        x = np.array(self.state["centre"]["point"], float)
+        vc = self._ev(self.state["centre"]["point"])["values"]
+        sd = self._map_sd(vc)[1]
+        m_c = self._merit(vc, self._map_sd(vc)[0])
+        rays = []
+        for ray in checks["rays"]:
+            i, d = ray["param"], np.array(ray["direction"], float)
+            free = [j for j in range(x.size) if j != i]
+            samples = []
+            for _, q in ray["runs"]:
+                e = self._ev(q)
+                if e is None or e["status"] != "ok":
+                    continue
+                q = np.array(q, float)
+                rq = self._stacked(e["values"], sd)
+                moved = q.copy()
+                if free:
+                    sol = lsq_linear(J[:, free], -rq, bounds=(lo[free] - q[free], hi[free] - q[free]), method="bvls")
+                    rq = rq + J[:, free] @ sol.x
+                    moved[free] = q[free] + sol.x
+                samples.append(((q[i] - x[i]) / d[i], rho(float(rq @ rq) - m_c, threshold), moved.tolist()))
+            rays.append({**ray, "samples": samples})
+        return rays
 
     def _curvature(self, x, r):
         """(g (k,), b (n,), c (n,), a) from the probe runs: along the least determined direction the
@@ -529,6 +579,8 @@ class GaussNewton(StateOptimiser):
         e0 = self._ev(b["point"])
         if b["kind"] == "probe":
             return self._after_probe(b)
+        if b["kind"] == "profile_check":
+            return self._after_check(b)
         if b["kind"] == "start":
             if e0["status"] != "ok":
                 return self._stop(f"the start point's FE run failed: {e0['reason']}")
@@ -662,8 +714,116 @@ class GaussNewton(StateOptimiser):
                 if not s["pending"]:
                     return self._advance()
                 return None
+        if self._profile_check(reason):
+            return None
         s.update(done=True, stopping_reason=reason, pending=[], batch=None)
         self._log("stop: " + reason)
+
+    def _profile_check(self, reason: str) -> bool:
+        """FE runs at the ends of the profile-likelihood intervals (:mod:`.profile_check`), in up to
+        ``profile_checks`` rounds at one centre: the first at each end away from the estimate, the
+        next further out along the ends whose FE rise fell short of the threshold.  Returns whether a
+        batch was queued (or handled)."""
+        from .profile_check import NEAR_ESTIMATE, NEAR_RUN, box_reach, next_run, ray_end
+
+        s = self.state
+        c = s["centre"]
+        rounds = s["settings"].get("profile_checks", 0)
+        if not rounds or c is None or not reason.startswith(("CONVERGED", "NO_DECREASE")):
+            return False
+        checks = c.get("checks")
+        if checks is not None and checks["rounds"] >= rounds:
+            return False
+        lo, hi = self._bounds
+        span = hi - lo
+        x = np.array(c["point"], float)
+        extend = []         # (ray, run) of a later round, recorded once the round is queued
+        if checks is None:
+            summ = self.summary(lab_model=self.lab_model)
+            prof = (summ or {}).get("profile")
+            if prof is None or prof.get("ends") is None:
+                return False
+            ok = [e for e in self.state["evaluations"] if e["status"] == "ok"]
+            checks = {"threshold": summ["t_quantile"] ** 2, "rounds": 0, "rays": []}
+            for i, pair in enumerate(prof["ends"]):
+                for side, end in zip((-1, 1), pair):
+                    if end is None or np.linalg.norm((np.array(end) - x) / span) <= NEAR_ESTIMATE:
+                        continue            # at a bound, or where the difference runs measured the model
+                    q = self._round(np.array(end, float))
+                    near = min(ok, key=lambda e: np.linalg.norm((np.array(e["point"]) - q) / span))
+                    if np.linalg.norm((np.array(near["point"]) - q) / span) <= NEAR_RUN:
+                        q = np.array(near["point"], float)      # an evaluation there stands for the run
+                    checks["rays"].append({"param": i, "side": side, "direction": (q - x).tolist(),
+                                           "runs": [[1.0, q.tolist()]]})
+            points = [ray["runs"][0][1] for ray in checks["rays"]]
+        else:
+            points = []
+            J = self._profile_model(x, *self.centre_linearisation()[1:])[0]
+            for stored, ray in zip(checks["rays"], self._check_rays(checks["threshold"], J)):
+                if not ray["samples"]:
+                    continue
+                # along the line from the estimate through the profile point of the run nearest the
+                # end inside the interval
+                samples = sorted(ray["samples"])
+                anchor = ray_end([smp[:2] for smp in samples])[2]
+                s_in, _, moved = samples[anchor]
+                d = (np.array(moved, float) - x) / s_in
+                nxt = next_run([smp[:2] for smp in samples], box_reach(x, d, lo, hi))
+                if nxt is not None:
+                    q = self._round(x + nxt[0] * d).tolist()
+                    extend.append((stored, [nxt[0], q]))
+                    points.append(q)
+        if not points:
+            return False
+        new, keys = [], set()
+        for q in points:
+            key = point_key(self.names, q)
+            if self._ev(q) is None and key not in keys:
+                new.append(q)
+                keys.add(key)
+        if self.n_evaluations + len(new) > s["settings"]["max_evaluations"]:
+            self._log(f"no profile check: {len(new)} runs would pass max_evaluations="
+                      f"{s['settings']['max_evaluations']}; the intervals rest on the FE model at the estimate")
+            return False
+        for stored, run in extend:
+            stored["runs"].append(run)
+        checks["rounds"] += 1
+        c["checks"] = checks
+        self._log(f"{reason}; {len(new)} runs at the ends of the profile intervals (round {checks['rounds']} of {rounds})")
+        s["batch"], s["pending"] = {"kind": "profile_check", "point": c["point"], "then_stop": reason}, new
+        if not new:
+            self._after_check(s["batch"])
+        return True
+
+    def _after_check(self, b) -> None:
+        """A round of profile checks done: log each end's FE rise against the threshold; where a run
+        lowers chi2 by a residual variance or more the search goes on from it (as after the probe),
+        otherwise the next round or the stop."""
+        from .profile_check import ray_end
+
+        s = self.state
+        c = s["centre"]
+        checks = c["checks"]
+        x = np.array(c["point"], float)
+        rays = self._check_rays(checks["threshold"], self._profile_model(x, *self.centre_linearisation()[1:])[0])
+        words = []
+        for ray in rays:
+            last = ray["samples"][-1][1] if ray["samples"] else None
+            status = ray_end([smp[:2] for smp in sorted(ray["samples"])])[1] if ray["samples"] else "failed"
+            words.append(f"{self.names[ray['param']]} {'upper' if ray['side'] > 0 else 'lower'} "
+                         + ("failed" if last is None else f"rho {last:.3g} ({status})"))
+        self._log("profile ends on the FE (rho = sqrt(rise / threshold)): " + ", ".join(words))
+        evs = [e for e in (self._ev(q) for q in {point_key(self.names, q): q for ray in checks["rays"]
+                                                  for _, q in ray["runs"]}.values())
+               if e is not None and e["status"] == "ok"]
+        m_c, merits = self._merits_in_centre_units([e["values"] for e in evs])
+        if merits and m_c - min(merits) >= 1.0:
+            best = int(np.argmin(merits))
+            self._move_centre(evs[best]["point"], 1, f" from a profile check: chi2 {m_c:.6g} -> {merits[best]:.6g}; "
+                              "the search goes on")
+            self._record_path()
+            return self._propose()
+        return self._stop(b["then_stop"])
 
     def _after_probe(self, b) -> None:
         """The probe's runs done: stop, or, where one of them lowers chi2 by a residual variance or

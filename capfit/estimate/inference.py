@@ -94,7 +94,8 @@ def summarise(x, residual, jacobian, names, bounds, precision=None, level=0.95,
         lo_i, hi_i = np.maximum(lo_i, lo), np.minimum(hi_i, hi)
         out["linearised_interval"] = {n: [float(x[i] - half[i]), float(x[i] + half[i])] for i, n in enumerate(names)}
         out["profile"] = {"lower": prof["lower"], "material_point_runs": prof["material_point_runs"],
-                          "reference_chi2": prof["reference"]}
+                          "reference_chi2": prof["reference"], "ends": prof.get("ends"),
+                          "checked": prof.get("checked"), "checks": prof.get("checks", [])}
         half = np.maximum(x - lo_i, hi_i - x)
     out["interval"] = {n: [float(lo_i[i]), float(hi_i[i])] for i, n in enumerate(names)}
     out["interval_method"] = "profile" if profile is not None else "linearised"
@@ -156,6 +157,7 @@ def summarise(x, residual, jacobian, names, bounds, precision=None, level=0.95,
     # a map-only calibration's combination missed its truth by 3 half-widths)
     span = hi - lo
     combos = []
+    region = prof.get("region", []) if profile is not None else []
     if k > 1:
         for j in np.argsort(-lam):
             if null[j]:
@@ -166,12 +168,18 @@ def summarise(x, residual, jacobian, names, bounds, precision=None, level=0.95,
             # the terms the text leaves out are left out of the value too (a combination printed as
             # "mu = 0.0915" had a value with -0.0036 alpha in it, where mu's estimate was 0.0879)
             c = np.where(np.abs(c) < SHOWN_COEFFICIENT, 0.0, c)
-            h_stat = tq * (np.sqrt(max(float(c @ cov @ c), 0.0)) if finite.all() else np.sqrt(s2 / lam[j]) / abs(v[lead]))
+            h_lin = tq * (np.sqrt(max(float(c @ cov @ c), 0.0)) if finite.all() else np.sqrt(s2 / lam[j]) / abs(v[lead]))
+            # points of the 95 % confidence region that the FE runs at the profiles' ends found
+            # (:mod:`.profile_check`): the combination's interval holds its value at each of them, and
+            # where the merit is not quadratic that reaches past the linearised half-width (on the ring
+            # at R 0.45, alpha 0.03 the linearised one missed the truth by two half-widths)
+            h_stat = max([h_lin] + [abs(float(c @ (np.asarray(e, float) - x))) for e in region])
             h_sys = abs(float(c @ sys_signed))
             h = float(np.hypot(h_stat, h_sys))
             value = float(c @ x)
             combos.append({"coefficients": dict(zip(names, c.tolist())), "value": value,
                            "half_width_95": h, "statistical_half_width": float(h_stat),
+                           "linearised_half_width": float(h_lin),
                            "text": _combination_text(names, c, value, h)})
     out["determined"] = combos
     if offset_info is not None:

@@ -204,7 +204,8 @@ def profile_intervals(x, r_fe, J_fe, bounds, threshold, wald_half, slope_jacobia
     curvature: (g (k,), c (n,), a), the FE blocks' second-order term along g (see above), measured at
     the distances +-a (coded) and continued linearly beyond them, or None;
     exact_sensitive (k,) bool: the parameters the exact block depends on (default all).
-    Returns {'interval': [(lo, hi)]*k, 'at_bound': [(bool, bool)]*k, 'reference': S(x),
+    Returns {'interval': [(lo, hi)]*k, 'at_bound': [(bool, bool)]*k, 'ends': [(theta_lo, theta_hi)]*k
+    (the profile's minimiser at each end, None at a bound), 'reference': S(x),
     'lower': None or {'chi2': S, 'point': theta}, 'material_point_runs': int, 'curvature': whether
     the FE blocks' curvature was given}.
     """
@@ -213,23 +214,25 @@ def profile_intervals(x, r_fe, J_fe, bounds, threshold, wald_half, slope_jacobia
     s_ref = float(r0 @ r0)
     k = m.x.size
     Js = np.asarray(slope_jacobian, float).reshape(-1, k)
-    out_int, out_bound = [], []
+    out_int, out_bound, out_ends = [], [], []
     for i in range(k):
         free = [j for j in range(k) if j != i]
         # the linear model's path of the others along theta_i: d theta_F / d theta_i
         if free:
             slope = -np.linalg.lstsq(Js[:, free], Js[:, i], rcond=None)[0]
-        ends, hits = [], []
+        ends, hits, where = [], [], []
         for side in (-1.0, 1.0):
             limit = m.lo[i] if side < 0 else m.hi[i]
             room = abs(limit - m.x[i])
             w = wald_half[i] if np.isfinite(wald_half[i]) and wald_half[i] > 0 else 0.25 * (m.hi[i] - m.lo[i])
+            minimiser = {}
 
             def at(t):
                 guess = m.x.copy()
                 if free:
                     guess[free] = np.clip(m.x[free] + slope * side * t, m.lo[free], m.hi[free])
                 s, theta = m.profile(i, m.x[i] + side * t, guess)
+                minimiser[t] = theta
                 if s < s_ref - LOWER_BY and (m.lower is None or s < m.lower[0]):
                     m.lower = (s, theta)
                 return np.sqrt(max(s - s_ref, 0.0)) - np.sqrt(threshold)
@@ -238,11 +241,14 @@ def profile_intervals(x, r_fe, J_fe, bounds, threshold, wald_half, slope_jacobia
             if found is None:       # no crossing before the bound (or within MAX_POINTS: taken as the bound)
                 ends.append(float(limit))
                 hits.append(True)
+                where.append(None)
             else:
                 ends.append(m.x[i] + side * found)
                 hits.append(False)
+                where.append([float(v) for v in minimiser[found]])
         out_int.append((float(ends[0]), float(ends[1])))
         out_bound.append((hits[0], hits[1]))
+        out_ends.append((where[0], where[1]))
     lower = None if m.lower is None else {"chi2": float(m.lower[0]), "point": m.lower[1].tolist()}
-    return {"interval": out_int, "at_bound": out_bound, "reference": s_ref, "lower": lower,
+    return {"interval": out_int, "at_bound": out_bound, "ends": out_ends, "reference": s_ref, "lower": lower,
             "material_point_runs": m.calls, "curvature": curvature is not None}

@@ -94,6 +94,32 @@ def _advice(name, summ) -> str:
             "interval each candidate measurement would give (docs/identifiability.md)")
 
 
+def interval_end_checks(names, profile) -> dict:
+    """{name: {'lower': how, 'upper': how}}: what each end of the profile interval rests on (the FE
+    runs at the ends, :mod:`.profile_check`); {} without a profile."""
+    if not profile or profile.get("ends") is None:
+        return {}
+    runs = {(c["param"], c["side"]): c for c in profile.get("checks", [])}
+    words = {"confirmed": "confirmed by", "bracketed": "bracketed by", "bracketed wide": "bracketed (outer end) by",
+             "extrapolated": "extrapolated beyond", "failed": "failed: its FE runs failed"}
+    out = {}
+    for i, n in enumerate(names):
+        out[n] = {}
+        for j, side in enumerate(("lower", "upper")):
+            c = runs.get((i, -1 if j == 0 else 1))
+            if c is not None:
+                how = words[c["status"]] + ("" if c["status"] == "failed" else
+                                            f" {c['runs']} FE run{'s' if c['runs'] != 1 else ''}")
+            elif profile["ends"][i][j] is None:
+                how = "at the bound"
+            elif profile["checked"][i][j]:
+                how = "near the estimate (the difference runs)"
+            else:
+                how = "not checked"
+            out[n][side] = how
+    return out
+
+
 def reported_search(opt: GaussNewton, fine: GaussNewton | None = None) -> GaussNewton:
     """The search whose estimate is reported: the mesh check's refined search where it and the search
     both have an estimate, else the search.  The workflow starts the verification run from it
@@ -146,6 +172,12 @@ def calibration_entries(opt: GaussNewton, precision=None, fine: GaussNewton | No
                         f"at {dict(zip(opt.names, lower['point']))}: the search may have ended in a local minimum; "
                         "start it there (calibration.parameters.<name>.start) to check")
     determined = [c["text"] for c in summ.get("determined", [])]
+    ends = interval_end_checks(opt.names, summ.get("profile"))
+    for n, sides in ends.items():
+        for side, how in sides.items():
+            if how.startswith(("extrapolated", "not checked", "failed")):
+                warnings.append(f"the {side} end of {n}'s 95 % interval rests on the FE expanded at the estimate "
+                                f"({how}): more rounds of calibration.profile_checks (or max_evaluations) run it")
     params = {}
     for n in opt.names:
         x = summ["estimate"][n] if "estimate" in summ else None
@@ -159,6 +191,8 @@ def calibration_entries(opt: GaussNewton, precision=None, fine: GaussNewton | No
             entry["linearised_interval_95"] = summ["linearised_interval"][n]
         if "discretisation" in summ:
             entry["discretisation_95"] = summ["discretisation"]["half_width_95"][n]
+        if n in ends:
+            entry["interval_ends"] = ends[n]
         if not entry["identifiable"]:
             entry["reason"] = summ.get("reason", {}).get(n)
             entry["advice"] = (determined[0] + "; " if determined else "") + _advice(n, summ)

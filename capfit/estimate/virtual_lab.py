@@ -133,6 +133,7 @@ def calibrate(model, measurement, parameters: dict, start: dict, precision=None,
     def search(m, x0, sens=None, **extra):
         opt = GaussNewton.create(parameters, x0, measurement, lab=lab, press=press, sensitivities=sens,
                                  **{**settings, **extra})
+        opt.lab_model = lab_values if lab_tests else None      # the profile checks' material tests
         while not opt.done:
             opt.tell([evaluate(m, p) for p in opt.ask()])
         return opt

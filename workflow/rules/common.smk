@@ -419,7 +419,8 @@ def optimiser_settings(stage="search"):
     if METHOD == "gauss_newton":
         from capfit.estimate.discretisation import COARSE_SEARCH, REFINED_SEARCH
 
-        s = {k: CAL[k] for k in ("fd_step", "trust_radius", "chi2_tol", "offset", "scale") if k in CAL}
+        s = {k: CAL[k] for k in ("fd_step", "trust_radius", "chi2_tol", "offset", "scale", "profile_checks")
+             if k in CAL}
         if "max_evaluations" in CAL:
             s["max_evaluations"] = CAL["max_evaluations"]
         if MESH_CHECK:

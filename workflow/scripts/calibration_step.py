@@ -76,6 +76,8 @@ if k == 0:
         opt.abandon("mesh check not run: the search has no estimate")
 else:
     opt = load_optimiser(sm.input.state)
+if isinstance(opt, GaussNewton):
+    opt.lab_model = lab_values      # the profile checks evaluate the material tests exactly
 if k > 0 and opt.done:
     # a step past where the search stopped: one of an earlier run's longer search, which Snakemake can
     # keep in the DAG of a rerun whose search stops sooner.  It has nothing to tell: the state is

@@ -1,0 +1,142 @@
+"""FE runs at the ends of the profile-likelihood intervals.
+
+The profiles (:mod:`.profile`) expand the FE blocks at the estimate x: linear, with the probe's
+curvature along the least determined direction.  The valley a map leaves open can bend away from
+that direction, and then the expansion misjudges the merit at an interval's end.  Measured on the
+default ring with a virtual lab at R 0.45, alpha 0.03, mu 0.19: the expansion put the truth 16 chi^2
+units above the estimate where the FE gave 0.8, and R's interval [0.208, 0.439] missed 0.45.
+
+So each end that lies away from the estimate is run by the FE.  The runs of an end lie on its ray,
+theta(s) = x + s (theta_e - x), theta_e the profile's minimiser at the end (the model's), and are
+judged by rho(s) = sqrt(rise(s) / threshold), rise the merit above the estimate's (chi^2 units),
+which is linear in s where the rise is quadratic:
+
+- rho(1) >= 1 - TOL: the model's end stands (``confirmed``).  The FE profile there, a minimum over
+  the other parameters, lies at or below the ray, so this does not show the end to be nearer, and
+  a check never narrows an interval;
+- rho(1) < 1 - TOL: the end lies further out.  The next run goes to the secant's crossing (at most
+  GROWTH times further, inside the bounds); the end is where rho crosses 1 between two runs
+  (``bracketed``; where the outer one is far past the threshold, rho turns up steeply between
+  them, and the bracket is halved by one more run, its outer end taken: ``bracketed wide``), or,
+  when the rounds run out first, the secant's extrapolation beyond the last run, the farther of the
+  two secants (``extrapolated``), clipped at the parameter's bounds.
+
+The rise at a run is not its own merit but the profile's estimated from it: the run's FE residual
+with the other parameters moved to their box-constrained least-squares optimum on the estimate's
+Jacobian (a Gauss-Newton step about the run), and the next run lies on the line from the estimate
+through that point, so that the runs follow the valley where it bends.
+
+A check run that lowers the merit by a residual variance or more moves the search (as the probe's
+do, :mod:`.gauss_newton`).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+#: rho within this of 1 confirms an end (a rise of 81 % of the threshold or more)
+TOL = 0.1
+#: a ray's next run at most this many times as far out as its last
+GROWTH = 3.0
+#: a profile end this close to the estimate (coded units, Euclidean) is not run: within five
+#: difference steps the expansion is what the difference runs measured
+NEAR_ESTIMATE = 0.05
+#: an evaluation this close to an end (coded units) stands for its run
+NEAR_RUN = 0.02
+
+
+def rho(rise: float, threshold: float) -> float:
+    return math.sqrt(max(rise, 0.0) / threshold)
+
+
+def ray_end(samples) -> tuple[float, str, int]:
+    """(s_end, status, anchor) of a ray's runs [(s, rho)] sorted by s (s > 0): see the module text;
+    anchor: the index of the run inside the interval nearest the end (-1: none), whose profile
+    point sets the line the end lies on."""
+    pts = [(0.0, 0.0)] + list(samples)
+    for j in range(1, len(pts)):
+        (sa, ra), (sb, rb) = pts[j - 1], pts[j]
+        if rb >= 1.0 - TOL:
+            if j == 1:                  # the first run, at the model's end, is at the threshold or past it
+                return sb, "confirmed", -1
+            if rb <= 1.0 + 2 * TOL:
+                return sa + (1.0 - ra) * (sb - sa) / (rb - ra), "bracketed", j - 2
+            # far past the threshold: a secant across the bracket would put the end too near where
+            # rho turns up steeply (a bound, a test changing surfaces); its outer end is the safe side
+            return sb, "bracketed wide", j - 2
+    (s0, r0), (s1, r1) = pts[-2], pts[-1]
+    ends = [s1 / r1 if r1 > 0 else math.inf]
+    ends.append(s1 + (1.0 - r1) * (s1 - s0) / (r1 - r0) if r1 > r0 else math.inf)
+    return max(ends), "extrapolated", len(samples) - 1
+
+
+def box_reach(x, direction, lo, hi) -> float:
+    """The largest s with x + s direction inside [lo, hi] (inf along no direction)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(direction > 0, (hi - x) / direction, np.where(direction < 0, (lo - x) / direction, np.inf))
+    return float(np.min(t))
+
+
+def next_run(samples, reach: float) -> tuple[float, int] | None:
+    """(s, anchor) of a ray's next run, or None where its end is settled (or its last run is at the
+    bounds): past the last run by the secant (at most GROWTH times as far), or the middle of a
+    wide bracket; ``reach``: the bounds' s along the anchor's line."""
+    s_end, status, anchor = ray_end(samples)
+    if status == "bracketed wide":
+        sa, sb = samples[anchor][0], s_end
+        return (0.5 * (sa + sb), anchor) if sb - sa > 0.02 * sb else None
+    if status != "extrapolated":
+        return None
+    s_last = samples[-1][0]
+    if s_last >= reach * (1.0 - 1e-9):
+        return None
+    return min(s_end, GROWTH * s_last, reach), anchor
+
+
+def widen(prof: dict, rays, x, lo, hi) -> dict:
+    """The profile's answer (:func:`.profile.profile_intervals`) with each checked end moved out to
+    where its FE runs put it (never in).  rays: [{'param': i, 'side': -1 | 1, 'direction': (k,) the
+    first run's displacement from x, 'samples': [(s, rho, point*)]}], s the run's displacement in
+    parameter i over direction[i], point* the run with the others at their optimum.  Adds 'checks':
+    [{'param', 'side', 'status', 'runs'}], 'checked' [[bool, bool]]*k (the end rests on FE runs:
+    confirmed or bracketed, or it lies within NEAR_ESTIMATE of x) and 'region': points (k,) inside the
+    95 % confidence region on the FE's word (the profile points of the check runs at or below the
+    threshold, bracketed ends) or the expansion's near x, where a combination's interval must reach."""
+    x, lo, hi = (np.asarray(v, float) for v in (x, lo, hi))
+    span = hi - lo
+    interval = [list(p) for p in prof["interval"]]
+    at_bound = [list(p) for p in prof["at_bound"]]
+    ends = [list(p) for p in prof["ends"]]
+    checked = [[e is None or float(np.linalg.norm((np.asarray(e) - x) / span)) <= NEAR_ESTIMATE for e in pair]
+               for pair in ends]
+    region = [e for pair, ok in zip(ends, checked) for e, c in zip(pair, ok) if e is not None and c]
+    notes = []
+    for ray in rays:
+        i, side = ray["param"], int(ray["side"])
+        j = 0 if side < 0 else 1
+        if not ray["samples"]:
+            notes.append({"param": i, "side": side, "status": "failed", "runs": 0})
+            continue
+        samples = sorted(ray["samples"])
+        s_end, status, anchor = ray_end([smp[:2] for smp in samples])
+        notes.append({"param": i, "side": side, "status": status, "runs": len(samples)})
+        checked[i][j] = status != "extrapolated"
+        region += [list(moved) for _, r, moved in samples if r <= 1.0 + TOL]
+        if status == "confirmed":
+            continue
+        s_in, _, moved = samples[anchor]
+        d = (np.asarray(moved, float) - x) / s_in        # through the profile point of the run inside
+        v = x[i] + s_end * d[i] if math.isfinite(s_end) else (hi[i] if side > 0 else lo[i])
+        if status == "bracketed":
+            region.append(np.clip(x + s_end * d, lo, hi).tolist())
+        if side * (v - interval[i][j]) <= 0:
+            continue
+        bound = hi[i] if side > 0 else lo[i]
+        if side * (v - bound) >= 0:
+            interval[i][j], at_bound[i][j], ends[i][j] = float(bound), True, None
+        else:
+            interval[i][j] = float(v)
+            ends[i][j] = np.clip(x + s_end * d, lo, hi).tolist()
+    return {**prof, "interval": [tuple(p) for p in interval], "at_bound": [tuple(p) for p in at_bound],
+            "ends": [tuple(p) for p in ends], "checked": checked, "checks": notes, "region": region}
