@@ -92,7 +92,7 @@ def test_checked_ends_reach_the_exact_profile_where_the_valley_bends():
     ray = [c for c in s1["profile"]["checks"] if c["param"] == 0 and c["side"] == 1]
     assert ray and ray[0]["runs"] >= 2 and ray[0]["status"].startswith("bracketed")
     log = "\n".join(checked.state["log"])
-    assert "runs at the ends of the profile intervals (round 1 of 3)" in log, log
+    assert "at the ends of the profile intervals (round 1 of 3)" in log, log
     assert checked.n_evaluations == plain.n_evaluations + sum(c["runs"] for c in s1["profile"]["checks"])
 
 

@@ -789,7 +789,8 @@ class GaussNewton(StateOptimiser):
             stored["runs"].append(run)
         checks["rounds"] += 1
         c["checks"] = checks
-        self._log(f"{reason}; {len(new)} runs at the ends of the profile intervals (round {checks['rounds']} of {rounds})")
+        self._log(f"{reason}; {len(new)} run{'s' if len(new) != 1 else ''} at the ends of the profile intervals "
+                  f"(round {checks['rounds']} of {rounds})")
         s["batch"], s["pending"] = {"kind": "profile_check", "point": c["point"], "then_stop": reason}, new
         if not new:
             self._after_check(s["batch"])
