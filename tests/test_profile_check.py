@@ -85,6 +85,9 @@ def test_checked_ends_reach_the_exact_profile_where_the_valley_bends():
     s0, s1 = plain.summary(), checked.summary()
     exact = exact_upper_end(checked, s1["t_quantile"] ** 2)
     half = exact - s1["estimate"]["a"]
+    print(f"a's upper end: exact profile {exact:.4f}, expansion {s0['interval']['a'][1]:.4f}, "
+          f"checked {s1['interval']['a'][1]:.4f}; b's interval: expansion {s0['interval']['b']}, "
+          f"checked {s1['interval']['b']}")
     assert s0["interval"]["a"][1] < exact - 0.1 * half          # the expansion alone misses it
     assert exact <= s1["interval"]["a"][1] <= exact + 0.1 * half
     for n in BOUNDS:
