@@ -75,6 +75,10 @@ def test_end_to_end_recovers_R(coarse):
     assert lo <= TRUE_R <= hi, R
     assert lo <= R["value"] <= hi, R
     assert R["discretisation_95"] > 2 * R["se"], R
+    # what each end of the profile interval rests on (the FE runs at the ends, or none needed)
+    assert set(R["interval_ends"]) == {"lower", "upper"}, R
+    assert all(how.startswith(("confirmed by", "bracketed", "extrapolated beyond", "at the bound", "near the estimate"))
+               for how in R["interval_ends"].values()), R
     assert cal["method"] == "gauss_newton" and cal["stopping_reason"].startswith("CONVERGED")
     # the 1.4 mm search may stop at its start (its misfit makes every step small in its own
     # variances); the search on the case's mesh does the work, plus its two runs along the least
