@@ -6,10 +6,11 @@ that direction, and then the expansion misjudges the merit at an interval's end.
 default ring with a virtual lab at R 0.45, alpha 0.03, mu 0.19: the expansion put the truth 16 chi^2
 units above the estimate where the FE gave 0.8, and R's interval [0.208, 0.439] missed 0.45.
 
-So each end that lies away from the estimate is run by the FE.  The runs of an end lie on its ray,
-theta(s) = x + s (theta_e - x), theta_e the profile's minimiser at the end (the model's), and are
-judged by rho(s) = sqrt(rise(s) / threshold), rise the merit above the estimate's (chi^2 units),
-which is linear in s where the rise is quadratic:
+So each end that lies away from the estimate is run by the FE.  An end's first run is at theta_e,
+the profile's minimiser there (the model's); s measures a run's displacement in the end's parameter
+in units of theta_e's (s = 1 at the first run).  Each run is judged by rho(s) = sqrt(rise(s) /
+threshold), rise the profile's rise above the estimate's merit (chi^2 units, below), which is
+linear in s where the rise is quadratic:
 
 - rho(1) >= 1 - TOL: the model's end stands (``confirmed``).  The FE profile there, a minimum over
   the other parameters, lies at or below the ray, so this does not show the end to be nearer, and
