@@ -92,6 +92,7 @@ def calibration_document(opt, fine, params, rounds: int, checksums, lab_model=No
     }
     if gauss_newton:
         doc["determined"] = entries["determined"]
+        doc["information"] = entries["information"]
         doc["measurement_bias"] = entries["offset"]
         for key in ("fit", "discretisation", "lab_tests", "press_record"):
             doc[key] = entries[key]

@@ -194,6 +194,31 @@ def test_lab_tests_make_confounded_parameters_identifiable_with_nominal_coverage
     assert alone["interval"]["a"][1] - alone["interval"]["a"][0] > 5 * np.median(widths)
 
 
+def test_each_blocks_share_of_the_information_and_a_lab_block_that_carries_none():
+    """calibration.yaml's `information`: per determined combination, the share each block gives
+    (summing to 1); lab values that do not move with the parameters are a warning, informative
+    ones are not."""
+    from capfit.estimate.report import calibration_entries
+
+    truth = {"a": 0.8, "b": 0.4}
+    rng = np.random.default_rng(1)
+    meas = map_model(truth)[None, :] + 0.02 + rng.normal(0, 0.01, (3, T.size))
+    lab = lab_model(truth) + rng.normal(0, 1.0, 2)
+    informative = calibration_entries(fit(meas, lab, [1.0, 1.0]))
+    for entry in informative["information"]:
+        assert sum(entry["information_share"].values()) == pytest.approx(1.0)
+    assert max(e["information_share"]["lab"] for e in informative["information"]) > 0.5
+    assert not any("carry almost no information" in w for w in informative["warnings"])
+
+    flat = GaussNewton.create(BOUNDS, {"a": 0.5, "b": 0.5}, meas, scale=False,
+                              lab={"value": [5.0, 5.0], "sigma": [1.0, 1.0], "label": ["t1", "t2"]})
+    while not flat.done:
+        flat.tell([{"sim": map_model(p).tolist(), "lab": [5.0, 5.0]} for p in flat.ask()])
+    entries = calibration_entries(flat)
+    assert all(e["information_share"]["lab"] < 1e-12 for e in entries["information"])
+    assert any("material tests (calibration.lab_tests) carry almost no information" in w for w in entries["warnings"])
+
+
 def test_lab_results_are_checked():
     meas = map_model({"a": 0.8, "b": 0.4})[None, :] + np.zeros((3, 1))
     opt = GaussNewton.create(BOUNDS, {"a": 0.5, "b": 0.5}, meas, scale=False,

@@ -261,6 +261,14 @@ class GaussNewton(StateOptimiser):
                          "residual": block.residual(values[name]).tolist()}
         out["pure_error_variance"] = obs.pure_error_var
         out["pure_error_dof"] = obs.pure_error_dof
+        # each block's share of the information along each determined combination: which data
+        # determine it (a lab test whose path ends on the shear line at both ends of a valley adds none)
+        rows = self._block_rows()
+        for combo in out.get("determined", []):
+            cvec = np.array([combo["coefficients"][n] for n in self.names], float)
+            total = float(np.sum((J @ cvec) ** 2))
+            combo["information_share"] = {b: float(np.sum((J[sl] @ cvec) ** 2)) / total if total > 0 else 0.0
+                                          for b, sl in rows.items()}
         out["stopping_reason"] = self.stopping_reason
         out["sensitivities"] = c["kind"]
         return out

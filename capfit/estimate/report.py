@@ -94,6 +94,29 @@ def _advice(name, summ) -> str:
             "interval each candidate measurement would give (docs/identifiability.md)")
 
 
+#: a measured block with less than this share of the information along every determined combination
+#: carries almost none at the estimate
+UNINFORMATIVE_SHARE = 0.02
+
+
+def uninformative_warnings(shares) -> list[str]:
+    """A warning for each block with stated noise (lab tests, press record) whose share of the
+    information is below UNINFORMATIVE_SHARE along every combination the data determine: it was
+    measured, and it tells the calibration almost nothing there."""
+    out = []
+    for name, (what, _, key) in BLOCK_WORDS.items():
+        got = [s["information_share"].get(name) for s in shares]
+        if not got or any(v is None for v in got) or max(got) >= UNINFORMATIVE_SHARE:
+            continue
+        why = ("a material test whose path ends on the shear line or the cap at every point of the interval "
+               "does not separate the parameters" if name == "lab" else
+               "the punch forces hardly move with the calibrated parameters (the wall friction moves them most)")
+        out.append(f"the {what} ({key}) carry almost no information at the estimate: at most {100 * max(got):.2g} % "
+                   f"along any combination the data determine; {why}.  `snakemake --cores 2 design` predicts what "
+                   "each candidate measurement would add (docs/identifiability.md)")
+    return out
+
+
 def interval_end_checks(names, profile) -> dict:
     """{name: {'lower': how, 'upper': how}}: what each end of the profile interval rests on (the FE
     runs at the ends, :mod:`.profile_check`); {} without a profile."""
@@ -172,6 +195,9 @@ def calibration_entries(opt: GaussNewton, precision=None, fine: GaussNewton | No
                         f"at {dict(zip(opt.names, lower['point']))}: the search may have ended in a local minimum; "
                         "start it there (calibration.parameters.<name>.start) to check")
     determined = [c["text"] for c in summ.get("determined", [])]
+    shares = [{"combination": c["text"], "information_share": c["information_share"]}
+              for c in summ.get("determined", []) if "information_share" in c]
+    warnings += uninformative_warnings(shares)
     ends = interval_end_checks(opt.names, summ.get("profile"))
     for n, sides in ends.items():
         for side, how in sides.items():
@@ -207,6 +233,7 @@ def calibration_entries(opt: GaussNewton, precision=None, fine: GaussNewton | No
     known = {"lab": _known_entries(opt, summ, "lab"), "press": _known_entries(opt, summ, "press")}
     warnings += misfit_warnings(known) + map_misfit_warnings(fit)
     return {"parameters": params, "correlation": summ.get("correlation"), "determined": determined,
+            "information": shares,
             "offset": summ.get("offset"), "fit": fit, "discretisation": summ.get("discretisation"),
             "lab_tests": known["lab"], "press_record": known["press"],
             "warnings": warnings, "estimator": opt}
