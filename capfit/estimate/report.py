@@ -181,7 +181,7 @@ def calibration_entries(opt: GaussNewton, precision=None, fine: GaussNewton | No
     if summ is None:
         params = {n: {"value": None, "interval_95": None, "identifiable": None, "bounds": [lo[n], hi[n]],
                       "reason": f"no estimate: {opt.stopping_reason}"} for n in opt.names}
-        return {"parameters": params, "correlation": None, "determined": [], "offset": None, "fit": None,
+        return {"parameters": params, "correlation": None, "determined": [], "information": [], "offset": None, "fit": None,
                 "discretisation": None, "lab_tests": None, "press_record": None, "estimator": opt,
                 "warnings": warnings + [f"no estimate: {opt.stopping_reason}"]}
     if not str(opt.stopping_reason).startswith("CONVERGED"):
