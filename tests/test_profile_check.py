@@ -3,8 +3,6 @@ along an end's line, and on an analytic map whose valley bends, intervals that r
 profile's ends where the expansion at the estimate does not."""
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
 from scipy import optimize
@@ -30,7 +28,7 @@ def test_an_end_short_of_the_threshold_goes_out_by_the_secant_and_is_then_bracke
     assert next_run([(1.0, 0.5)], reach=5.0) == (2.0, 0)
     assert next_run([(1.0, 0.1)], reach=5.0) == (GROWTH, 0)     # at most GROWTH times as far
     assert next_run([(1.0, 0.1)], reach=1.5) == (1.5, 0)        # inside the bounds
-    assert next_run([(1.5, 0.1)], reach=1.5) is None            # the last run is at the bounds
+    assert next_run([(1.5, 0.1)], reach=1.5) is None            # the last run is at the bound
     s, status, anchor = ray_end([(1.0, 0.5), (2.2, 1.1)])
     assert status == "bracketed" and anchor == 0 and s == pytest.approx(1.0 + 0.5 * 1.2 / 0.6)
     # far past the threshold: the outer end, and one more run halves the bracket
@@ -41,7 +39,9 @@ def test_an_end_short_of_the_threshold_goes_out_by_the_secant_and_is_then_bracke
     # the farther of the two secants where both runs are inside
     s, status, _ = ray_end([(1.0, 0.2), (2.0, 0.8)])
     assert status == "extrapolated" and s == pytest.approx(max(2.0 / 0.8, 2.0 + 0.2 / 0.6))
-    assert ray_end([(1.0, 0.0)])[0] == math.inf
+    assert ray_end([(1.0, 0.0)])[:2] == (GROWTH, "extrapolated")      # no further than the next run would go
+    # a run at the parameter's own bound, still inside: the interval reaches the bound
+    assert ray_end([(1.0, 0.5), (1.8, 0.6)], reach=1.8)[:2] == (1.8, "at the bound")
 
 
 def bent(p, C=1.0, W=0.01):

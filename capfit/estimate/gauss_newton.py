@@ -117,6 +117,11 @@ class GaussNewton(StateOptimiser):
             raise ValueError(f"trust_radius must be in (fd_step, 1], got {s['trust_radius']}")
         if not s["chi2_tol"] > 0:
             raise ValueError(f"chi2_tol must be > 0, got {s['chi2_tol']}")
+        checks = s["profile_checks"]
+        if (isinstance(checks, bool) or not isinstance(checks, (int, float)) or not float(checks).is_integer()
+                or not 0 <= checks <= 6):
+            raise ValueError(f"profile_checks must be a whole number of rounds in [0, 6], got {checks!r}")
+        s["profile_checks"] = int(checks)
         if s["max_evaluations"] is None:
             s["max_evaluations"] = default_max_evaluations(len(names))
         obs = MapObservable(measurement, offset=s["offset"], scale=s["scale"])   # validates it
@@ -277,19 +282,8 @@ class GaussNewton(StateOptimiser):
         """The profile-likelihood callable of :func:`.inference.summarise` at the centre x."""
         from .profile import profile_intervals
 
-        blocks = self.known_observables()
         lo, hi = self._bounds
-        rows = np.ones(r.size, bool)
-        exact = None
-        if lab_model is not None and "lab" in blocks:
-            rows[self._block_rows()["lab"]] = False
-            lab, names = blocks["lab"], self.names
-
-            def exact(theta):
-                sim = lab_model(dict(zip(names, (float(v) for v in theta))))
-                return None if sim is None else lab.residual(sim)
-
-        sensitive = np.any(J[~rows] != 0.0, axis=0) if exact is not None else None
+        rows, exact, sensitive = self._exact_block(r.size, J, lab_model)
         J, curvature = self._profile_model(x, r, J)
         if curvature is not None:
             curvature = (curvature[0], curvature[1][rows], curvature[2])
@@ -300,8 +294,24 @@ class GaussNewton(StateOptimiser):
             out = profile_intervals(np.asarray(x, float), r[rows], J[rows], list(zip(lo, hi)), threshold,
                                     np.asarray(wald_half, float), J, exact=exact, curvature=curvature,
                                     exact_sensitive=sensitive)
-            return widen(out, self._check_rays(threshold, J), x, lo, hi)
+            return widen(out, self._check_rays(threshold, J, lab_model), x, lo, hi)
         return run
+
+    def _exact_block(self, n, J, lab_model):
+        """(rows (n,) bool: the stacked rows expanded, exact: theta -> the lab block's residual or
+        None, sensitive (k,) bool or None): the material tests evaluated exactly with lab_model
+        (all rows expanded without it)."""
+        blocks = self.known_observables()
+        rows = np.ones(n, bool)
+        if lab_model is None or "lab" not in blocks:
+            return rows, None, None
+        rows[self._block_rows()["lab"]] = False
+        lab, names = blocks["lab"], self.names
+
+        def exact(theta):
+            sim = lab_model(dict(zip(names, (float(v) for v in theta))))
+            return None if sim is None else lab.residual(sim)
+        return rows, exact, np.any(J[~rows] != 0.0, axis=0)
 
     def _profile_model(self, x, r, J):
         """(J', curvature): the stacked Jacobian with the probe's slope along the least determined
@@ -318,25 +328,28 @@ class GaussNewton(StateOptimiser):
         span = hi - lo
         return J + np.outer(slope - J @ (g * span * span), g), (g, c, a)
 
-    def _check_rays(self, threshold, J) -> list[dict]:
+    def _check_rays(self, threshold, J, lab_model=None) -> list[dict]:
         """The centre's profile checks (:meth:`_profile_check`), each run with its (s, rho, point*):
-        the profile's rise at the run's value of the parameter estimated from its FE residual, the
-        others moved to their least-squares optimum with the Jacobian J (n, k) (linear about the
-        run, box-constrained), and that point (:mod:`.profile_check`)."""
-        from .profile_check import rho
+        the profile's rise at the run's value of the parameter, estimated about the run -- its FE
+        residual expanded with the Jacobian J (n, k), the material tests exact (with lab_model),
+        the others moved to their optimum within TRUST_FRACTION of the run's distance from the
+        estimate and inside the bounds -- and that point (:mod:`.profile_check`)."""
+        from .profile import profile_about
+        from .profile_check import NEAR_ESTIMATE, TRUST_FRACTION, rho
 
         checks = self.state["centre"].get("checks")
         if not checks:
             return []
         lo, hi = self._bounds
+        span = hi - lo
         x = np.array(self.state["centre"]["point"], float)
         vc = self._ev(self.state["centre"]["point"])["values"]
         sd = self._map_sd(vc)[1]
         m_c = self._merit(vc, self._map_sd(vc)[0])
+        rows, exact, sensitive = self._exact_block(J.shape[0], J, lab_model)
         rays = []
         for ray in checks["rays"]:
             i, d = ray["param"], np.array(ray["direction"], float)
-            free = [j for j in range(x.size) if j != i]
             samples = []
             for _, q in ray["runs"]:
                 e = self._ev(q)
@@ -344,12 +357,10 @@ class GaussNewton(StateOptimiser):
                     continue
                 q = np.array(q, float)
                 rq = self._stacked(e["values"], sd)
-                moved = q.copy()
-                if free:
-                    sol = lsq_linear(J[:, free], -rq, bounds=(lo[free] - q[free], hi[free] - q[free]), method="bvls")
-                    rq = rq + J[:, free] @ sol.x
-                    moved[free] = q[free] + sol.x
-                samples.append(((q[i] - x[i]) / d[i], rho(float(rq @ rq) - m_c, threshold), moved.tolist()))
+                trust = max(NEAR_ESTIMATE, TRUST_FRACTION * float(np.linalg.norm((q - x) / span))) * span
+                bounds = list(zip(np.maximum(lo, q - trust), np.minimum(hi, q + trust)))
+                s_q, moved = profile_about(q, rq[rows], J[rows], bounds, i, exact, sensitive)
+                samples.append(((q[i] - x[i]) / d[i], rho(s_q - m_c, threshold), moved.tolist()))
             rays.append({**ray, "samples": samples})
         return rays
 
@@ -732,7 +743,7 @@ class GaussNewton(StateOptimiser):
         ``profile_checks`` rounds at one centre: the first at each end away from the estimate, the
         next further out along the ends whose FE rise fell short of the threshold.  Returns whether a
         batch was queued (or handled)."""
-        from .profile_check import NEAR_ESTIMATE, NEAR_RUN, box_reach, next_run, ray_end
+        from .profile_check import NEAR_ESTIMATE, NEAR_RUN, bound_reach, next_run
 
         s = self.state
         c = s["centre"]
@@ -764,21 +775,27 @@ class GaussNewton(StateOptimiser):
                     checks["rays"].append({"param": i, "side": side, "direction": (q - x).tolist(),
                                            "runs": [[1.0, q.tolist()]]})
             points = [ray["runs"][0][1] for ray in checks["rays"]]
+            if prof.get("lower") is not None:
+                # a point the expansion puts below the estimate: the FE says whether the search goes on
+                q = self._round(np.array(prof["lower"]["point"], float)).tolist()
+                checks["lower"] = q
+                points.append(q)
         else:
             points = []
             J = self._profile_model(x, *self.centre_linearisation()[1:])[0]
-            for stored, ray in zip(checks["rays"], self._check_rays(checks["threshold"], J)):
+            for stored, ray in zip(checks["rays"], self._check_rays(checks["threshold"], J, self.lab_model)):
                 if not ray["samples"]:
                     continue
-                # along the line from the estimate through the profile point of the run nearest the
-                # end inside the interval
                 samples = sorted(ray["samples"])
-                anchor = ray_end([smp[:2] for smp in samples])[2]
-                s_in, _, moved = samples[anchor]
-                d = (np.array(moved, float) - x) / s_in
-                nxt = next_run([smp[:2] for smp in samples], box_reach(x, d, lo, hi))
+                i = ray["param"]
+                nxt = next_run([smp[:2] for smp in samples],
+                               bound_reach(x, np.array(ray["direction"], float), i, lo, hi))
                 if nxt is not None:
-                    q = self._round(x + nxt[0] * d).tolist()
+                    # along the line from the estimate through the profile point of the run nearest
+                    # the end inside the interval, clipped to the bounds
+                    s_in, _, moved = samples[nxt[1]]
+                    d = (np.array(moved, float) - x) / s_in
+                    q = self._round(np.clip(x + nxt[0] * d, lo, hi)).tolist()
                     extend.append((stored, [nxt[0], q]))
                     points.append(q)
         if not points:
@@ -808,22 +825,25 @@ class GaussNewton(StateOptimiser):
         """A round of profile checks done: log each end's FE rise against the threshold; where a run
         lowers chi2 by a residual variance or more the search goes on from it (as after the probe),
         otherwise the next round or the stop."""
-        from .profile_check import ray_end
+        from .profile_check import bound_reach, ray_end
 
         s = self.state
         c = s["centre"]
         checks = c["checks"]
         x = np.array(c["point"], float)
-        rays = self._check_rays(checks["threshold"], self._profile_model(x, *self.centre_linearisation()[1:])[0])
+        lo, hi = self._bounds
+        rays = self._check_rays(checks["threshold"], self._profile_model(x, *self.centre_linearisation()[1:])[0],
+                                self.lab_model)
         words = []
         for ray in rays:
             last = ray["samples"][-1][1] if ray["samples"] else None
-            status = ray_end([smp[:2] for smp in sorted(ray["samples"])])[1] if ray["samples"] else "failed"
+            reach = bound_reach(x, np.array(ray["direction"], float), ray["param"], lo, hi)
+            status = ray_end([smp[:2] for smp in sorted(ray["samples"])], reach)[1] if ray["samples"] else "failed"
             words.append(f"{self.names[ray['param']]} {'upper' if ray['side'] > 0 else 'lower'} "
                          + ("failed" if last is None else f"rho {last:.3g} ({status})"))
         self._log("profile ends on the FE (rho = sqrt(rise / threshold)): " + ", ".join(words))
-        evs = [e for e in (self._ev(q) for q in {point_key(self.names, q): q for ray in checks["rays"]
-                                                  for _, q in ray["runs"]}.values())
+        runs = [q for ray in checks["rays"] for _, q in ray["runs"]] + ([checks["lower"]] if checks.get("lower") else [])
+        evs = [e for e in (self._ev(q) for q in {point_key(self.names, q): q for q in runs}.values())
                if e is not None and e["status"] == "ok"]
         m_c, merits = self._merits_in_centre_units([e["values"] for e in evs])
         if merits and m_c - min(merits) >= 1.0:

@@ -87,6 +87,7 @@ def summarise(x, residual, jacobian, names, bounds, precision=None, level=0.95,
         prof = profile(tq ** 2, half_stat)
         p_lo = np.array([a for a, _ in prof["interval"]], float)
         p_hi = np.array([b for _, b in prof["interval"]], float)
+        out["profile_interval"] = {n: [float(p_lo[i]), float(p_hi[i])] for i, n in enumerate(names)}
         lo_i = x - np.sqrt((x - p_lo) ** 2 + sys_half ** 2)
         hi_i = x + np.sqrt((p_hi - x) ** 2 + sys_half ** 2)
         # the profile ran to a bound, or the allowance carries the interval past one: cut there

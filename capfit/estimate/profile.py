@@ -142,6 +142,14 @@ class _Merit:
         return s, theta
 
 
+def profile_about(theta, r_fe, J_fe, bounds, i, exact=None, exact_sensitive=None):
+    """(S, theta*): the merit minimised over the parameters other than i within ``bounds``, the FE
+    blocks expanded about the run at theta (its residual r_fe (n,), the sensitivities J_fe (n, k))
+    and the exact block evaluated there (:mod:`.profile_check`)."""
+    m = _Merit(theta, r_fe, J_fe, bounds, exact, exact_sensitive=exact_sensitive)
+    return m.profile(i, float(theta[i]), np.asarray(theta, float))
+
+
 def _side(at, w, room, threshold, look_beyond=True):
     """The distance from the estimate at which a profile leaves the interval on one side, or None
     when it does not before the bound (``room`` away); at(t): sqrt(S_i - S(x)) - sqrt(threshold),

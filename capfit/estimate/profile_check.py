@@ -20,12 +20,15 @@ linear in s where the rise is quadratic:
   (``bracketed``; where the outer one is far past the threshold, rho turns up steeply between
   them, and the bracket is halved by one more run, its outer end taken: ``bracketed wide``), or,
   when the rounds run out first, the secant's extrapolation beyond the last run, the farther of the
-  two secants (``extrapolated``), clipped at the parameter's bounds.
+  two secants, at most GROWTH times as far (``extrapolated``); a run at the parameter's own bound
+  still inside says the interval reaches it (``at the bound``).  Where the line leaves the box
+  before the parameter's bound, the runs slide along the box's face.
 
-The rise at a run is not its own merit but the profile's estimated from it: the run's FE residual
-with the other parameters moved to their box-constrained least-squares optimum on the estimate's
-Jacobian (a Gauss-Newton step about the run), and the next run lies on the line from the estimate
-through that point, so that the runs follow the valley where it bends.
+The rise at a run is not its own merit but the profile's estimated from it: the other parameters
+moved to their optimum about the run (its FE residual expanded with the estimate's Jacobian, the
+material tests simulated exactly, the move within TRUST_FRACTION of the run's distance from the
+estimate and inside the bounds), and the next run lies on the line from the estimate through that
+point, so that the runs follow the valley where it bends.
 
 A check run that lowers the merit by a residual variance or more moves the search (as the probe's
 do, :mod:`.gauss_newton`).
@@ -38,23 +41,28 @@ import numpy as np
 
 #: rho within this of 1 confirms an end (a rise of 81 % of the threshold or more)
 TOL = 0.1
-#: a ray's next run at most this many times as far out as its last
+#: a ray's next run at most this many times as far out as its last, and an extrapolation no further
 GROWTH = 3.0
 #: a profile end this close to the estimate (coded units, Euclidean) is not run: within five
 #: difference steps the expansion is what the difference runs measured
 NEAR_ESTIMATE = 0.05
 #: an evaluation this close to an end (coded units) stands for its run
 NEAR_RUN = 0.02
+#: the others move about a run by at most this fraction of its distance from the estimate (coded; at
+#: least NEAR_ESTIMATE): the expansion about the run uses the estimate's Jacobian, and the material
+#: tests' paths change surfaces (a move predicted on their linearisation fell on a bound, where
+#: their exact chi2 was 600 to 7000 against 5.5)
+TRUST_FRACTION = 0.5
 
 
 def rho(rise: float, threshold: float) -> float:
     return math.sqrt(max(rise, 0.0) / threshold)
 
 
-def ray_end(samples) -> tuple[float, str, int]:
+def ray_end(samples, reach: float = math.inf) -> tuple[float, str, int]:
     """(s_end, status, anchor) of a ray's runs [(s, rho)] sorted by s (s > 0): see the module text;
-    anchor: the index of the run inside the interval nearest the end (-1: none), whose profile
-    point sets the line the end lies on."""
+    reach: the s at which the end's parameter meets its bound; anchor: the index of the run inside
+    the interval nearest the end (-1: none), whose profile point sets the line the end lies on."""
     pts = [(0.0, 0.0)] + list(samples)
     for j in range(1, len(pts)):
         (sa, ra), (sb, rb) = pts[j - 1], pts[j]
@@ -67,32 +75,35 @@ def ray_end(samples) -> tuple[float, str, int]:
             # rho turns up steeply (a bound, a test changing surfaces); its outer end is the safe side
             return sb, "bracketed wide", j - 2
     (s0, r0), (s1, r1) = pts[-2], pts[-1]
+    if s1 >= reach * (1.0 - 1e-9):
+        return reach, "at the bound", len(samples) - 1       # inside at the bound: the interval reaches it
     ends = [s1 / r1 if r1 > 0 else math.inf]
     ends.append(s1 + (1.0 - r1) * (s1 - s0) / (r1 - r0) if r1 > r0 else math.inf)
-    return max(ends), "extrapolated", len(samples) - 1
+    return min(max(ends), GROWTH * s1, reach), "extrapolated", len(samples) - 1
 
 
-def box_reach(x, direction, lo, hi) -> float:
-    """The largest s with x + s direction inside [lo, hi] (inf along no direction)."""
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = np.where(direction > 0, (hi - x) / direction, np.where(direction < 0, (lo - x) / direction, np.inf))
-    return float(np.min(t))
+def bound_reach(x, direction, i, lo, hi) -> float:
+    """The s at which x + s direction meets parameter i's bound (inf where it does not move)."""
+    d = float(direction[i])
+    if d > 0:
+        return float((hi[i] - x[i]) / d)
+    if d < 0:
+        return float((lo[i] - x[i]) / d)
+    return math.inf
 
 
 def next_run(samples, reach: float) -> tuple[float, int] | None:
-    """(s, anchor) of a ray's next run, or None where its end is settled (or its last run is at the
-    bounds): past the last run by the secant (at most GROWTH times as far), or the middle of a
-    wide bracket; ``reach``: the bounds' s along the anchor's line."""
-    s_end, status, anchor = ray_end(samples)
+    """(s, anchor) of a ray's next run, or None where its end is settled: past the last run by the
+    secant (at most GROWTH times as far, not past the end parameter's bound at ``reach``), or the
+    middle of a wide bracket.  The point lies on the anchor's line, clipped to the bounds (where the
+    line leaves the box, the runs slide along its face)."""
+    s_end, status, anchor = ray_end(samples, reach)
     if status == "bracketed wide":
         sa, sb = samples[anchor][0], s_end
         return (0.5 * (sa + sb), anchor) if sb - sa > 0.02 * sb else None
     if status != "extrapolated":
         return None
-    s_last = samples[-1][0]
-    if s_last >= reach * (1.0 - 1e-9):
-        return None
-    return min(s_end, GROWTH * s_last, reach), anchor
+    return min(s_end, GROWTH * samples[-1][0], reach), anchor
 
 
 def widen(prof: dict, rays, x, lo, hi) -> dict:
@@ -120,7 +131,8 @@ def widen(prof: dict, rays, x, lo, hi) -> dict:
             notes.append({"param": i, "side": side, "status": "failed", "runs": 0})
             continue
         samples = sorted(ray["samples"])
-        s_end, status, anchor = ray_end([smp[:2] for smp in samples])
+        d0 = np.asarray(ray["direction"], float)
+        s_end, status, anchor = ray_end([smp[:2] for smp in samples], bound_reach(x, d0, i, lo, hi))
         notes.append({"param": i, "side": side, "status": status, "runs": len(samples)})
         checked[i][j] = status != "extrapolated"
         region += [list(moved) for _, r, moved in samples if r <= 1.0 + TOL]
@@ -128,16 +140,17 @@ def widen(prof: dict, rays, x, lo, hi) -> dict:
             continue
         s_in, _, moved = samples[anchor]
         d = (np.asarray(moved, float) - x) / s_in        # through the profile point of the run inside
-        v = x[i] + s_end * d[i] if math.isfinite(s_end) else (hi[i] if side > 0 else lo[i])
-        if status == "bracketed":
-            region.append(np.clip(x + s_end * d, lo, hi).tolist())
+        point = np.clip(x + s_end * d, lo, hi)
+        if status in ("bracketed", "extrapolated"):
+            region.append(point.tolist())
+        v = float(point[i])
         if side * (v - interval[i][j]) <= 0:
             continue
         bound = hi[i] if side > 0 else lo[i]
-        if side * (v - bound) >= 0:
+        if status == "at the bound" or side * (v - bound) >= 0:
             interval[i][j], at_bound[i][j], ends[i][j] = float(bound), True, None
         else:
-            interval[i][j] = float(v)
-            ends[i][j] = np.clip(x + s_end * d, lo, hi).tolist()
+            interval[i][j] = v
+            ends[i][j] = point.tolist()
     return {**prof, "interval": [tuple(p) for p in interval], "at_bound": [tuple(p) for p in at_bound],
             "ends": [tuple(p) for p in ends], "checked": checked, "checks": notes, "region": region}

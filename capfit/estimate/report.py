@@ -124,7 +124,8 @@ def interval_end_checks(names, profile) -> dict:
         return {}
     runs = {(c["param"], c["side"]): c for c in profile.get("checks", [])}
     words = {"confirmed": "confirmed by", "bracketed": "bracketed by", "bracketed wide": "bracketed (outer end) by",
-             "extrapolated": "extrapolated beyond", "failed": "failed: its FE runs failed"}
+             "extrapolated": "extrapolated beyond", "at the bound": "at the bound, inside at",
+             "failed": "failed: its FE runs failed"}
     out = {}
     for i, n in enumerate(names):
         out[n] = {}
@@ -202,7 +203,7 @@ def calibration_entries(opt: GaussNewton, precision=None, fine: GaussNewton | No
     for n, sides in ends.items():
         for side, how in sides.items():
             if how.startswith(("extrapolated", "not checked", "failed")):
-                warnings.append(f"the {side} end of {n}'s 95 % interval rests on the FE expanded at the estimate "
+                warnings.append(f"the {side} end of {n}'s 95 % profile interval rests on no FE run at its place "
                                 f"({how}): more rounds of calibration.profile_checks (or max_evaluations) run it")
     params = {}
     for n in opt.names:
@@ -218,6 +219,8 @@ def calibration_entries(opt: GaussNewton, precision=None, fine: GaussNewton | No
         if "discretisation" in summ:
             entry["discretisation_95"] = summ["discretisation"]["half_width_95"][n]
         if n in ends:
+            # the statistical profile interval whose ends these are (interval_95 adds the allowance)
+            entry["profile_interval_95"] = summ["profile_interval"][n]
             entry["interval_ends"] = ends[n]
         if not entry["identifiable"]:
             entry["reason"] = summ.get("reason", {}).get(n)
