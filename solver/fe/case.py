@@ -190,8 +190,8 @@ class StepIncrements:
 @dataclass(frozen=True)
 class Incrementation:
     """Automatic incrementation, in fractions of the pressing step time (0..1); ``unloading`` and
-    ``ejection`` give those steps their own sizes (None: the pressing's), as each ABAQUS step has
-    its own."""
+    ``ejection`` give those steps their own sizes (None: the pressing's minimum and maximum, starting
+    at the maximum), as each ABAQUS step has its own."""
 
     initial: float = 0.01
     minimum: float = 1.0e-5
@@ -204,8 +204,12 @@ class Incrementation:
 
     def of_step(self, step: str) -> StepIncrements:
         """initial, minimum and maximum of ``step`` (pressing, unloading or ejection)."""
-        own = getattr(self, step) if step in ("unloading", "ejection") else None
-        return own or StepIncrements(self.initial, self.minimum, self.maximum)
+        if step not in ("unloading", "ejection"):
+            return StepIncrements(self.initial, self.minimum, self.maximum)
+        # a step after pressing starts at the largest increment: the unloading is nearly elastic and the
+        # ejection's push up to the die's top edge a rigid slide (ring, 0.245 mm: 4 unloading increments
+        # instead of 11, the results unchanged within the increment convergence; solve.py)
+        return getattr(self, step) or StepIncrements(self.maximum, self.minimum, self.maximum)
 
     def to_dict(self) -> dict:
         return {k: v for k, v in asdict(self).items() if v is not None}

@@ -9,7 +9,10 @@ Per increment (step time t0 -> t1, pressing is 0 -> 1):
   its ``permc_spec`` for the axisymmetric one, PARDISO or SuperLU in SymmetricMode
   for the 3-D one; docs/linear-solver.md);
 - backtracking line search: a correction that raises the largest free
-  residual is halved (at most ``LINE_SEARCH_MAX`` times);
+  residual is halved (at most ``LINE_SEARCH_MAX`` times); after pressing only one
+  that raises it more than ``LINE_SEARCH_RISE``-fold (the die exit's and the
+  unloading's corrections raise the largest residual a little on the way to
+  quadratic convergence; on the ring, halving them cost iterations);
 - convergence (ABAQUS/Standard's criteria): largest free residual <=
   ``tolerances.force`` x mean nodal force magnitude, and largest displacement
   correction <= ``tolerances.displacement`` x largest displacement increment
@@ -44,9 +47,13 @@ Process steps (``case.steps``), in step time:
   in contact; then 3 -> 4, the free part: the lower punch faces become
   frictionless supports and the part relaxes, in one increment (no punch moves).
 
-Each step has its own increment sizes (``case.increments.of_step``).  After
-pressing the predictor extrapolates only an increment whose contact/friction set
-did not change.
+Each step has its own increment sizes (``case.increments.of_step``; after
+pressing a step starts at its largest).  After pressing the predictor
+extrapolates only an increment whose contact/friction set did not change; an
+ejection increment that is not extrapolated starts from the part raised with the
+punches (they all rise by the same travel), and its contact set follows from that
+first iterate on, so that the wall nodes passing the die's top edge are released
+before the first correction.
 
 Results refer to the configuration at the end of the last step; ``steps``
 keeps a snapshot at the end of each (pressed, unloaded, ejected), and
@@ -71,6 +78,8 @@ CUTBACK = 0.25
 GROWTH = 1.5
 EASY_ITERATIONS = 4
 LINE_SEARCH_MAX = 4
+#: after pressing, a full correction is halved only if it raises the largest free residual more than this
+LINE_SEARCH_RISE = 4.0
 MAX_SET_CHANGES = 25
 #: Newton iterations during which the contact set is updated every iteration
 ACTIVE_SET_ITERATIONS = 5
@@ -303,7 +312,13 @@ class _Run:
                 # corners of the search box 1828, 1477 and 1364)
                 one_off = self.step != "pressing" and self.set_changes > 0
                 scale = 0.0 if dt_prev is None or one_off else (t1 - self.t) / dt_prev
-                iters, resid, res, x1 = self.increment(self.t, t1, scale, tol, inc.max_newton)
+                # the ejection from rest: the part rides up on the punches (ring, 0.245 mm: 21 increments / 112
+                # Newton iterations instead of 389 / 1758 when the step starts at its largest increment)
+                rise = 0.0
+                if scale == 0.0 and self.tooling.eject and not self.tooling.free:
+                    name = case.punch_names[0]
+                    rise = self.tooling.punch_z(name, t1) - self.tooling.punch_z(name, self.t)
+                iters, resid, res, x1 = self.increment(self.t, t1, scale, tol, inc.max_newton, rise)
             except _IncrementFailed as exc:
                 self.tooling.restore(snap)
                 dt = (t1 - self.t) * CUTBACK
@@ -351,9 +366,13 @@ class _Run:
             return True
         return False
 
-    def increment(self, t0, t1, scale, tol, max_newton):
+    def increment(self, t0, t1, scale, tol, max_newton, rise=0.0):
+        """One increment t0 -> t1 from the predictor x_n + scale * (last increment's displacement), every
+        node raised by ``rise`` (mm); returns (Newton iterations, residual, PointUpdate, x1)."""
         tool = self.tooling
         x1 = self.x_n + scale * self.x_prev_step
+        if rise:
+            x1[:, -1] += rise
         x_prev = du_prev = None
         r_prev = math.inf
         fixed_prev = math.inf
@@ -400,7 +419,8 @@ class _Run:
             self.fscale = fscale
             # early iterations: let the stick/slip and contact set follow the iterate (a
             # stuck wall would otherwise pin the powder while the punch moves)
-            if 2 <= n_iter <= ACTIVE_SET_ITERATIONS and set_changes < MAX_SET_CHANGES:
+            # (from the first iterate where the predictor moved the part: the ejection's rise)
+            if (1 if rise else 2) <= n_iter <= ACTIVE_SET_ITERATIONS and set_changes < MAX_SET_CHANGES:
                 if tool.update_active_set(f, self.x_n, x1, t0, t1, fscale, contact=False):
                     set_changes += 1
                     r_prev, du_prev = math.inf, None
@@ -424,7 +444,8 @@ class _Run:
                 raise _IncrementFailed("residual is not finite (NaN)")
             # backtracking line search on the free residual
             # (only for corrections that moved no prescribed dof: those residuals do not compare)
-            if du_prev is not None and fixed_prev == 0.0 and rnorm > r_prev and ls < LINE_SEARCH_MAX:
+            rise_ok = LINE_SEARCH_RISE if t0 >= 1.0 - 1e-12 and ls == 0 else 1.0
+            if du_prev is not None and fixed_prev == 0.0 and rnorm > rise_ok * r_prev and ls < LINE_SEARCH_MAX:
                 step *= 0.5
                 ls += 1
                 x1 = x_prev + step * du_prev
