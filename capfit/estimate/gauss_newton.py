@@ -294,8 +294,29 @@ class GaussNewton(StateOptimiser):
             out = profile_intervals(np.asarray(x, float), r[rows], J[rows], list(zip(lo, hi)), threshold,
                                     np.asarray(wald_half, float), J, exact=exact, curvature=curvature,
                                     exact_sensitive=sensitive)
-            return widen(out, self._check_rays(threshold, J, lab_model), x, lo, hi)
+            out = widen(out, self._check_rays(threshold, J, lab_model), x, lo, hi)
+            return self._refute_lower(out)
         return run
+
+    def _refute_lower(self, prof: dict) -> dict:
+        """The profile's answer without its ``lower`` point where the profile checks ran the FE there
+        and it is not lower than the estimate by LOWER_BY (kept as ``lower_refuted`` with both chi2)."""
+        from .profile import LOWER_BY
+
+        checks = self.state["centre"].get("checks") or {}
+        low = prof.get("lower")
+        if low is None or not checks.get("lower"):
+            return prof
+        e = self._ev(checks["lower"])
+        same = point_key(self.names, self._round(np.array(low["point"], float)).tolist()) == \
+            point_key(self.names, checks["lower"])
+        if e is None or e["status"] != "ok" or not same:
+            return prof
+        m_c, (m,) = self._merits_in_centre_units([e["values"]])
+        if m < m_c - LOWER_BY:
+            return prof
+        return {**prof, "lower": None, "lower_refuted": {"point": low["point"], "chi2_expansion": low["chi2"],
+                                                          "chi2_fe": m, "reference": m_c}}
 
     def _exact_block(self, n, J, lab_model):
         """(rows (n,) bool: the stacked rows expanded, exact: theta -> the lab block's residual or

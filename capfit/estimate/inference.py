@@ -96,7 +96,8 @@ def summarise(x, residual, jacobian, names, bounds, precision=None, level=0.95,
         out["linearised_interval"] = {n: [float(x[i] - half[i]), float(x[i] + half[i])] for i, n in enumerate(names)}
         out["profile"] = {"lower": prof["lower"], "material_point_runs": prof["material_point_runs"],
                           "reference_chi2": prof["reference"], "ends": prof.get("ends"),
-                          "checked": prof.get("checked"), "checks": prof.get("checks", [])}
+                          "checked": prof.get("checked"), "checks": prof.get("checks", []),
+                          "lower_refuted": prof.get("lower_refuted")}
         half = np.maximum(x - lo_i, hi_i - x)
     out["interval"] = {n: [float(lo_i[i]), float(hi_i[i])] for i, n in enumerate(names)}
     out["interval_method"] = "profile" if profile is not None else "linearised"
