@@ -116,7 +116,9 @@ def recover_runs(out_dir, runs_dir, dry_run: bool = False, consumers=(), plan_di
         if own is not None:     # the derived file itself cut short: made again from its run
             if not dry_run:
                 derived.unlink()
-            lines.append((str(derived), f"{derived}: {own}; {'would be' if dry_run else 'removed and'} made again"))
+            again = ("would be made again by a real run (not in this dry run's plan)" if dry_run
+                     else "removed and made again")
+            lines.append((str(derived), f"{derived}: {own}; {again}"))
             continue
         bad = []
         for result in results:
@@ -129,7 +131,9 @@ def recover_runs(out_dir, runs_dir, dry_run: bool = False, consumers=(), plan_di
                 reason, suffix = timed_out_below(result, time_limit_s), "timed_out"
             if reason is None:
                 continue
-            action = "would be recomputed (dry run)" if dry_run else "is recomputed"
+            # a dry run removes nothing, so Snakemake's plan below it cannot show these jobs
+            action = ("would be recomputed by a real run (this dry run removes nothing, so its plan does not "
+                      "list the jobs)" if dry_run else "is recomputed")
             if not dry_run and result.exists():
                 action = f"moved to {quarantine(result, suffix).name}; the run {action}"
             moved[result] = (reason, action)
