@@ -47,6 +47,7 @@ from scipy.optimize import lsq_linear
 from ..rsm.strategy import StateOptimiser, point_key
 from ..workflow_io import to_builtins
 from .observables import KnownNoiseObservable, MapObservable
+from .profile_check import ProfileChecks, widen
 
 __all__ = ["GaussNewton", "DEFAULTS", "FORMAT", "default_max_evaluations"]
 
@@ -71,7 +72,7 @@ def default_max_evaluations(k: int) -> int:
     return 8 * (k + 1)
 
 
-class GaussNewton(StateOptimiser):
+class GaussNewton(ProfileChecks, StateOptimiser):
     """Ask/tell trust-region Gauss-Newton.  Construct with :meth:`create` or :meth:`from_state`."""
 
     def __init__(self, state: dict):
@@ -289,34 +290,12 @@ class GaussNewton(StateOptimiser):
             curvature = (curvature[0], curvature[1][rows], curvature[2])
 
         def run(threshold, wald_half):
-            from .profile_check import widen
-
             out = profile_intervals(np.asarray(x, float), r[rows], J[rows], list(zip(lo, hi)), threshold,
                                     np.asarray(wald_half, float), J, exact=exact, curvature=curvature,
                                     exact_sensitive=sensitive)
             out = widen(out, self._check_rays(threshold, J, lab_model), x, lo, hi)
             return self._refute_lower(out)
         return run
-
-    def _refute_lower(self, prof: dict) -> dict:
-        """The profile's answer without its ``lower`` point where the profile checks ran the FE there
-        and it is not lower than the estimate by LOWER_BY (kept as ``lower_refuted`` with both chi2)."""
-        from .profile import LOWER_BY
-
-        checks = self.state["centre"].get("checks") or {}
-        low = prof.get("lower")
-        if low is None or not checks.get("lower"):
-            return prof
-        e = self._ev(checks["lower"])
-        same = point_key(self.names, self._round(np.array(low["point"], float)).tolist()) == \
-            point_key(self.names, checks["lower"])
-        if e is None or e["status"] != "ok" or not same:
-            return prof
-        m_c, (m,) = self._merits_in_centre_units([e["values"]])
-        if m < m_c - LOWER_BY:
-            return prof
-        return {**prof, "lower": None, "lower_refuted": {"point": low["point"], "chi2_expansion": low["chi2"],
-                                                          "chi2_fe": m, "reference": m_c}}
 
     def _exact_block(self, n, J, lab_model):
         """(rows (n,) bool: the stacked rows expanded, exact: theta -> the lab block's residual or
@@ -348,42 +327,6 @@ class GaussNewton(StateOptimiser):
         lo, hi = self._bounds
         span = hi - lo
         return J + np.outer(slope - J @ (g * span * span), g), (g, c, a)
-
-    def _check_rays(self, threshold, J, lab_model=None) -> list[dict]:
-        """The centre's profile checks (:meth:`_profile_check`), each run with its (s, rho, point*):
-        the profile's rise at the run's value of the parameter, estimated about the run -- its FE
-        residual expanded with the Jacobian J (n, k), the material tests exact (with lab_model),
-        the others moved to their optimum within TRUST_FRACTION of the run's distance from the
-        estimate and inside the bounds -- and that point (:mod:`.profile_check`)."""
-        from .profile import profile_about
-        from .profile_check import NEAR_ESTIMATE, TRUST_FRACTION, rho
-
-        checks = self.state["centre"].get("checks")
-        if not checks:
-            return []
-        lo, hi = self._bounds
-        span = hi - lo
-        x = np.array(self.state["centre"]["point"], float)
-        vc = self._ev(self.state["centre"]["point"])["values"]
-        sd = self._map_sd(vc)[1]
-        m_c = self._merit(vc, self._map_sd(vc)[0])
-        rows, exact, sensitive = self._exact_block(J.shape[0], J, lab_model)
-        rays = []
-        for ray in checks["rays"]:
-            i, d = ray["param"], np.array(ray["direction"], float)
-            samples = []
-            for _, q in ray["runs"]:
-                e = self._ev(q)
-                if e is None or e["status"] != "ok":
-                    continue
-                q = np.array(q, float)
-                rq = self._stacked(e["values"], sd)
-                trust = max(NEAR_ESTIMATE, TRUST_FRACTION * float(np.linalg.norm((q - x) / span))) * span
-                bounds = list(zip(np.maximum(lo, q - trust), np.minimum(hi, q + trust)))
-                s_q, moved = profile_about(q, rq[rows], J[rows], bounds, i, exact, sensitive)
-                samples.append(((q[i] - x[i]) / d[i], rho(s_q - m_c, threshold), moved.tolist()))
-            rays.append({**ray, "samples": samples})
-        return rays
 
     def _curvature(self, x, r):
         """(g (k,), b (n,), c (n,), a) from the probe runs: along the least determined direction the
@@ -758,122 +701,6 @@ class GaussNewton(StateOptimiser):
             return None
         s.update(done=True, stopping_reason=reason, pending=[], batch=None)
         self._log("stop: " + reason)
-
-    def _profile_check(self, reason: str) -> bool:
-        """FE runs at the ends of the profile-likelihood intervals (:mod:`.profile_check`), in up to
-        ``profile_checks`` rounds at one centre: the first at each end away from the estimate, the
-        next further out along the ends whose FE rise fell short of the threshold.  Returns whether a
-        batch was queued (or handled)."""
-        from .profile_check import NEAR_ESTIMATE, NEAR_RUN, bound_reach, next_run
-
-        s = self.state
-        c = s["centre"]
-        rounds = s["settings"].get("profile_checks", 0)
-        if not rounds or c is None or not reason.startswith(("CONVERGED", "NO_DECREASE")):
-            return False
-        checks = c.get("checks")
-        if checks is not None and checks["rounds"] >= rounds:
-            return False
-        lo, hi = self._bounds
-        span = hi - lo
-        x = np.array(c["point"], float)
-        extend = []         # (ray, run) of a later round, recorded once the round is queued
-        if checks is None:
-            summ = self.summary(lab_model=self.lab_model)
-            prof = (summ or {}).get("profile")
-            if prof is None or prof.get("ends") is None:
-                return False
-            ok = [e for e in self.state["evaluations"] if e["status"] == "ok"]
-            checks = {"threshold": summ["t_quantile"] ** 2, "rounds": 0, "rays": []}
-            for i, pair in enumerate(prof["ends"]):
-                for side, end in zip((-1, 1), pair):
-                    if end is None or np.linalg.norm((np.array(end) - x) / span) <= NEAR_ESTIMATE:
-                        continue            # at a bound, or where the difference runs measured the model
-                    q = self._round(np.array(end, float))
-                    near = min(ok, key=lambda e: np.linalg.norm((np.array(e["point"]) - q) / span))
-                    if np.linalg.norm((np.array(near["point"]) - q) / span) <= NEAR_RUN:
-                        q = np.array(near["point"], float)      # an evaluation there stands for the run
-                    checks["rays"].append({"param": i, "side": side, "direction": (q - x).tolist(),
-                                           "runs": [[1.0, q.tolist()]]})
-            points = [ray["runs"][0][1] for ray in checks["rays"]]
-            if prof.get("lower") is not None:
-                # a point the expansion puts below the estimate: the FE says whether the search goes on
-                q = self._round(np.array(prof["lower"]["point"], float)).tolist()
-                checks["lower"] = q
-                points.append(q)
-        else:
-            points = []
-            J = self._profile_model(x, *self.centre_linearisation()[1:])[0]
-            for stored, ray in zip(checks["rays"], self._check_rays(checks["threshold"], J, self.lab_model)):
-                if not ray["samples"]:
-                    continue
-                samples = sorted(ray["samples"])
-                i = ray["param"]
-                nxt = next_run([smp[:2] for smp in samples],
-                               bound_reach(x, np.array(ray["direction"], float), i, lo, hi))
-                if nxt is not None:
-                    # along the line from the estimate through the profile point of the run nearest
-                    # the end inside the interval, clipped to the bounds
-                    s_in, _, moved = samples[nxt[1]]
-                    d = (np.array(moved, float) - x) / s_in
-                    q = self._round(np.clip(x + nxt[0] * d, lo, hi)).tolist()
-                    extend.append((stored, [nxt[0], q]))
-                    points.append(q)
-        if not points:
-            return False
-        new, keys = [], set()
-        for q in points:
-            key = point_key(self.names, q)
-            if self._ev(q) is None and key not in keys:
-                new.append(q)
-                keys.add(key)
-        if self.n_evaluations + len(new) > s["settings"]["max_evaluations"]:
-            self._log(f"no profile check: {len(new)} runs would pass max_evaluations="
-                      f"{s['settings']['max_evaluations']}; the intervals rest on the FE model at the estimate")
-            return False
-        for stored, run in extend:
-            stored["runs"].append(run)
-        checks["rounds"] += 1
-        c["checks"] = checks
-        self._log(f"{reason}; {len(new)} run{'s' if len(new) != 1 else ''} at the ends of the profile intervals "
-                  f"(round {checks['rounds']} of {rounds})")
-        s["batch"], s["pending"] = {"kind": "profile_check", "point": c["point"], "then_stop": reason}, new
-        if not new:
-            self._after_check(s["batch"])
-        return True
-
-    def _after_check(self, b) -> None:
-        """A round of profile checks done: log each end's FE rise against the threshold; where a run
-        lowers chi2 by a residual variance or more the search goes on from it (as after the probe),
-        otherwise the next round or the stop."""
-        from .profile_check import bound_reach, ray_end
-
-        s = self.state
-        c = s["centre"]
-        checks = c["checks"]
-        x = np.array(c["point"], float)
-        lo, hi = self._bounds
-        rays = self._check_rays(checks["threshold"], self._profile_model(x, *self.centre_linearisation()[1:])[0],
-                                self.lab_model)
-        words = []
-        for ray in rays:
-            last = ray["samples"][-1][1] if ray["samples"] else None
-            reach = bound_reach(x, np.array(ray["direction"], float), ray["param"], lo, hi)
-            status = ray_end([smp[:2] for smp in sorted(ray["samples"])], reach)[1] if ray["samples"] else "failed"
-            words.append(f"{self.names[ray['param']]} {'upper' if ray['side'] > 0 else 'lower'} "
-                         + ("failed" if last is None else f"rho {last:.3g} ({status})"))
-        self._log("profile ends on the FE (rho = sqrt(rise / threshold)): " + ", ".join(words))
-        runs = [q for ray in checks["rays"] for _, q in ray["runs"]] + ([checks["lower"]] if checks.get("lower") else [])
-        evs = [e for e in (self._ev(q) for q in {point_key(self.names, q): q for q in runs}.values())
-               if e is not None and e["status"] == "ok"]
-        m_c, merits = self._merits_in_centre_units([e["values"] for e in evs])
-        if merits and m_c - min(merits) >= 1.0:
-            best = int(np.argmin(merits))
-            self._move_centre(evs[best]["point"], 1, f" from a profile check: chi2 {m_c:.6g} -> {merits[best]:.6g}; "
-                              "the search goes on")
-            self._record_path()
-            return self._propose()
-        return self._stop(b["then_stop"])
 
     def _after_probe(self, b) -> None:
         """The probe's runs done: stop, or, where one of them lowers chi2 by a residual variance or
