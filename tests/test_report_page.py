@@ -74,3 +74,19 @@ def test_a_virtual_verification_part_and_none_are_said_so(tmp_path):
     assert "virtual experiment" not in published(calibration, verification, tmp_path)
     html = published(calibration, None, tmp_path)
     assert "System Message" not in html and "names no verification part" in html, html
+
+
+def test_the_page_says_which_data_determine_each_combination(tmp_path):
+    calibration = {
+        "case": "ring", "method": "gauss_newton", "fixed": {}, "warnings": [],
+        "parameters": {"R": {"value": 0.89, "interval_95": [0.67, 1.13], "identifiable": False,
+                             "reason": "its 95 % half-width 0.235 exceeds the required precision 0.03"}},
+        "determined": ["the data determine R + 5.86 alpha = 1.435 ± 0.018"],
+        "information": [{"combination": "the data determine R + 5.86 alpha = 1.435 ± 0.018",
+                         "information_share": {"map": 0.0598, "lab": 0.9385, "press": 0.0017}}],
+        "at_best": {"r": 0.98, "ssr": 0.1, "rmse": 0.02, "bias": None, "n": 40},
+        "fe_evaluations": 8, "fe_failed": 0, "mesh_check_evaluations": 11, "stopping_reason": "CONVERGED",
+    }
+    html = published(calibration, None, tmp_path)
+    assert "System Message" not in html, html
+    assert "R + 5.86 alpha = 1.435 ± 0.018 (map 6.0 %, lab tests 93.8 %, press record 0.2 %)." in html, html
