@@ -293,7 +293,7 @@ class GaussNewton(ProfileChecks, StateOptimiser):
             out = profile_intervals(np.asarray(x, float), r[rows], J[rows], list(zip(lo, hi)), threshold,
                                     np.asarray(wald_half, float), J, exact=exact, curvature=curvature,
                                     exact_sensitive=sensitive)
-            out = widen(out, self._check_rays(threshold, J, lab_model), x, lo, hi)
+            out = widen(out, self._check_rays(threshold, lab_model), x, lo, hi)
             return self._refute_lower(out)
         return run
 

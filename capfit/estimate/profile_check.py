@@ -182,21 +182,28 @@ class ProfileChecks:
         return {**prof, "lower": None, "lower_refuted": {"point": low["point"], "chi2_expansion": low["chi2"],
                                                           "chi2_fe": m, "reference": m_c}}
 
-    def _check_rays(self, threshold, J, lab_model=None) -> list[dict]:
+    def _check_rays(self, threshold, lab_model=None) -> list[dict]:
         """The centre's profile checks (:meth:`_profile_check`), each run with its (s, rho, point*):
         the profile's rise at the run's value of the parameter, estimated about the run -- its FE
-        residual expanded with the Jacobian J (n, k), the material tests exact (with lab_model),
-        the others moved to their optimum within TRUST_FRACTION of the run's distance from the
-        estimate and inside the bounds -- and that point (:mod:`.profile_check`)."""
+        residual expanded with the profiles' Jacobian (the probe's slope in it), the material tests
+        exact (with lab_model), the others moved to their optimum within TRUST_FRACTION of the run's
+        distance from the estimate and inside the bounds -- and that point.  Memoised on the state it
+        reads: a step's check, stop and next round ask for the same rays."""
         checks = self.state["centre"].get("checks")
         if not checks:
             return []
+        key = (tuple(self.state["centre"]["point"]), self.n_evaluations, checks["rounds"],
+               sum(len(ray["runs"]) for ray in checks["rays"]), threshold, id(lab_model))
+        memo = getattr(self, "_rays_memo", None)
+        if memo is not None and memo[0] == key:
+            return memo[1]
         lo, hi = self._bounds
         span = hi - lo
-        x = np.array(self.state["centre"]["point"], float)
+        x, r, J = self.centre_linearisation()
+        J = self._profile_model(x, r, J)[0]
         vc = self._ev(self.state["centre"]["point"])["values"]
         sd = self._map_sd(vc)[1]
-        m_c = self._merit(vc, self._map_sd(vc)[0])
+        m_c = self._merits_in_centre_units([])[0]
         rows, exact, sensitive = self._exact_block(J.shape[0], J, lab_model)
         rays = []
         for ray in checks["rays"]:
@@ -213,6 +220,7 @@ class ProfileChecks:
                 s_q, moved = profile_about(q, rq[rows], J[rows], bounds, i, exact, sensitive)
                 samples.append(((q[i] - x[i]) / d[i], rho(s_q - m_c, threshold), moved.tolist()))
             rays.append({**ray, "samples": samples})
+        self._rays_memo = (key, rays)
         return rays
 
     def _profile_check(self, reason: str) -> bool:
@@ -257,8 +265,7 @@ class ProfileChecks:
                 points.append(q)
         else:
             points = []
-            J = self._profile_model(x, *self.centre_linearisation()[1:])[0]
-            for stored, ray in zip(checks["rays"], self._check_rays(checks["threshold"], J, self.lab_model)):
+            for stored, ray in zip(checks["rays"], self._check_rays(checks["threshold"], self.lab_model)):
                 if not ray["samples"]:
                     continue
                 samples = sorted(ray["samples"])
@@ -305,8 +312,7 @@ class ProfileChecks:
         checks = c["checks"]
         x = np.array(c["point"], float)
         lo, hi = self._bounds
-        rays = self._check_rays(checks["threshold"], self._profile_model(x, *self.centre_linearisation()[1:])[0],
-                                self.lab_model)
+        rays = self._check_rays(checks["threshold"], self.lab_model)
         words = []
         for ray in rays:
             last = ray["samples"][-1][1] if ray["samples"] else None
