@@ -2,6 +2,7 @@
 
     python bench/study_coverage.py [--replicates 40] [--joint] [--lab] [--press] [--mu] [--no-mesh-check]
         [--wide-truths] [--random-starts | --from-truth] [--workers 2] [--skip I] [--stop J]
+    python bench/study_coverage.py --issue-case [--replicates 20] [--workers 2]
 
 Truth run on a finer mesh (--truth-mesh, 0.175 mm) than the calibration (the coarse ring,
 0.7 mm, with the mesh check at 0.35 mm unless --no-mesh-check);
@@ -16,6 +17,10 @@ friction mu is drawn per replicate from 0.08-0.2 and calibrated too (start 0.12)
 must handle); with --random-starts, each replicate's search starts from a point drawn uniformly
 from the inner 90 % of the parameter box instead of the config's start (0.3, 0.05, 0.12); with
 --from-truth, at its truth (a miss that remains is no search failure).
+--issue-case: issue 12's held-out case instead, replicated over the noise's seeds: R = 0.62 with
+alpha fixed at 0.05, the map alone, on the default ring as the workflow searches it (0.49 mm, then
+the case's 0.245 mm; truth on 0.15 mm; the config's photos of 0.55 x 0.705 mm); prints the errors
+|R - 0.62| (median, largest, how many within 0.03) beside the coverage.
 Prints each replicate (with the chi2 of its estimate) and the coverage with its binomial 95 % range.
 """
 from __future__ import annotations
@@ -34,6 +39,9 @@ CASE = "config/tests/ring-coarse.yaml"
 LAB_PLAN = "data/ring/lab_tests_plan.csv"
 PRESS_PLAN = "data/ring/press_plan.csv"
 PLAN = PhotoPlan((7.35, 11.2), (15.5, 23.25), (0.77, 0.775))
+#: issue 12's held-out case: the default ring and photo plan, truth, search mesh, truth mesh
+ISSUE_CASE = {"case": "config/cases/ring.yaml", "plan": PhotoPlan((7.35, 11.2), (15.5, 23.25), (0.55, 0.705)),
+              "truth": {"R": 0.62, "alpha": 0.05, "mu": 0.17}, "search_mesh": 0.49, "truth_mesh": 0.15}
 BOUNDS = {"R": (0.01, 1.5), "alpha": (0.01, 0.22), "mu": (0.05, 0.35)}
 START = {"R": 0.3, "alpha": 0.05, "mu": 0.12}
 #: issue 12's efficiency goal: FE evaluations from the default start, by number of parameters
@@ -54,6 +62,8 @@ def main() -> None:
     ap.add_argument("--random-starts", action="store_true",
                     help="start each search at a point drawn from the inner 90 %% of the box (seeded)")
     ap.add_argument("--from-truth", action="store_true", help="start each search at its truth")
+    ap.add_argument("--issue-case", action="store_true",
+                    help="issue 12's case: R 0.62, alpha fixed at 0.05, the map alone, default ring")
     ap.add_argument("--workers", type=int, default=1, help="replicates run in parallel processes")
     ap.add_argument("--skip", type=int, default=0,
                     help="run only the replicates from this index on (the same draws; to extend a study)")
@@ -69,6 +79,8 @@ def main() -> None:
               for _ in range(args.replicates)]
     for t in truths:
         t["mu"] = round(float(rng.uniform(0.08, 0.2)), 3) if args.mu else 0.17
+    if args.issue_case:
+        names, truths = ["R"], [dict(ISSUE_CASE["truth"]) for _ in range(args.replicates)]
     # the starts from a stream of their own: the truths stay those of the runs without --random-starts
     start_rng = np.random.default_rng(2027)
     starts = [{n: round(float(lo + (hi - lo) * start_rng.uniform(0.05, 0.95)), 3) for n, (lo, hi) in BOUNDS.items()}
@@ -100,6 +112,10 @@ def main() -> None:
         print(f"FE runs in all (both meshes) within issue 12's goal for {len(names)} parameter(s) (<= {goal}): "
               f"{int(np.sum(totals <= goal))} of {n}, total max {int(totals.max())}"
               + ("" if START == starts[0] else " (these searches did not start at the config's start)"))
+    if args.issue_case:
+        err = np.array([r["error"]["R"] for r in results])
+        print(f"|R - {ISSUE_CASE['truth']['R']}|: median {np.median(err):.4f}, max {err.max():.4f}; within 0.03 in "
+              f"{int(np.sum(err <= 0.03))} of {n}")
     combo = [r["combination_hit"] for r in results if r["combination_hit"] is not None]
     if combo:
         print(f"coverage of the best determined combination's 95 % interval: {np.mean(combo):.3f} of "
@@ -113,21 +129,26 @@ def main() -> None:
 def replicate(job) -> dict:
     """One seeded virtual lab and its calibration; prints its line when done."""
     i, truth, start, names, args = job
-    truth_map = FEMap(CASE, PLAN, mesh_size=args.truth_mesh)
-    ds = truth_map.run(truth)
+    case, plan = (ISSUE_CASE["case"], ISSUE_CASE["plan"]) if args.issue_case else (CASE, PLAN)
+    truth_map = FEMap(case, plan, mesh_size=ISSUE_CASE["truth_mesh"] if args.issue_case else args.truth_mesh)
+    ds = truth_run(truth_map, truth)
     meas = noisy_map(truth_map.photo_map(ds), 3, 0.015, 0.005, 0.02, seed=1000 + i, porosity_error=0.03)
     fixed = {n: truth[n] for n in ("alpha", "mu") if n not in names}
-    model = FEMap(CASE, PLAN, fixed=fixed)
+    model = FEMap(case, plan, fixed=fixed)
+    fine = None if args.no_mesh_check else model.refined(2.0)
+    if args.issue_case:     # searched on the case coarsened to 0.49 mm, finished on its own mesh
+        model, fine = FEMap(case, plan, mesh_size=ISSUE_CASE["search_mesh"], fixed=fixed), model
     tests = synthesise(model.card(truth), read_lab_tests(LAB_PLAN, require_values=False),
                        seed=2000 + i) if args.lab else None
     press = synthesise_press(ds, read_press_record(PRESS_PLAN, punch_names=truth_map.case.punch_names,
                                                    require_values=False), seed=3000 + i) if args.press else None
     out = calibrate(model, meas, {n: BOUNDS[n] for n in names}, {n: start[n] for n in names},
-                    fine_model=None if args.no_mesh_check else model.refined(2.0), lab_tests=tests,
+                    fine_model=fine, lab_tests=tests,
                     press_record=press)
     res = {"hit": {}, "identifiable": {}, "evaluations": out["evaluations"],
            "refined_evaluations": out["refined_evaluations"],
-           "third_mesh_evaluations": out.get("third_mesh_evaluations", 0)}
+           "third_mesh_evaluations": out.get("third_mesh_evaluations", 0),
+           "error": {n: abs(out["estimate"][n] - truth[n]) for n in names}}
     row = []
     for n in names:
         lo, hi = out["interval"][n]
@@ -150,6 +171,18 @@ def replicate(job) -> dict:
           + f" + {out.get('third_mesh_evaluations', 0)} third mesh"
           + "".join(f"\n       not identifiable: {w}" for w in why), flush=True)
     return res
+
+
+_TRUTH_RUNS: dict = {}
+
+
+def truth_run(truth_map, truth):
+    """The truth's FE result, run once per process for each truth (the issue case's replicates share one)."""
+    key = (truth_map.case.mesh.size, tuple(sorted(truth.items())))
+    if key not in _TRUTH_RUNS:
+        _TRUTH_RUNS.clear()
+        _TRUTH_RUNS[key] = truth_map.run(truth)
+    return _TRUTH_RUNS[key]
 
 
 if __name__ == "__main__":

@@ -8,6 +8,7 @@ import pytest
 from scipy import optimize, stats
 
 from capfit.estimate import GaussNewton, MapObservable
+from capfit.estimate.gauss_newton import three_point_slope
 from capfit.estimate.inference import summarise
 
 T = np.linspace(0.0, 1.0, 40)          # "photo positions"
@@ -98,6 +99,61 @@ def test_a_central_difference_start_near_the_optimum_ends_in_one_step():
     assert opt.stopping_reason.startswith("CONVERGED")
     far_est = np.array([opt.summary()["estimate"][n] for n in "ab"])
     assert np.all(np.abs(far_est - est) < 0.1 * se)
+
+
+def test_the_three_point_slope_is_exact_on_a_quadratic_and_guarded_near_its_points():
+    """One parameter: the slope at a step's end from the start, its forward difference and the end."""
+    f = lambda x: np.array([1.0 + 2.0 * x - 3.0 * x ** 2, np.exp(x)])     # noqa: E731
+    df = lambda x: np.array([2.0 - 6.0 * x, np.exp(x)])                    # noqa: E731
+    for xs in ([0.5, 0.51, 0.62], [0.5, 0.49, 0.31], [0.5, 0.51, 0.48]):
+        slope, kind = three_point_slope(xs, [f(x) for x in xs])
+        assert kind == "three-point"
+        assert slope[0] == pytest.approx(df(xs[2])[0], rel=1e-12)        # exact for a quadratic
+        # second order: the error is f''' (x2 - x0)(x2 - x1) / 6, where the secant's (Broyden's slope
+        # in one dimension) is f'' (x2 - x0) / 2
+        lead = np.exp(xs[2]) * (xs[2] - xs[0]) * (xs[2] - xs[1]) / 6
+        assert df(xs[2])[1] - slope[1] == pytest.approx(lead, rel=0.1)
+        secant = (f(xs[2])[1] - f(xs[0])[1]) / (xs[2] - xs[0])
+        assert abs(slope[1] - df(xs[2])[1]) < 0.25 * abs(secant - df(xs[2])[1])
+    # the end within h / 2 of the difference point: the secant to the start (spacing >= h / 2)
+    xs = [0.5, 0.51, 0.512]
+    slope, kind = three_point_slope(xs, [f(x) for x in xs])
+    assert kind == "secant"
+    assert slope[0] == pytest.approx((f(0.512)[0] - f(0.5)[0]) / 0.012, rel=1e-12)
+
+
+def test_one_parameter_starts_with_a_forward_difference_and_ends_in_one_step():
+    """The refined search for one parameter (start_central): start, its forward difference and one
+    confirmed step, 3 runs instead of 2k + 2 = 4; the slope at the estimate from the three runs, so
+    that its standard error is that of a full search."""
+    truth = {"a": 1.7, "b": -0.4}
+    meas = measured(truth, seed=3)
+    bounds = {"a": BOUNDS["a"]}
+
+    def search(start, **settings):
+        opt = GaussNewton.create(bounds, start, meas, scale=False, **settings)
+        while not opt.done:
+            opt.tell([{"sim": model({"a": p["a"], "b": truth["b"]}).tolist()} for p in opt.ask()])
+        return opt
+
+    full = search({"a": 0.5})
+    est, se = full.summary()["estimate"]["a"], full.summary()["se"]["a"]
+    opt = search({"a": est + se}, start_central=True)
+    assert opt.stopping_reason.startswith("CONVERGED: one Gauss-Newton step on the start's forward difference"), \
+        opt.state["log"]
+    assert opt.n_evaluations == 3
+    assert opt.state["centre"]["kind"] == "three-point"
+    summ = opt.summary()
+    assert abs(summ["estimate"]["a"] - est) < 0.1 * se
+    assert summ["se"]["a"] == pytest.approx(se, rel=0.01)
+    # a start closer than the difference step h: the step's end within h / 2 of the start, its
+    # slope the secant to the difference point; the estimate as good (on the R-alone virtual labs
+    # such estimates agreed with those from a central start to 0.14 interval half-widths)
+    h = 0.01 * (BOUNDS["a"][1] - BOUNDS["a"][0])
+    opt = search({"a": est + 0.3 * h}, start_central=True)
+    assert opt.n_evaluations <= 4
+    assert abs(opt.summary()["estimate"]["a"] - est) < 0.1 * se
+    assert opt.summary()["se"]["a"] == pytest.approx(se, rel=0.02)
 
 
 def test_interval_coverage_at_nominal_rate():

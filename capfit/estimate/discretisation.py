@@ -6,7 +6,7 @@ shift and which no residual reveals where it looks like one.  The check runs the
 twice: on a coarse mesh (the workflow: the case's mesh coarsened by ``search_coarsening``,
 settings COARSE_SEARCH), then on the mesh ``refinement`` times finer (the case's own),
 started at the coarse estimate (settings REFINED_SEARCH: the start and its central differences
-in one batch of 2k + 1 runs, then one Gauss-Newton step, more only when the FE does not confirm
+in one batch of 2k + 1 runs, 2 for one parameter, then one Gauss-Newton step, more only when the FE does not confirm
 it), and reports the refined estimate.  Its own
 discretisation error is bounded as in Roache's grid convergence index (GCI):
 
@@ -47,7 +47,8 @@ import numpy as np
 #: sensitivities alone left R 0.5 from the truth with alpha on its bound, coarse ring, R 0.9 / alpha 0.06)
 COARSE_SEARCH = {"chi2_tol": 0.25, "central_at_estimate": False, "curvature_probe": False, "profile_checks": 0}
 #: settings of the second search, on the refined mesh: central differences at its start (the coarse
-#: estimate; the coarse mesh's sensitivities differ from the refined one's too much to step with)
+#: estimate; the coarse mesh's sensitivities differ from the refined one's too much to step with);
+#: one parameter: the forward difference, the step's run making the slope second order
 REFINED_SEARCH = {"start_central": True}
 #: observed order of the density map's mesh convergence (ring, 0.7 -> 0.0875 mm)
 ORDER = 1.0

@@ -63,6 +63,8 @@ KNOWN = ("lab", "press")
 #: largest predicted chi2 decrease (residual variances; about 2 standard errors from the optimum) of
 #: the step from a central-difference start that ends the search when the FE confirms it
 ONE_STEP_MAX = 4.0
+#: sensitivities as accurate as central differences (three-point: one parameter, :func:`three_point_slope`)
+SECOND_ORDER = ("central", "three-point")
 #: secant updates after which the sensitivities are measured again by forward differences
 MAX_SECANT_STEPS = 3
 
@@ -70,6 +72,23 @@ MAX_SECANT_STEPS = 3
 def default_max_evaluations(k: int) -> int:
     """Eight steps of k + 1 runs."""
     return 8 * (k + 1)
+
+
+def three_point_slope(x, f) -> tuple[np.ndarray, str]:
+    """The slope at x[2] of f along one parameter, from runs at x = (start, start + h, end of a
+    step) with values f (3 arrays of one shape): the derivative of their interpolating quadratic,
+    f[x2, x0] + f[x2, x1] - f[x0, x1] (error f''' (x2 - x0)(x2 - x1) / 6: second order, where the
+    secant's, Broyden's update in one dimension, is f'' (x2 - x0) / 2), where x2 lies at least h / 2
+    from both others; nearer one of them the secant to the farther (first order, its spacing at
+    least h / 2: a quotient over a shorter one would magnify the FE outputs' roughness).
+    Returns (slope, 'three-point' | 'secant')."""
+    x0, x1, x2 = (float(v) for v in x)
+    f0, f1, f2 = (np.asarray(v, float) for v in f)
+    h = abs(x1 - x0)
+    if min(abs(x2 - x0), abs(x2 - x1)) >= 0.5 * h:
+        return (f2 - f0) / (x2 - x0) + (f2 - f1) / (x2 - x1) - (f1 - f0) / (x1 - x0), "three-point"
+    far, f_far = (x0, f0) if abs(x2 - x0) > abs(x2 - x1) else (x1, f1)
+    return (f2 - f_far) / (x2 - far), "secant"
 
 
 class GaussNewton(ProfileChecks, StateOptimiser):
@@ -496,11 +515,18 @@ class GaussNewton(ProfileChecks, StateOptimiser):
     def _start(self, x) -> None:
         fd = None if "inherited" in self.state else self._offsets(x)
         back = None
+        batch = {"kind": "start", "point": x.tolist(), "fd_points": fd}
         if fd is not None and self.state["settings"]["start_central"]:
-            back = [b if b is not None and f is not None and b != f else None
-                    for f, b in zip(fd, self._offsets(x, -1.0))]
-        self._submit({"kind": "start", "point": x.tolist(), "fd_points": fd, "back_points": back},
-                     [x.tolist()] + (fd or []) + (back or []))
+            if len(x) == 1 and fd[0] is not None:
+                # one parameter: the start, its forward difference and the step's run are three points
+                # on a line, whose quadratic gives the slope at the step's end to second order
+                # (:func:`three_point_slope`); a backward run would add nothing the step does not
+                batch["one_step"] = True
+            else:
+                back = [b if b is not None and f is not None and b != f else None
+                        for f, b in zip(fd, self._offsets(x, -1.0))]
+        batch["back_points"] = back
+        self._submit(batch, [x.tolist()] + (fd or []) + (back or []))
 
     def _jacobian(self, why: str, central: bool, then_stop: str | None = None) -> None:
         """Measure the sensitivities at the centre: forward, or central differences (a refine batch,
@@ -578,6 +604,8 @@ class GaussNewton(ProfileChecks, StateOptimiser):
                         return None
                     return self._stop(f"no sensitivity of {names[sens]} at the start: difference runs failed")
             s["centre"] = {"point": b["point"], "sens": sens, "kind": kind}
+            if b.get("one_step"):
+                s["centre"]["difference_point"] = b["fd_points"][0]
             self._log(f"start {dict(zip(names, b['point']))}: wls {e0['values']['wls']:.6g}"
                       + (" (central differences)" if kind == "central" else ""))
         elif b["kind"] in ("jacobian", "refine"):
@@ -604,10 +632,12 @@ class GaussNewton(ProfileChecks, StateOptimiser):
             age = c.get("age", 0) + 1 if c["kind"] in ("secant", "inherited") else 1
             self._move_centre(b["point"], age, f": chi2 {m_c:.6g} -> {m:.6g}, rho {rho:.3f}, trust {s['trust']:.4g}",
                               promised=b["predicted"])
+            if b.get("one_step") and c["kind"] == "forward" and c.get("difference_point") is not None:
+                self._three_point_centre(c)
         self._record_path()
         if b["kind"] == "refine" and b.get("then_stop"):
             return self._polish(b["then_stop"])
-        if b["kind"] == "start" and s["centre"]["kind"] == "central":
+        if b["kind"] == "start" and (s["centre"]["kind"] == "central" or b.get("one_step")):
             return self._propose(one_step=True)
         if b["kind"] == "candidate" and b.get("final"):
             return self._stop(b["final"])
@@ -615,8 +645,10 @@ class GaussNewton(ProfileChecks, StateOptimiser):
                 b["predicted"] < 1.0 or (b["predicted"] <= ONE_STEP_MAX and 0.5 <= rho <= 2.0)):
             # a start close to the optimum (a coarse mesh's estimate): one step on central
             # differences that the FE confirmed is the one-step estimator; its sensitivities are the
-            # start's, carried along the step by the secant update
-            return self._stop(f"CONVERGED: one Gauss-Newton step on central differences from the start "
+            # start's, carried along the step by the secant update (one parameter: the three runs' slope)
+            on = ("central differences" if c["kind"] == "central"
+                  else "the start's forward difference (one parameter: the slope at the step's end from the three runs)")
+            return self._stop(f"CONVERGED: one Gauss-Newton step on {on} from the start "
                               f"(promised {b['predicted']:.3g}, gained {m_c - m:.3g} residual variances)")
         c = s["centre"]
         if b["kind"] == "candidate" and c["kind"] == "secant" and c["age"] >= MAX_SECANT_STEPS:
@@ -649,7 +681,7 @@ class GaussNewton(ProfileChecks, StateOptimiser):
         """Stop with reason, after central differences at the estimate (central_at_estimate), unless
         the estimate is one short step from central differences (:meth:`_near_central`)."""
         c = self.state["centre"]
-        if self.state["settings"]["central_at_estimate"] and c is not None and c["kind"] != "central":
+        if self.state["settings"]["central_at_estimate"] and c is not None and c["kind"] not in SECOND_ORDER:
             if self._near_central(c):
                 self._log(f"{reason}; one step of {c['promised']:.3g} residual variances from central "
                           "differences: their secant update stands for new ones")
@@ -738,6 +770,19 @@ class GaussNewton(ProfileChecks, StateOptimiser):
                        "kind": "secant", "age": age, "after": s["centre"]["kind"], "promised": promised}
         self._log(f"accepted {dict(zip(self.names, point))}{note}")
 
+    def _three_point_centre(self, start: dict) -> None:
+        """One parameter, one step from a forward-difference start: the new centre's sensitivities
+        from the three runs on the line (the start, its difference point, the centre), by
+        :func:`three_point_slope`, in place of the secant's slope at the step's midpoint."""
+        c = self.state["centre"]
+        xs = [float(start["point"][0]), float(start["difference_point"][0]), float(c["point"][0])]
+        fields = [self._fields([v]) for v in xs]
+        slope, kind = {}, "secant"
+        for k in fields[0]:
+            slope[k], kind = three_point_slope(xs, [f[k] for f in fields])
+        c.update(sens={k: np.asarray(v, float).reshape(-1, 1).tolist() for k, v in slope.items()}, kind=kind)
+        self._log(f"the slope at the centre from the start, its difference point and the centre ({kind})")
+
     def _record_path(self) -> None:
         s = self.state
         s["path"].append({"point": s["centre"]["point"], "wls": self._ev(s["centre"]["point"])["values"]["wls"],
@@ -814,7 +859,7 @@ class GaussNewton(ProfileChecks, StateOptimiser):
             why = (f"CONVERGED: the Gauss-Newton step predicts a chi2 decrease of {pred_full:.3g} residual "
                    f"variances (< chi2_tol={s['settings']['chi2_tol']})" if pred_full <= s["settings"]["chi2_tol"]
                    else "CONVERGED: the step is below the point resolution")
-            if c["kind"] != "central" and s["settings"]["central_at_estimate"]:
+            if c["kind"] not in SECOND_ORDER and s["settings"]["central_at_estimate"]:
                 return self._jacobian(why + "; checking", central=True)
             if c["kind"] in ("secant", "inherited") and s["settings"]["confirm_convergence"]:
                 return self._jacobian(why + " with secant sensitivities; checking", central=False)
