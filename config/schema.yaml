@@ -191,7 +191,7 @@ properties:
       chi2_tol: {type: number, exclusiveMinimum: 0, default: 0.01,
                  description: "gauss_newton: stop when the next step predicts a chi2 decrease below this many residual variances"}
       max_evaluations: {type: integer, minimum: 2, maximum: 500,
-                        description: "gauss_newton: most FE evaluations (default 8 steps of k + 1 runs)"}
+                        description: "gauss_newton: most FE evaluations, profile checks included (default: 8 steps of k + 1 runs for the search, and 2k runs per round of profile_checks)"}
       profile_checks:
         type: integer
         minimum: 0

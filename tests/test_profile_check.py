@@ -115,3 +115,25 @@ def test_a_combination_reaches_every_point_the_checks_found_inside_the_region():
     c = np.array([best["coefficients"][n] for n in "ab"])
     assert best["linearised_half_width"] < abs(c @ (np.array(far) - x))
     assert best["statistical_half_width"] == pytest.approx(abs(c @ (np.array(far) - x)))
+
+
+def test_the_checks_have_their_own_runs_beside_a_default_budget_the_search_used_up(monkeypatch):
+    """A search that used the whole default budget still has its ends checked: the default gives the
+    checks 2k runs per round on top; a budget given explicitly is the whole, and the log says the
+    checks did not fit."""
+    from capfit.estimate import gauss_newton
+
+    meas = bent({"a": 1.3, "b": -0.1})[None, :] + 0.03 + np.random.default_rng(5).normal(0, 0.01, (3, T.size))
+    plain = search(meas, 0)
+    monkeypatch.setattr(gauss_newton, "default_max_evaluations", lambda k: plain.n_evaluations)
+    checked = search(meas, 3)
+    assert checked.state["check_allowance"] == 2 * 2 * 3
+    assert plain.n_evaluations < checked.n_evaluations <= plain.n_evaluations + 12
+    assert "at the ends of the profile intervals (round 1 of 3)" in "\n".join(checked.state["log"])
+    given = GaussNewton.create(BOUNDS, {"a": 0.5, "b": 0.0}, meas, scale=False, profile_checks=3,
+                               max_evaluations=plain.n_evaluations)
+    while not given.done:
+        given.tell([{"sim": bent(p).tolist()} for p in given.ask()])
+    assert given.state["check_allowance"] == 0 and given.n_evaluations == plain.n_evaluations
+    assert any(line.endswith("the intervals rest on the FE model at the estimate") and "no profile check" in line
+               for line in given.state["log"]), given.state["log"]

@@ -70,7 +70,7 @@ MAX_SECANT_STEPS = 3
 
 
 def default_max_evaluations(k: int) -> int:
-    """Eight steps of k + 1 runs."""
+    """Eight steps of k + 1 runs (the search's; the profile checks get their own, see create)."""
     return 8 * (k + 1)
 
 
@@ -142,6 +142,10 @@ class GaussNewton(ProfileChecks, StateOptimiser):
                 or not 0 <= checks <= 6):
             raise ValueError(f"profile_checks must be a whole number of rounds in [0, 6], got {checks!r}")
         s["profile_checks"] = int(checks)
+        # the default budget is the search's; the profile checks' rounds get 2k runs each on top, so
+        # that a search which used most of it still has its interval ends checked (a budget given
+        # explicitly is the whole)
+        check_allowance = 2 * len(names) * s["profile_checks"] if s["max_evaluations"] is None else 0
         if s["max_evaluations"] is None:
             s["max_evaluations"] = default_max_evaluations(len(names))
         obs = MapObservable(measurement, offset=s["offset"], scale=s["scale"])   # validates it
@@ -157,7 +161,7 @@ class GaussNewton(ProfileChecks, StateOptimiser):
         state = {"format": FORMAT, "parameters": params, "start": x0, "settings": s,
                  "measurement": measured, "trust": float(s["trust_radius"]), "centre": None,
                  "batch": None, "pending": [], "evaluations": [], "path": [], "log": [], "done": False,
-                 "stopping_reason": None, "rounds": 0}
+                 "stopping_reason": None, "rounds": 0, "check_allowance": check_allowance}
         opt = cls(state)
         if sensitivities is not None:
             sens = {"sim": np.asarray(sensitivities["sim"], float).reshape(len(meas[0]), len(names)).tolist()}

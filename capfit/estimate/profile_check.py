@@ -288,9 +288,12 @@ class ProfileChecks:
             if self._ev(q) is None and key not in keys:
                 new.append(q)
                 keys.add(key)
-        if self.n_evaluations + len(new) > s["settings"]["max_evaluations"]:
+        budget = s["settings"]["max_evaluations"] + s.get("check_allowance", 0)
+        if self.n_evaluations + len(new) > budget:
             self._log(f"no profile check: {len(new)} runs would pass max_evaluations="
-                      f"{s['settings']['max_evaluations']}; the intervals rest on the FE model at the estimate")
+                      f"{s['settings']['max_evaluations']}"
+                      + (f" and the checks' {s['check_allowance']}" if s.get("check_allowance") else "")
+                      + "; the intervals rest on the FE model at the estimate")
             return False
         for stored, run in extend:
             stored["runs"].append(run)
