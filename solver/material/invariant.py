@@ -28,6 +28,9 @@ from .surfaces import cap_position, surface_terms
 
 CAP = int(Surface.CAP)
 TRANSITION = int(Surface.TRANSITION)
+#: the transition's regime code as an argument: a Python int global passed to a kernel is typed
+#: Literal[int], which compiles the callee a second time beside the int64 the other callers pass
+TRANSITION_ARG = np.int64(TRANSITION)
 
 #: the exponential law is refused within this relative distance of W (pb = 27.6 / D there)
 EV_W_MARGIN = 1.0e-12
@@ -213,11 +216,11 @@ def junction_root(ev_n, pa_n, dpa_n, p_tr, t_tr, Kb, G, d, tanb, cosb, R, alpha,
     if fe > 0.0 and fc > 0.0:
         return failed
     b = e if fe <= 0.0 else c      # e lies nearer ev_n: one crossing between it and ev_n
-    f, df, p, t, dlam = reduced_residual(TRANSITION, ev_n, pa_n, dpa_n, ev_n, p_tr, t_tr, Kb, G3, d, tanb,
+    f, df, p, t, dlam = reduced_residual(TRANSITION_ARG, ev_n, pa_n, dpa_n, ev_n, p_tr, t_tr, Kb, G3, d, tanb,
                                          cosb, R, alpha)
     if not f > 0.0:
         return failed
-    return bracketed_root(TRANSITION, ev_n, b, f, df, p, t, dlam, pa_n, dpa_n, ev_n, p_tr, t_tr, Kb, G3,
+    return bracketed_root(TRANSITION_ARG, ev_n, b, f, df, p, t, dlam, pa_n, dpa_n, ev_n, p_tr, t_tr, Kb, G3,
                           d, tanb, cosb, R, alpha, scalars, hard_x, hard_y, f_tol)
 
 
@@ -225,7 +228,7 @@ def junction_root(ev_n, pa_n, dpa_n, p_tr, t_tr, Kb, G, d, tanb, cosb, R, alpha,
 def _transition_value(ev, ev_n, p_tr, t_tr, Kb, G3, d, tanb, cosb, R, alpha, scalars, hard_x, hard_y):
     """The transition's reduced residual f (MPa) at ev_pl."""
     pb, pa, dpa = cap_position(ev, d, tanb, R, scalars, hard_x, hard_y)
-    return reduced_residual(TRANSITION, ev, pa, dpa, ev_n, p_tr, t_tr, Kb, G3, d, tanb, cosb, R, alpha)[0]
+    return reduced_residual(TRANSITION_ARG, ev, pa, dpa, ev_n, p_tr, t_tr, Kb, G3, d, tanb, cosb, R, alpha)[0]
 
 
 @njit(cache=True)
