@@ -71,7 +71,7 @@ def timed_out_below(result: Path, limit_s: float | None) -> str | None:
 
 
 def derived_damage(path: Path) -> str | None:
-    """Why a comparison (JSON) or an extraction (netCDF) cannot be read, or None (only opened)."""
+    """Why a comparison (JSON) or an extraction or mesh (netCDF) cannot be read, or None (only opened)."""
     try:
         if path.suffix == ".json":
             import json
@@ -86,6 +86,24 @@ def derived_damage(path: Path) -> str | None:
     except (OSError, RuntimeError, ValueError) as exc:
         return f"not readable ({type(exc).__name__}: {exc})"
     return None
+
+
+def damaged_meshes(runs_dir, dry_run: bool = False) -> list[str]:
+    """The case keys' meshes (``<runs_dir>/<key>/mesh.nc``) that cannot be read (cut short by a full
+    disk, say): moved aside (``mesh.nc.damaged``) unless ``dry_run``, so that rule mesh builds them
+    again before the next FE run of that key reads one; a report line each.  The mesher is
+    deterministic: the runs made on the old mesh stay valid."""
+    lines = []
+    for mesh in sorted(Path(runs_dir).glob("*/mesh.nc")):
+        why = derived_damage(mesh)
+        if why is None:
+            continue
+        if dry_run:
+            lines.append(f"mesh {mesh}: damaged, {why}; would be built again")
+        else:
+            moved = quarantine(mesh)
+            lines.append(f"mesh {mesh}: damaged, {why}; moved to {moved.name}, built again for the next run of its key")
+    return lines
 
 
 def recover_runs(out_dir, runs_dir, dry_run: bool = False, consumers=(), plan_dirs=(),

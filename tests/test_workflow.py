@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import xarray as xr
 import yaml
 from report_browser import BrowserUnavailable, ensure_browser, headless_chromium
 from workflow_helpers import CONFIG, ROOT, RUN_TIMEOUT, executed, results, rules_run, snakemake, snakemake_cmd, workdir
@@ -218,6 +219,38 @@ def test_a_missing_optimiser_step_makes_the_record_again(coarse, tmp_path):
     cal = yaml.safe_load((copy / "results/coarse/calibration.yaml").read_text())
     assert cal["precision"] == {"R": 0.25}
     # the same estimate from the same runs
+    first = yaml.safe_load((wd / "results/coarse/calibration.yaml").read_text())
+    assert cal["parameters"]["R"]["value"] == first["parameters"]["R"]["value"]
+
+
+def test_a_run_deleted_from_the_last_step_with_its_mesh_cut_short_is_made_again(coarse, tmp_path):
+    """An FE run of the search's last step deleted and its case key's mesh.nc cut short (a full disk):
+    the recovery removes the step that compared the run, which leaves no gap in the chain, but its last
+    step present has not stopped, so the record is made again (before, Snakemake said "Nothing to be
+    done" and kept it); the mesh is moved aside and built again (before, the FE job failed on it and
+    the workflow stopped), the run recomputed, and the estimate is the same."""
+    wd, _, _ = coarse
+    copy = tmp_path / "copy"
+    shutil.copytree(wd, copy, symlinks=True)
+    steps = sorted((copy / "results/coarse/calibration/steps").glob("step_*.json"), key=lambda p: int(p.stem[5:]))
+    compared = json.loads(steps[-1].read_text())["compared_results"]
+    run = copy / compared[0]
+    run.unlink()
+    mesh = run.parent.parent / "mesh.nc"
+    good = mesh.read_bytes()
+    mesh.write_bytes(good[:3000])
+    proc = subprocess.run(snakemake_cmd("results/coarse/calibration.yaml"), cwd=copy, capture_output=True, text=True,
+                          timeout=RUN_TIMEOUT)
+    out = proc.stdout + proc.stderr
+    assert proc.returncode == 0, out[-3000:]
+    assert f"calibration/steps/{steps[-1].name} is missing; removed, and made again" in out, out[-3000:]
+    assert "mesh.nc: damaged, not readable" in out and "built again for the next run of its key" in out, out[-3000:]
+    assert run.exists() and executed(out, "mesh") and executed(out, "calibration")
+    (tmp_path / "mesh_before.nc").write_bytes(good)
+    with xr.open_dataset(tmp_path / "mesh_before.nc") as old, xr.open_dataset(mesh) as rebuilt:
+        for v in old.data_vars:              # the mesher is deterministic: the old runs stay valid
+            assert np.array_equal(old[v].values, rebuilt[v].values), v
+    cal = yaml.safe_load((copy / "results/coarse/calibration.yaml").read_text())
     first = yaml.safe_load((wd / "results/coarse/calibration.yaml").read_text())
     assert cal["parameters"]["R"]["value"] == first["parameters"]["R"]["value"]
 

@@ -655,6 +655,15 @@ def step_consumers():
     return out
 
 
+def _stopped(step_path):
+    """Whether the optimiser state of a step file has stopped (unreadable: not; step_consumers names it)."""
+    try:
+        with open(step_path) as fh:
+            return bool(json.load(fh).get("done"))
+    except (OSError, ValueError):
+        return False
+
+
 def remove_stale_record():
     """calibration.yaml made from a chain of optimiser steps one of which is gone (deleted, damaged, or
     removed by the recovery of a damaged run): removed, so that any target that needs it makes the chain
@@ -664,6 +673,8 @@ def remove_stale_record():
         return
     for pattern, ks in step_files().items():
         gap = next((k for k in range(max(ks) + 1) if k not in ks), None) if ks else 0
+        if gap is None and not _stopped(pattern.format(k=max(ks))):
+            gap = max(ks) + 1            # the chain's last steps are gone: its last present one goes on
         if gap is not None:
             why = f"optimiser step {pattern.format(k=gap)} is missing"
             if dry_run_requested(sys.argv):
@@ -679,7 +690,10 @@ def remove_stale_record():
 # process looks (cluster jobs parse this file too)
 RECOMPARE = []
 if workflow.is_main_process:
-    from capfit.run_store import dry_run_requested, recover_runs
+    from capfit.run_store import damaged_meshes, dry_run_requested, recover_runs
+
+    for _line in damaged_meshes(RUNS, dry_run=dry_run_requested(sys.argv)):
+        print(_line, file=sys.stderr)
 
     for _role in ROLES:
         if "manifest" in measurement(_role) and measurement(_role).get("demo"):
