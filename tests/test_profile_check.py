@@ -137,3 +137,26 @@ def test_the_checks_have_their_own_runs_beside_a_default_budget_the_search_used_
     assert given.state["check_allowance"] == 0 and given.n_evaluations == plain.n_evaluations
     assert any(line.endswith("the intervals rest on the FE model at the estimate") and "no profile check" in line
                for line in given.state["log"]), given.state["log"]
+
+
+def test_two_ends_at_one_point_of_a_valley_share_their_run():
+    """a and b in a valley (the map sees b + a / 2 well): a's upper end and b's lower end are one point,
+    so the first round runs it once for both; the ends and their verdicts are those of a run per end
+    (measured on the code before: 2 runs, the same intervals)."""
+    def valley(p):
+        return 6.0 + 0.3 * (p["b"] + 0.5 * p["a"]) * T + 0.01 * p["a"] ** 2 * T ** 2
+
+    meas = valley({"a": 1.5, "b": -0.1})[None, :] + 0.03 + np.random.default_rng(5).normal(0, 0.01, (3, T.size))
+    runs = {}
+    for checks in (0, 3):
+        opt = GaussNewton.create(BOUNDS, {"a": 0.5, "b": 0.0}, meas, scale=False, profile_checks=checks)
+        while not opt.done:
+            opt.tell([{"sim": valley(p).tolist()} for p in opt.ask()])
+        runs[checks] = opt
+    plain, checked = runs[0].summary(), runs[3].summary()
+    rays = {(c["param"], c["side"]): c for c in checked["profile"]["checks"]}
+    assert rays[(0, 1)]["status"] == rays[(1, -1)]["status"] == "confirmed"
+    first = {(ray["param"], ray["side"]): ray["runs"][0][1] for ray in runs[3].state["centre"]["checks"]["rays"]}
+    assert first[(0, 1)] == first[(1, -1)]
+    assert runs[3].n_evaluations == runs[0].n_evaluations + 1
+    assert checked["interval"] == plain["interval"]

@@ -49,7 +49,9 @@ GROWTH = 3.0
 #: a profile end this close to the estimate (coded units, Euclidean) is not run: within five
 #: difference steps the expansion is what the difference runs measured
 NEAR_ESTIMATE = 0.05
-#: an evaluation this close to an end (coded units) stands for its run
+#: an evaluation this close to an end (coded units) stands for its run, and so does a run of the same
+#: round for another end (two parameters in a valley: R's lower end and alpha's upper one are one
+#: point, 0.001 apart on the default ring)
 NEAR_RUN = 0.02
 #: the others move about a run by at most this fraction of its distance from the estimate (coded; at
 #: least NEAR_ESTIMATE): the expansion about the run uses the estimate's Jacobian, and the material
@@ -245,16 +247,18 @@ class ProfileChecks:
             prof = (summ or {}).get("profile")
             if prof is None or prof.get("ends") is None:
                 return False
-            ok = [e for e in self.state["evaluations"] if e["status"] == "ok"]
+            taken = [e["point"] for e in self.state["evaluations"] if e["status"] == "ok"]
             checks = {"threshold": summ["t_quantile"] ** 2, "rounds": 0, "rays": []}
             for i, pair in enumerate(prof["ends"]):
                 for side, end in zip((-1, 1), pair):
                     if end is None or np.linalg.norm((np.array(end) - x) / span) <= NEAR_ESTIMATE:
                         continue            # at a bound, or where the difference runs measured the model
                     q = self._round(np.array(end, float))
-                    near = min(ok, key=lambda e: np.linalg.norm((np.array(e["point"]) - q) / span))
-                    if np.linalg.norm((np.array(near["point"]) - q) / span) <= NEAR_RUN:
-                        q = np.array(near["point"], float)      # an evaluation there stands for the run
+                    near = min(taken, key=lambda t: np.linalg.norm((np.array(t) - q) / span))
+                    if np.linalg.norm((np.array(near) - q) / span) <= NEAR_RUN:
+                        q = np.array(near, float)      # an evaluation, or another end's run, stands for it
+                    else:
+                        taken.append(q.tolist())
                     checks["rays"].append({"param": i, "side": side, "direction": (q - x).tolist(),
                                            "runs": [[1.0, q.tolist()]]})
             points = [ray["runs"][0][1] for ray in checks["rays"]]
