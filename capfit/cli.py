@@ -10,26 +10,31 @@ import argparse
 import importlib
 import sys
 
-#: the modules of the subcommands, each providing add_parser(subparsers)
-SUBCOMMANDS = ("capfit.measure_cli", "capfit.synth_cli", "capfit.material_cli", "capfit.abaqus_cli",
-               "capfit.rsm_cli", "capfit.labtests_cli",
-               "capfit.press_cli")
+#: the subcommands and their modules, each providing add_parser(subparsers)
+SUBCOMMANDS = {"measure": "capfit.measure_cli", "synth": "capfit.synth_cli", "material": "capfit.material_cli",
+               "abaqus": "capfit.abaqus_cli", "rsm": "capfit.rsm_cli", "labtests": "capfit.labtests_cli",
+               "press": "capfit.press_cli"}
 
 
 class UserError(Exception):
     """A bad input the user can fix: printed as one line, exit status 2."""
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(argv=None) -> argparse.ArgumentParser:
+    """The parser; for a command line naming a subcommand (``argv``, default sys.argv[1:]) only its
+    module is imported (all of them cost about 0.75 s more than measure's own, per workflow job)."""
+    argv = sys.argv[1:] if argv is None else argv
     parser = argparse.ArgumentParser(prog="python -m capfit", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
-    for name in SUBCOMMANDS:
-        importlib.import_module(name).add_parser(sub)
+    named = argv[0] if argv and argv[0] in SUBCOMMANDS else None
+    for command, module in SUBCOMMANDS.items():
+        if named in (None, command):
+            importlib.import_module(module).add_parser(sub)
     return parser
 
 
 def main(argv=None) -> int:
-    args = build_parser().parse_args(argv)
+    args = build_parser(argv).parse_args(argv)
     try:
         return int(args.func(args) or 0)
     except (UserError, ValueError, OSError) as exc:

@@ -278,3 +278,21 @@ def test_the_configs_edge_exclusion_applies_where_the_plan_gives_none(tmp_path):
     # no edges declared: nothing to exclude next to, whatever the config says
     no_edges = dataclasses.replace(read_plan(bare), edges=None)
     assert with_exclusion(no_edges, {"columns": 1, "rows": 2}, "x").exclude_columns == 0
+
+
+def test_a_subcommand_imports_only_its_own_module():
+    """`python -m capfit press ...` builds its parser without the other subcommands' modules (measure's
+    imports scikit-image); a command line without a known subcommand lists them all."""
+    import subprocess
+    import sys
+
+    code = ("import sys; from capfit.cli import SUBCOMMANDS, build_parser; p = build_parser({argv}); "
+            "print(sorted(m for m in SUBCOMMANDS.values() if m in sys.modules), 'skimage' in sys.modules)")
+    one = subprocess.run([sys.executable, "-c", code.format(argv="['press', 'synth', '--help']")],
+                         capture_output=True, text=True, check=True).stdout.split()
+    assert one == ["['capfit.press_cli']", "False"]
+    every = subprocess.run([sys.executable, "-c", code.format(argv="['--help']")], capture_output=True, text=True,
+                           check=True).stdout
+    from capfit.cli import SUBCOMMANDS
+
+    assert all(m in every for m in SUBCOMMANDS.values())
