@@ -245,7 +245,7 @@ class GaussNewton(ProfileChecks, StateOptimiser):
 
     def sensitivities(self) -> dict | None:
         """The raw sensitivities at the centre, {'sim': (P, k), 'lab': (n, k)} (natural units), and
-        how they were obtained ('kind': forward, central, secant or inherited)."""
+        how they were obtained ('kind': forward, central, three-point (one parameter), secant or inherited)."""
         c = self.state["centre"]
         return None if c is None else {**c["sens"], "kind": c["kind"]}
 
