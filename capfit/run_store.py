@@ -106,6 +106,15 @@ def damaged_meshes(runs_dir, dry_run: bool = False) -> list[str]:
     return lines
 
 
+def _verdict(result: Path, time_limit_s: float | None) -> tuple[str, str] | None:
+    """(why the run is made again, the suffix it is set aside with), or None for a sound run."""
+    reason = "missing" if not result.exists() else result_damage(result)
+    if reason is not None:
+        return reason, "damaged"
+    reason = timed_out_below(result, time_limit_s)
+    return None if reason is None else (reason, "timed_out")
+
+
 def recover_runs(out_dir, runs_dir, dry_run: bool = False, consumers=(), plan_dirs=(),
                  time_limit_s: float | None = None) -> list[tuple[str, str]]:
     """Find derived files whose FE result is missing or damaged; unless ``dry_run``, quarantine the
@@ -126,7 +135,7 @@ def recover_runs(out_dir, runs_dir, dry_run: bool = False, consumers=(), plan_di
             if (key / "case.yaml").exists():      # a run key removed as a whole is not brought back
                 pairs.append((extraction, [key / extraction.stem / "result.nc"]))
     pairs += [(Path(path), [Path(r) for r in results]) for path, results in consumers]
-    lines, moved = [], {}
+    lines, moved, verdicts = [], {}, {}
     for derived, results in pairs:
         if not derived.exists():
             continue
@@ -143,12 +152,11 @@ def recover_runs(out_dir, runs_dir, dry_run: bool = False, consumers=(), plan_di
             if result in moved:
                 bad.append((result, moved[result]))
                 continue
-            reason = "missing" if not result.exists() else result_damage(result)
-            suffix = "damaged"
-            if reason is None:
-                reason, suffix = timed_out_below(result, time_limit_s), "timed_out"
-            if reason is None:
+            if result not in verdicts:      # a run read by several derived files is opened once
+                verdicts[result] = _verdict(result, time_limit_s)
+            if verdicts[result] is None:
                 continue
+            reason, suffix = verdicts[result]
             # a dry run removes nothing, so Snakemake's plan below it cannot show these jobs
             action = ("would be recomputed by a real run (this dry run removes nothing, so its plan does not "
                       "list the jobs)" if dry_run else "is recomputed")
