@@ -65,6 +65,7 @@ def main() -> None:
     ap.add_argument("--issue-case", action="store_true",
                     help="issue 12's case: R 0.62, alpha fixed at 0.05, the map alone, default ring")
     ap.add_argument("--workers", type=int, default=1, help="replicates run in parallel processes")
+    ap.add_argument("--log", action="store_true", help="print each replicate's optimiser log (both searches)")
     ap.add_argument("--skip", type=int, default=0,
                     help="run only the replicates from this index on (the same draws; to extend a study)")
     ap.add_argument("--stop", type=int, default=None,
@@ -169,7 +170,8 @@ def replicate(job) -> dict:
     print(f"{i:3d}  " + ("start " + ", ".join(f"{n} {start[n]:g}" for n in names) + "; " if start != START else "")
           + "; ".join(row) + f"; chi2 {out['chi2']:.4f}; {out['evaluations']} FE runs + {out['refined_evaluations']} refined"
           + f" + {out.get('third_mesh_evaluations', 0)} third mesh"
-          + "".join(f"\n       not identifiable: {w}" for w in why), flush=True)
+          + "".join(f"\n       not identifiable: {w}" for w in why)
+          + ("".join(f"\n       | {line}" for line in out["log"]) if args.log else ""), flush=True)
     return res
 
 

@@ -8,7 +8,7 @@ import pytest
 from scipy import optimize, stats
 
 from capfit.estimate import GaussNewton, MapObservable
-from capfit.estimate.gauss_newton import three_point_slope
+from capfit.estimate.gauss_newton import ONE_STEP_MAX, below_resolution, three_point_slope
 from capfit.estimate.inference import summarise
 
 T = np.linspace(0.0, 1.0, 40)          # "photo positions"
@@ -99,6 +99,19 @@ def test_a_central_difference_start_near_the_optimum_ends_in_one_step():
     assert opt.stopping_reason.startswith("CONVERGED")
     far_est = np.array([opt.summary()["estimate"][n] for n in "ab"])
     assert np.all(np.abs(far_est - est) < 0.1 * se)
+
+
+def test_a_step_gaining_less_than_one_residual_variance_is_below_resolution():
+    """The search stops after a step whose gain the data do not resolve: one that promised less than
+    one residual variance too, or one taken on central differences that promised at most
+    ONE_STEP_MAX (about two standard errors); a step on other sensitivities promising more, or any
+    step gaining one or more, searches on."""
+    assert below_resolution(0.9, 0.5, after_central=False)
+    assert below_resolution(ONE_STEP_MAX, 0.99, after_central=True)
+    assert not below_resolution(1.2, 0.4, after_central=False)          # secant or forward: not trusted
+    assert not below_resolution(1.01 * ONE_STEP_MAX, 0.4, after_central=True)
+    assert not below_resolution(0.9, 1.0, after_central=True)
+    assert not below_resolution(3.0, 1.5, after_central=True)
 
 
 def test_the_three_point_slope_is_exact_on_a_quadratic_and_guarded_near_its_points():

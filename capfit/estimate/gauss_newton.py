@@ -61,12 +61,22 @@ DEFAULTS = {"fd_step": 0.01, "trust_radius": 0.25, "chi2_tol": 0.01, "max_evalua
 #: measured blocks with a stated noise beside the map: material tests, press records
 KNOWN = ("lab", "press")
 #: largest predicted chi2 decrease (residual variances; about 2 standard errors from the optimum) of
-#: the step from a central-difference start that ends the search when the FE confirms it
+#: the step from central differences that ends the search when the FE confirms it, or when it gains
+#: less than one residual variance (:func:`below_resolution`)
 ONE_STEP_MAX = 4.0
 #: sensitivities as accurate as central differences (three-point: one parameter, :func:`three_point_slope`)
 SECOND_ORDER = ("central", "three-point")
 #: secant updates after which the sensitivities are measured again by forward differences
 MAX_SECANT_STEPS = 3
+
+
+def below_resolution(promised: float, gained: float, after_central: bool) -> bool:
+    """A step whose chi2 gain is below what the data resolve (one residual variance, about the FE
+    outputs' roughness at the difference step): it promised less than one too, or it was taken on
+    central differences and promised at most ONE_STEP_MAX (the linear model, as good as the data make
+    it, put the optimum within about two standard errors, and the FE found less than one to gain:
+    the virtual labs' searches spent 10 to 13 more runs there to gain 0.4 residual variances)."""
+    return gained < 1.0 and (promised < 1.0 or (after_central and promised <= ONE_STEP_MAX))
 
 
 def default_max_evaluations(k: int) -> int:
@@ -634,8 +644,9 @@ class GaussNewton(ProfileChecks, StateOptimiser):
             elif rho > 0.75 and step >= 0.9 * s["trust"]:
                 s["trust"] = min(2 * s["trust"], 1.0)
             age = c.get("age", 0) + 1 if c["kind"] in ("secant", "inherited") else 1
+            after_central = c["kind"] == "central"
             self._move_centre(b["point"], age, f": chi2 {m_c:.6g} -> {m:.6g}, rho {rho:.3f}, trust {s['trust']:.4g}",
-                              promised=b["predicted"])
+                              promised=b["predicted"], gained=m_c - m)
             if b.get("one_step") and c["kind"] == "forward" and c.get("difference_point") is not None:
                 self._three_point_centre(c)
         self._record_path()
@@ -646,7 +657,8 @@ class GaussNewton(ProfileChecks, StateOptimiser):
         if b["kind"] == "candidate" and b.get("final"):
             return self._stop(b["final"])
         if b["kind"] == "candidate" and b.get("one_step") and (
-                b["predicted"] < 1.0 or (b["predicted"] <= ONE_STEP_MAX and 0.5 <= rho <= 2.0)):
+                below_resolution(b["predicted"], m_c - m, after_central)
+                or (b["predicted"] <= ONE_STEP_MAX and 0.5 <= rho <= 2.0)):
             # a start close to the optimum (a coarse mesh's estimate): one step on central
             # differences that the FE confirmed is the one-step estimator; its sensitivities are the
             # start's, carried along the step by the secant update (one parameter: the three runs' slope)
@@ -659,9 +671,8 @@ class GaussNewton(ProfileChecks, StateOptimiser):
             # Broyden's update leaves a parameter's column as it was while the steps do not move it
             # (e.g. at a bound): measure the sensitivities again
             return self._jacobian(f"{c['age']} secant updates", central=False)
-        if b["kind"] == "candidate" and m_c - m < 1.0 and b["predicted"] < 1.0:
-            # a step that promised and gained less than one residual variance: what is left is below
-            # what the data resolve (and the FE map's own roughness at this scale)
+        if b["kind"] == "candidate" and below_resolution(b["predicted"], m_c - m, after_central):
+            # what is left is below what the data resolve (and the FE map's own roughness at this scale)
             return self._finish(f"CONVERGED: the last step promised {b['predicted']:.3g} and gained "
                                 f"{m_c - m:.3g} residual variances")
         self._propose()
@@ -695,13 +706,15 @@ class GaussNewton(ProfileChecks, StateOptimiser):
 
     @staticmethod
     def _near_central(c) -> bool:
-        """The centre was reached by one step from central differences that promised less than one
-        residual variance (it lies within about a standard error of their centre): their secant
-        update is as good as new central differences there, which would cost 2k runs (on the virtual
-        lab, new ones proposed steps promising 2.8 that gained 0.03, the FE outputs' roughness)."""
+        """The centre was reached by one step from central differences whose gain was below what the
+        data resolve (:func:`below_resolution`; it lies within about one or two standard errors of
+        their centre): their secant update is as good as new central differences there, which would
+        cost 2k runs (on the virtual lab, new ones proposed steps promising 2.8 that gained 0.03, the
+        FE outputs' roughness)."""
         promised = c.get("promised")
         return (c["kind"] == "secant" and c.get("age") == 1 and c.get("after") == "central"
-                and promised is not None and promised < 1.0)
+                and promised is not None
+                and (promised < 1.0 or below_resolution(promised, c.get("gained", math.inf), True)))
 
     def _polish(self, reason: str) -> None:
         """After central differences at the estimate: stop, or when their Gauss-Newton step still
@@ -765,13 +778,14 @@ class GaussNewton(ProfileChecks, StateOptimiser):
         s2 = self._map_sd(vc)[0]
         return self._merit(vc, s2), [self._merit(v, s2) for v in values]
 
-    def _move_centre(self, point, age: int, note: str, promised=None) -> None:
+    def _move_centre(self, point, age: int, note: str, promised=None, gained=None) -> None:
         """The run at point becomes the centre, with the old centre's sensitivities carried there by the
         secant (Broyden) update; ``after``: their kind before, ``promised``: the chi2 decrease the step
         there promised (residual variances)."""
         s = self.state
         s["centre"] = {"point": point, "sens": self._secant(s["centre"], np.array(point, float)),
-                       "kind": "secant", "age": age, "after": s["centre"]["kind"], "promised": promised}
+                       "kind": "secant", "age": age, "after": s["centre"]["kind"], "promised": promised,
+                       "gained": gained}
         self._log(f"accepted {dict(zip(self.names, point))}{note}")
 
     def _three_point_centre(self, start: dict) -> None:
