@@ -229,6 +229,30 @@ def test_a_missing_image_is_the_manifests_error_and_a_new_case_plans_at_its_firs
     assert "rule measure:" in out and "calibration_step" in out
 
 
+def test_the_checksum_of_a_commented_manifest_covers_its_images(tmp_path):
+    """Comment lines before the header and between rows and a blank line, as the measurement's reader
+    allows them: the start check reads the manifest with that reader (it read the header from the
+    comment, tracked the manifest alone, and a changed photo reran nothing; a comment between rows
+    was refused as a missing image), and a missing image is named at the file's own line."""
+    wd = workdir(tmp_path / "wd")
+    config = str(_manifest_case(wd, images=2).relative_to(wd))
+    manifest = wd / "photos/manifest.csv"
+    header, *rows = manifest.read_text().splitlines()
+    manifest.write_text("\n".join(["# photos of specimen A, 2026-12-25", header, rows[0], "# second column", "",
+                                   rows[1].replace("A_1.png", "A_2.png")]) + "\n")
+    code, out = _dry_run(wd, "results/photos/calibration.yaml", config=config)
+    assert code != 0 and "photos/manifest.csv, line 6, column image: 'A_2.png' not found" in out, out[-2000:]
+    (wd / "photos/A_2.png").write_bytes(b"another photo")
+    code, out = _dry_run(wd, "results/photos/calibration.yaml", config=config)
+    assert code == 0, out[-3000:]
+    checksum = wd / "results/photos/calibration/micrographs.sha256"
+    before = checksum.read_text()
+    (wd / "photos/A_2.png").write_bytes(b"the same photo retouched")
+    code, out = _dry_run(wd, "results/photos/calibration.yaml", config=config)
+    assert code == 0, out[-3000:]
+    assert checksum.read_text() != before
+
+
 def test_micrographs_over_the_default_virtual_experiment_are_said_to_be_used(tmp_path):
     """An overlay giving a manifest over a config with a demo: the micrographs are measured, and the
     run says so (the manifest won without a word)."""

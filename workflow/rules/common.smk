@@ -260,20 +260,27 @@ def truth_run(role):
 def micrograph_checksum(role):
     """A checksum file of the user's manifest and images, rewritten only when their content changes,
     so that copied micrographs with old modification times still rerun the measurement."""
-    import pandas as pd
+    from capfit.csv_rows import read_rows
+    from capfit.measure.manifest import ManifestError
 
     m = measurement(role)
     manifest = Path(m["manifest"])
-    table = pd.read_csv(manifest, encoding="utf-8-sig")
+    try:
+        # the measurement's own reader: comment and blank lines skipped, line numbers the file's
+        rows = read_rows(manifest, ("image",), "manifest", ManifestError, optional=("mask",), extra_ok=True,
+                         rows_are="photos")
+    except ManifestError as exc:
+        refuse(f"{role}.measurement: {exc}")
     files = [manifest]
-    for col in ("image", "mask"):
-        if col not in table:
-            continue
-        for row, name in table[col].dropna().items():
-            f = manifest.parent / str(name)
+    for line, cells in rows:
+        for col in ("image", "mask"):
+            name = cells.get(col, "").strip()
+            if not name:
+                continue
+            f = manifest.parent / name
             if not f.is_file():
                 # before any job: a missing image is the manifest's error, not a traceback
-                sys.exit(f"error in {manifest}, line {row + 2}, column {col}: {str(name)!r} not found "
+                sys.exit(f"error in {manifest}, line {line}, column {col}: {name!r} not found "
                          f"(looked for {f}; names are relative to the manifest's folder)")
             files.append(f)
     path = f"{OUT}/{role}/micrographs.sha256"
