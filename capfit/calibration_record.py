@@ -51,6 +51,18 @@ def finest_comparison(inputs) -> tuple[dict | None, list[str]]:
     return comparison, []
 
 
+def map_warnings(path) -> list[str]:
+    """The measurement's photo-quality warnings held by the measured map at ``path`` (none without it,
+    or from a map written before it held them), each prefixed with what they are."""
+    if path is None:
+        return []
+    import xarray as xr
+
+    with xr.open_dataset(path, engine="netcdf4") as ds:
+        text = str(ds.attrs.get("warnings", ""))
+    return [f"measurement: {w}" for w in text.splitlines() if w.strip()]
+
+
 def calibration_document(opt, fine, params, rounds: int, checksums, lab_model=None, third_mesh=None,
                          third_mesh_runs: int = 0) -> dict:
     """calibration.yaml as data: the record of search ``opt``, with ``fine`` the
@@ -122,7 +134,8 @@ def evaluations_csv(opt, fine, third_mesh=()) -> str:
 def write_calibration(inputs, outputs, params) -> None:
     """The calibration rule: inputs state (the last step's optimiser state, named ``step_<k>``),
     optional fine_state (the mesh check), finest_fields (its third mesh's comparison), lab_tests
-    and case, checksums; outputs calibration, evaluations."""
+    and case, checksums, map (the measured map, whose photo-quality warnings the record repeats);
+    outputs calibration, evaluations."""
     if "state" not in inputs.keys():
         # Snakemake (--forcerun of an optimiser step) started the job before its inputs were known
         raise SystemExit("the calibration record was started before the optimiser's final state was known "
@@ -140,6 +153,6 @@ def write_calibration(inputs, outputs, params) -> None:
         third_mesh = third_mesh_fields(opt, fine, finest)
     doc = calibration_document(opt, fine, params, rounds, inputs.checksums, lab_model, third_mesh,
                                int(finest is not None))
-    doc["warnings"] += why
+    doc["warnings"] += why + map_warnings(getattr(inputs, "map", None))
     write_text_atomic(outputs.calibration, yaml.safe_dump(to_builtins(doc, nonfinite_to_none=True), sort_keys=False))
     write_text_atomic(outputs.evaluations, evaluations_csv(opt, fine, [finest] if finest is not None else []))

@@ -67,19 +67,54 @@ def plan_of_map(map_ds: xr.Dataset, **settings) -> dict:
 
 
 def plan_from_manifest(manifest, case_file, exclude=None, exclude_given_as="the config's measurement.exclude",
-                       **settings) -> dict:
+                       part=None, **settings) -> dict:
     """The plan of a manifest's photos registered by a case file's ``measurement:`` (no image read):
     the footprints ``python -m capfit measure`` gives the map of those photos; ``exclude``: the
-    edge exclusion where the case file gives none (:func:`.measure.manifest.with_exclusion`)."""
+    edge exclusion where the case file gives none (:func:`.measure.manifest.with_exclusion`);
+    ``part``: the FE case (solver.fe.case.Case) whose section the photos must lie on
+    (:func:`outside_section`; a ManifestError naming the photo's line, before any FE run)."""
     from .measure.densitymap import photo_positions
-    from .measure.manifest import read_manifest, read_plan, with_exclusion
+    from .measure.manifest import ManifestError, read_manifest, read_plan, with_exclusion
 
     registration = with_exclusion(read_plan(case_file), exclude, exclude_given_as)
     where = photo_positions(read_manifest(manifest, registration, check_images=False), registration)
     used = np.flatnonzero(~where["excluded"])
     ref = where["ref"]
-    return make_plan(used, where["r"][used], where["z"][used], ref["width"].to_numpy(float)[used],
+    plan = make_plan(used, where["r"][used], where["z"][used], ref["width"].to_numpy(float)[used],
                      ref["height"].to_numpy(float)[used], **settings)
+    if part is not None:
+        for i, section in outside_section(plan, part):
+            row = ref.iloc[plan["photo"][i]]
+            raise ManifestError(
+                f"{manifest}: line {int(row['line'])}: photo at r={plan['r'][i]:.4g}, z={plan['z'][i]:.4g} mm "
+                f"({plan['width'][i]:g} x {plan['height'][i]:g} mm): half of it or more lies outside the part's "
+                f"section in {part.source} ({section}); check the photo's x, y and the specimen's origin and axes in "
+                f"{case_file}, or exclude it")
+    return plan
+
+
+def outside_section(plan: dict, part) -> list[tuple[int, str]]:
+    """[(index into the plan's photos, the section in words)] of the footprints of which half of the
+    sub-cell samples or more lie outside an axisymmetric part's section at the end of pressing (the
+    union of its columns' rectangles r0..r1 x final_lo..final_hi): the rule the extraction applies to
+    each FE mesh (:func:`.compare.area_average`), checked before any run.  The ejected part is
+    compared in the same frame (:func:`.compare.at_step`), within its spring-back.  A prismatic part
+    (a plane through it, ``measurement.section``): [] (its FE results are checked at extraction)."""
+    from solver.fe.case import Case
+
+    from .compare import sample_points
+
+    if not isinstance(part, Case):
+        return []
+    columns = part.columns
+    pts = sample_points(plan["r"], plan["z"], plan["width"], plan["height"], plan["n_sub"])
+    inside = np.zeros(pts.shape[:2], dtype=bool)
+    tol = 1e-9 * max(max(c.r1 for c in columns), max(c.final_hi for c in columns), 1.0)
+    for c in columns:
+        inside |= ((pts[..., 0] >= c.r0 - tol) & (pts[..., 0] <= c.r1 + tol)
+                   & (pts[..., 1] >= c.final_lo - tol) & (pts[..., 1] <= c.final_hi + tol))
+    words = "; ".join(f"r {c.r0:g}..{c.r1:g}, z {c.final_lo:g}..{c.final_hi:g} mm" for c in columns)
+    return [(int(i), words) for i in np.flatnonzero(inside.sum(axis=1) < 0.5 * pts.shape[1])]
 
 
 def plan_key(plan: dict) -> str:

@@ -125,6 +125,24 @@ def test_edge_exclusion_skips_the_symmetry_line():
     np.testing.assert_array_equal(dm.edge_exclusion(r, z, whole).reshape(6, 5), expected)
 
 
+def test_edge_exclusion_only_where_the_photos_reach_the_edge():
+    """With the photos' sizes: a grid tiled from r_min that stops two photo widths short of r_max has
+    no edge column there (its outermost column was dropped as one); tiled to r_max, it has."""
+    plan = Plan(7.85, edges={"r": (7.35, 11.2), "z": (7.75, 15.5)}, exclude_columns=1, exclude_rows=0)
+    r, z = _grid(4, 3, dr=0.55)                     # r 7.35 .. 9.55: 1.65 mm short of the die wall
+    size = (np.full(r.size, 0.55), np.full(r.size, 0.5))
+    ex = dm.edge_exclusion(r, z, plan, size).reshape(3, 4)
+    np.testing.assert_array_equal(ex, np.tile([True, False, False, False], (3, 1)))
+    assert dm.edge_exclusion(r, z, plan).reshape(3, 4)[:, 3].all()      # by rank alone it went
+    r, z = _grid(7, 3, dr=0.55)                     # to 11.2 - 0.0: the die wall's column goes
+    size = (np.full(r.size, 0.55), np.full(r.size, 0.5))
+    np.testing.assert_array_equal(dm.edge_exclusion(r, z, plan, size).reshape(3, 7),
+                                  np.tile([True] + [False] * 5 + [True], (3, 1)))
+    r, z = _grid(6, 3, dr=0.55)                     # 0.55 mm short: a photo's room, so none there
+    size = (np.full(r.size, 0.55), np.full(r.size, 0.5))
+    assert not dm.edge_exclusion(r, z, plan, size).reshape(3, 6)[:, 5].any()
+
+
 def test_grid_indices_rows_from_the_top():
     r, z = _grid(2, 3)
     row, col = dm.grid_indices(r, z, 0.05)

@@ -135,6 +135,15 @@ def test_contrast_warning_names_the_photo(work, capsys):
     assert "B_007.png" in err and "contrast" in err
     ds = xr.open_dataset(out)
     assert int(ds["quality_warning"].sum()) >= 1
+    # the map keeps the warnings for the calibration record, which repeats them (they were in the
+    # measurement's log alone)
+    from capfit.calibration_record import map_warnings
+
+    kept = map_warnings(out)
+    assert kept and all(w.startswith("measurement: ") for w in kept)
+    assert any("B_007.png" in w and "contrast" in w for w in kept)
+    assert [w.removeprefix("measurement: ") for w in kept] == [
+        line.removeprefix("warning: ") for line in err.splitlines() if line.startswith("warning: ")]
 
 
 def test_mask_column(work):

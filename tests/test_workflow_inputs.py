@@ -191,6 +191,22 @@ def test_photos_outside_the_section_refused_at_start(tmp_path):
         out[-2000:]
     assert "Traceback" not in out
     assert not (wd / "results/coarse").exists()
+    # without edges the part's own section decides (the photo was measured, and the first optimiser step
+    # stopped on a traceback naming a map index); one straddling the die wall by more than half too
+    (photos / "case.yaml").write_text(yaml.safe_dump({"measurement": {
+        "theoretical_density": 7.85, "specimens": {"A": {"origin": [7.35, 23.25], "axes": [1, -1]}}}}))
+    code, out = _dry_run(wd, config="config/tests/bad.yaml")
+    assert code != 0 and "photos/manifest.csv: line 4: photo at r=47.35, z=22.85 mm (0.77 x 0.775 mm): half of it " \
+        "or more lies outside the part's section" in out, out[-2000:]
+    assert "Traceback" not in out
+    rows[3] = "A_2.png,A,4.2,0.4,0.77,0.775"          # centre 0.35 mm past the die wall at r 11.2 mm
+    (photos / "manifest.csv").write_text("\n".join(rows) + "\n")
+    code, out = _dry_run(wd, config="config/tests/bad.yaml")
+    assert code != 0 and "photos/manifest.csv: line 4: photo at r=11.55" in out, out[-2000:]
+    rows[3] = "A_2.png,A,3.5,0.4,0.77,0.775"          # within the section but for 0.035 mm of its 0.77
+    (photos / "manifest.csv").write_text("\n".join(rows) + "\n")
+    code, out = _dry_run(wd, config="config/tests/bad.yaml")
+    assert code == 0, out[-2000:]
 
 
 def _manifest_case(wd: Path, images: int) -> Path:

@@ -98,20 +98,33 @@ def flag_outliers(table: np.ndarray, k: float = 3.5) -> np.ndarray:
     return usable & (np.abs(np.nan_to_num(departure)) > k * sd)
 
 
-def edge_exclusion(r, z, plan: Plan) -> np.ndarray:
-    """(m,) bool: map points in the n outermost columns/rows next to physical edges."""
+def edge_exclusion(r, z, plan: Plan, extent=None) -> np.ndarray:
+    """(m,) bool: map points in the n outermost columns/rows next to physical edges.
+
+    ``extent``: (dr, dz), the photos' footprint sizes (m,) along r and z, mm.  With it, an edge's
+    columns (rows) are its outermost ones only where they reach it: the outermost column's
+    footprints end less than one photo size from the edge (a grid tiled from the edge ends at it).
+    A photo set that stops short of an edge has no edge photos there (an audit's manifest of the
+    ring's inner four columns lost the fourth, 1.1 mm from the die wall).  Without it, the n
+    outermost columns whatever their distance."""
     out = np.zeros(len(r), bool)
     if plan.edges is None:
         return out
-    for values, n, (lo_name, hi_name) in ((r, plan.exclude_columns, ("r_min", "r_max")),
-                                          (z, plan.exclude_rows, ("z_min", "z_max"))):
+    for axis, values, n, (lo_name, hi_name) in ((0, r, plan.exclude_columns, ("r_min", "r_max")),
+                                                (1, z, plan.exclude_rows, ("z_min", "z_max"))):
         if n == 0:
             continue
         rank = cluster(values, plan.tolerance)
-        if plan.physical(lo_name):
-            out |= rank < n
-        if plan.physical(hi_name):
-            out |= rank > rank.max() - n
+        lo, hi = plan.edges["r" if axis == 0 else "z"]
+        size = None if extent is None else np.asarray(extent[axis], float)
+        for name, outer, edge, sign in ((lo_name, rank == 0, lo, -1.0), (hi_name, rank == rank.max(), hi, 1.0)):
+            if not plan.physical(name):
+                continue
+            if size is not None:
+                reach = np.max(sign * (values[outer] + sign * 0.5 * size[outer]))    # outermost footprint side
+                if sign * edge - reach >= np.max(size[outer]) - plan.tolerance:
+                    continue        # a photo or more of room between the set and the edge: none at it
+            out |= rank < n if sign < 0 else rank > rank.max() - n
     return out
 
 
@@ -126,7 +139,8 @@ def photo_positions(table, plan: Plan) -> dict:
     for i in np.lexsort((table["specimen"].to_numpy(), pos)):
         first.setdefault(int(pos[i]), i)
     ref = table.iloc[[first[p] for p in range(len(r))]]
-    return {"pos": pos, "r": r, "z": z, "ref": ref, "excluded": edge_exclusion(r, z, plan)}
+    extent = tuple(ref[k].to_numpy(float) for k in ("dr", "dz")) if {"dr", "dz"} <= set(ref.columns) else None
+    return {"pos": pos, "r": r, "z": z, "ref": ref, "excluded": edge_exclusion(r, z, plan, extent)}
 
 
 def grid_indices(r, z, tol: float) -> tuple[np.ndarray, np.ndarray]:

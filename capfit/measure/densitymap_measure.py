@@ -150,6 +150,8 @@ def measure(manifest_path: str | Path, plan: Plan, settings: Settings = Settings
         "fit_scale_r": fit.scale[0], "fit_scale_z": fit.scale[1],
         "fit_variables": "X = (r - fit_centre_r) / fit_scale_r, Z = (z - fit_centre_z) / fit_scale_z (mm)",
         "outliers_dropped": int(settings.drop_outliers),
+        # the photo-quality warnings, one per line: the calibration record repeats them
+        "warnings": "\n".join(warnings),
     }
     ds = xr.Dataset({k: xr.Variable(v[0], v[1], v[2] if len(v) > 2 else {}) for k, v in data.items()},
                     coords={k: xr.Variable(v[0], v[1], v[2] if len(v) > 2 else {}) for k, v in coords.items()},

@@ -312,10 +312,13 @@ def _measurement_plan(role, stamps):
     if "manifest" in m:
         from capfit.measure.manifest import ManifestError
 
+        from solver.fe.case import CaseError, load_case
+
         try:
             plan = plan_from_manifest(m["manifest"], m["plan"], exclude=manifest_exclusion(role),
-                                      exclude_given_as=f"config {role}.measurement.exclude", **settings)
-        except ManifestError as exc:      # before any job: the photos' positions are the plan
+                                      exclude_given_as=f"config {role}.measurement.exclude",
+                                      part=load_case(config[role]["fe_case"]), **settings)
+        except (ManifestError, CaseError) as exc:      # before any job: the photos' positions are the plan
             refuse(f"{role}.measurement: {exc}")
     else:
         import tempfile

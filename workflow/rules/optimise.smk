@@ -61,6 +61,7 @@ checkpoint calibration:
     input:
         unpack(final_states),
         checksums=input_checksums,
+        map=f"{OUT}/calibration/map.nc",
     output:
         calibration=f"{OUT}/calibration.yaml",
         evaluations=report(
