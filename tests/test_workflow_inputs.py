@@ -269,6 +269,21 @@ def test_the_checksum_of_a_commented_manifest_covers_its_images(tmp_path):
     assert checksum.read_text() != before
 
 
+def test_a_failed_measurement_prints_its_error_on_the_console(tmp_path):
+    """The workflow profile (profiles/default: show-failed-logs) puts a failed job's log on the
+    console: a photo that is no image is named there with what the measurement reads (the console
+    said only 'CalledProcessError ... check log'; imageio's text suggested installing video plugins)."""
+    wd = workdir(tmp_path / "wd")
+    config = str(_manifest_case(wd, images=2).relative_to(wd))
+    proc = subprocess.run(snakemake_cmd("results/photos/calibration/map.nc", config=config), cwd=wd,
+                          capture_output=True, text=True, timeout=300)
+    out = proc.stdout + proc.stderr
+    assert proc.returncode != 0
+    assert "photos/A_0.png: cannot read image (no image decoder recognises its content); photos are PNG, TIFF" in out, \
+        out[-3000:]
+    assert "pip install" not in out
+
+
 def test_micrographs_over_the_default_virtual_experiment_are_said_to_be_used(tmp_path):
     """An overlay giving a manifest over a config with a demo: the micrographs are measured, and the
     run says so (the manifest won without a word)."""

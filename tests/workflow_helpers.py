@@ -14,10 +14,10 @@ RUNS = "results/runs"
 
 
 def workdir(base: Path) -> Path:
-    """A copy of the workflow (Snakefile, rules, config, data) sharing the repository's numba cache."""
+    """A copy of the workflow (Snakefile, rules, config, data, profiles) sharing the repository's numba cache."""
     base.mkdir(parents=True, exist_ok=True)
     shutil.copy2(ROOT / "Snakefile", base / "Snakefile")
-    for name in ("workflow", "config", "data", "envs"):
+    for name in ("workflow", "config", "data", "envs", "profiles"):
         shutil.copytree(ROOT / name, base / name, dirs_exist_ok=True)
     cache = ROOT / ".numba_cache"
     cache.mkdir(exist_ok=True)

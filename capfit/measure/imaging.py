@@ -128,7 +128,12 @@ def read_image(path: str | Path) -> Image:
     try:
         raw = io.imread(path)
     except Exception as exc:  # any decoder's failure means the same thing to the user
-        raise ImageError(f"{path}: cannot read image ({type(exc).__name__}: {exc})") from None
+        reason = str(exc).split("\n")[0]
+        if "Could not find a backend" in reason:
+            # imageio's own text goes on to suggest installing video plugins: the file is what is wrong
+            reason = "no image decoder recognises its content"
+        raise ImageError(f"{path}: cannot read image ({reason}); photos are PNG, TIFF, JPEG or BMP files "
+                         "(8 or 16 bits, grey or RGB)") from None
     if raw.dtype == np.bool_:
         raw, depth = raw.astype(np.uint8), 1      # a two-level export (ImageJ, GIMP): 0 and 1
     elif raw.dtype == np.uint8:
