@@ -72,11 +72,20 @@ def plan_from_manifest(manifest, case_file, exclude=None, exclude_given_as="the 
     the footprints ``python -m capfit measure`` gives the map of those photos; ``exclude``: the
     edge exclusion where the case file gives none (:func:`.measure.manifest.with_exclusion`);
     ``part``: the FE case (solver.fe.case.Case) whose section the photos must lie on
-    (:func:`outside_section`; a ManifestError naming the photo's line, before any FE run)."""
+    (:func:`outside_section`; a ManifestError naming the photo's line, before any FE run) and whose
+    card's theoretical density the plan's must be (to 0.1 %)."""
     from .measure.densitymap import photo_positions
     from .measure.manifest import ManifestError, read_manifest, read_plan, with_exclusion
 
     registration = with_exclusion(read_plan(case_file), exclude, exclude_given_as)
+    material = getattr(part, "material", None)
+    if material is not None:
+        rho_photos, rho_card = registration.theoretical_density, material.theoretical_density
+        if abs(rho_photos - rho_card) > 1e-3 * rho_card:
+            raise ManifestError(
+                f"{case_file}: measurement.theoretical_density {rho_photos:g} g/cm3 differs from the material "
+                f"card's theoretical_density {rho_card:g} g/cm3 ({part.source}): the photos' solid fractions would "
+                "become densities on another scale than the FE's; give both the powder's pore-free density")
     where = photo_positions(read_manifest(manifest, registration, check_images=False), registration)
     used = np.flatnonzero(~where["excluded"])
     ref = where["ref"]

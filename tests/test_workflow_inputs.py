@@ -269,6 +269,20 @@ def test_the_checksum_of_a_commented_manifest_covers_its_images(tmp_path):
     assert checksum.read_text() != before
 
 
+def test_a_plan_whose_theoretical_density_is_not_the_cards_is_refused(tmp_path):
+    """measurement.theoretical_density 7.60 against the ring card's 7.85 (an audit's plan): refused
+    before any job, naming both (it was accepted, the map's densities on another scale)."""
+    wd = workdir(tmp_path / "wd")
+    config = str(_manifest_case(wd, images=2).relative_to(wd))
+    plan = yaml.safe_load((wd / "photos/case.yaml").read_text())
+    plan["measurement"]["theoretical_density"] = 7.60
+    (wd / "photos/case.yaml").write_text(yaml.safe_dump(plan))
+    code, out = _dry_run(wd, config=config)
+    assert code != 0 and "photos/case.yaml: measurement.theoretical_density 7.6 g/cm3 differs from the material " \
+        "card's theoretical_density 7.85 g/cm3" in out, out[-2000:]
+    assert "Traceback" not in out
+
+
 def test_a_failed_measurement_prints_its_error_on_the_console(tmp_path):
     """The workflow profile (profiles/default: show-failed-logs) puts a failed job's log on the
     console: a photo that is no image is named there with what the measurement reads (the console
