@@ -97,6 +97,10 @@ def test_end_to_end_recovers_R(coarse):
     assert R["discretisation_95"] == pytest.approx(from_third if disc["used"] == "third mesh" else two)
     assert R["discretisation_95"] == pytest.approx(max(two, from_third))     # one parameter: the larger
     assert third["safety_factor"] == (1.25 if 0.5 <= third["observed_order"] <= 2.0 else 3.0)
+    # the top level's order and factor are those of the allowance reported (an audit: they said the two
+    # searches' 1.0 and 1.25 where the third mesh's 0.5 and 3 were used)
+    used = third if disc["used"] == "third mesh" else {"order_used": 1.0, "safety_factor": 1.25}
+    assert (disc["order"], disc["safety_factor"]) == (used["order_used"], used["safety_factor"])
     rows = (wd / "results/coarse/evaluations.csv").read_text().strip().splitlines()
     assert cal["third_mesh_evaluations"] == 1
     runs = cal["fe_evaluations"] + cal["mesh_check_evaluations"] + cal["third_mesh_evaluations"]

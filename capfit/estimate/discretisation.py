@@ -133,6 +133,9 @@ def mesh_check_summary(coarse, fine, precision=None, refinement: float = 2.0, la
         # the larger in noise units: what the data would see of either error
         if np.linalg.norm(J @ three) > np.linalg.norm(J @ allowance):
             allowance, disc["used"] = three, "third mesh"
+            # the top level says what the reported allowance rests on; the two searches' own beside it
+            info["two_searches_order"], info["two_searches_safety_factor"] = ORDER, SAFETY
+            disc["order"], disc["safety_factor"] = info["order_used"], info["safety_factor"]
     out = fine.summary(precision=precision, systematic=allowance, lab_model=lab_model)
     disc["half_width_95"] = dict(zip(coarse.names, np.abs(allowance).tolist()))
     out["discretisation"] = disc
