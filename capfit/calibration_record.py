@@ -51,6 +51,16 @@ def finest_comparison(inputs) -> tuple[dict | None, list[str]]:
     return comparison, []
 
 
+def code_identity() -> dict:
+    """Which code made the record: the solver's build (version and source hash, as in the FE run
+    keys) and the calibration package's source hash (its version alone does not change between
+    commits, and the search's rules do)."""
+    from solver import build
+
+    root = Path(__file__).parent
+    return {"solver_build": build(), "capfit_sources_sha256": sha256_of(sorted(root.rglob("*.py")), root)[:16]}
+
+
 def map_warnings(path) -> list[str]:
     """The measurement's photo-quality warnings held by the measured map at ``path`` (none without it,
     or from a map written before it held them), each prefixed with what they are."""
@@ -100,6 +110,7 @@ def calibration_document(opt, fine, params, rounds: int, checksums, lab_model=No
         "mesh_check_stopping_reason": fine.stopping_reason if fine is not None else None,
         "warnings": entries["warnings"],
         "provenance": {"software": {pkg: metadata.version(pkg) for pkg in RECORDED_PACKAGES},
+                       "code": code_identity(),
                        "inputs_sha256": {str(f): sha256_of([f], names=False) for f in checksums}},
     }
     if gauss_newton:

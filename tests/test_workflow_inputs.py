@@ -115,6 +115,10 @@ def test_truth_parameters_held_out_recovery(tmp_path):
     inputs = cal["provenance"]["inputs_sha256"]
     assert any(str(f).endswith("result.nc") for f in inputs)
     assert "results/coarse/calibration/virtual_lab/lab_tests.csv" in inputs
+    # which code made it: the solver build of the FE run keys and the calibration package's sources
+    from capfit.calibration_record import code_identity
+
+    assert cal["provenance"]["code"] == code_identity()
 
 
 @pytest.mark.parametrize("demo, words", [
