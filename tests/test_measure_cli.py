@@ -146,6 +146,28 @@ def test_contrast_warning_names_the_photo(work, capsys):
         line.removeprefix("warning: ") for line in err.splitlines() if line.startswith("warning: ")]
 
 
+def test_photo_sizes_that_the_images_pixels_contradict_are_warned_of(work, capsys):
+    """One camera and magnification give every photo the same square pixels: a mistyped width on one
+    row, and width and height swapped on every row, are each one warning naming the lines (an audit's
+    manifests were measured without a word)."""
+    m = pd.read_csv(work / "manifest.csv")
+    m.loc[3, "width"] = 0.75                     # 0.65 mm elsewhere
+    m.to_csv(work / "manifest.csv", index=False)
+    code, out = _run(work)
+    assert code == 0
+    err = capsys.readouterr().err
+    said = [line for line in err.splitlines() if "departs from the set's 0.65 x 0.5 mm" in line]
+    assert len(said) == 1 and "1 photo(s) (line 5)" in said[0], err
+    assert "not square" not in err
+    m.loc[3, "width"] = 0.65
+    m["width"], m["height"] = m["height"].copy(), m["width"].copy()
+    m.to_csv(work / "manifest.csv", index=False)
+    code, out = _run(work)
+    err = capsys.readouterr().err
+    said = [line for line in err.splitlines() if "are not square" in line]
+    assert len(said) == 1 and f"{len(m)} photo(s) (line 2, 3, 4, 5, 6, ...)" in said[0], err
+
+
 def test_mask_column(work):
     img = io.imread(work / "A_000.png")
     mask = np.zeros(img.shape, np.uint8)

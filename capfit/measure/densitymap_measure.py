@@ -51,14 +51,46 @@ def _departs(values: np.ndarray, margin: float) -> np.ndarray:
     return np.abs(values - med) > margin * abs(med)
 
 
+#: relative departure of a photo's pixel (mm per pixel along x against y, or against the set's median)
+#: that the measurement warns of: one camera and magnification give every photo the same square pixels
+PIXEL_MARGIN = 0.05
+
+
+def footprint_warnings(table, shape, manifest_path) -> list[str]:
+    """Warnings on the manifest's photo sizes against the images' common pixel shape (h, w): pixels
+    that are not square (width and height swapped?) and photos whose pixel size is not the set's
+    (a width or height mistyped).  Each names the manifest's lines (the first few)."""
+    h, w = shape[:2]
+    px, py = table["width"].to_numpy(float) / w, table["height"].to_numpy(float) / h
+    lines = table["line"].to_numpy()
+    out = []
+
+    def say(bad, what):
+        if bad.any():
+            first = ", ".join(str(int(v)) for v in lines[bad][:5]) + (", ..." if bad.sum() > 5 else "")
+            out.append(f"{manifest_path}: {int(bad.sum())} photo(s) (line {first}): {what}")
+
+    size = np.abs(px / np.median(px) - 1.0) > PIXEL_MARGIN
+    size |= np.abs(py / np.median(py) - 1.0) > PIXEL_MARGIN
+    # a row off the set's size is said so once; the set's own pixels (or the rest's) may not be square
+    square = ~size & (np.abs(px / py - 1.0) > PIXEL_MARGIN)
+    say(square, f"pixels of {np.median(px) * 1e3:.4g} x {np.median(py) * 1e3:.4g} um (width / {w} px, height / "
+                f"{h} px) are not square: width and height swapped, or the images' pixel counts not the photos'?")
+    say(size, f"width or height departs from the set's {np.median(table['width']):g} x "
+              f"{np.median(table['height']):g} mm by more than {PIXEL_MARGIN:.0%} for the same {w} x {h} px images")
+    return out
+
+
 def measure(manifest_path: str | Path, plan: Plan, settings: Settings = Settings()) -> tuple[xr.Dataset, list[str]]:
     """The measured map and the list of warnings (strings naming the photo)."""
     table = read_manifest(manifest_path, plan)
     figures = analyse_set(table["image"].tolist(), table["mask"].tolist(), settings.segmentation,
                           settings.threshold_scope, settings.workers)
+    shape = figures[0]["shape"]
     for k in figures[0]:
-        table[k] = [f[k] for f in figures]
-    warnings = []
+        if k != "shape":
+            table[k] = [f[k] for f in figures]
+    warnings = footprint_warnings(table, shape, manifest_path)
     table["quality_warning"] = False
     for key, margin in (("contrast", settings.contrast_margin), ("threshold", settings.threshold_margin)):
         bad = _departs(table[key].to_numpy(float), margin)

@@ -46,7 +46,8 @@ def _describe(kind: tuple) -> str:
 
 def analyse_set(images: list[str], masks: list[str], seg: Segmentation, scope: str = "image",
                 workers: int = 1) -> list[dict]:
-    """Per-photo figures (FIGURES) of every image, in order; scope "image" or "set" threshold."""
+    """Per-photo figures (FIGURES) and pixel shape (h, w) of every image, in order; scope "image" or
+    "set" threshold.  The photos share one shape, bit depth and channel count (else ImageError)."""
     if scope not in ("image", "set"):
         raise ValueError(f"threshold scope {scope!r}: allowed image, set")
     jobs = [(p, m or None, seg, None) for p, m in zip(images, masks)]
@@ -60,4 +61,4 @@ def analyse_set(images: list[str], masks: list[str], seg: Segmentation, scope: s
         pooled = np.sum([r["histogram"] for r in results], axis=0)
         t = imaging.threshold_from_histogram(pooled, seg.method)
         results = _run([(p, m, s, t) for p, m, s, _ in jobs], workers)
-    return [{k: r[k] for k in FIGURES} for r in results]
+    return [{**{k: r[k] for k in FIGURES}, "shape": r["shape"]} for r in results]
