@@ -346,3 +346,15 @@ def test_a_combinations_half_width_carries_the_discretisation_shift_projected_on
         assert comb["value"] == pytest.approx(c @ np.array([0.5, 0.2]), rel=1e-12)
     assert summarise(*args, s2=1.0, dof=28, systematic=np.array([0.1, 0.2]))["determined"][0][
         "half_width_95"] > 1.5 * plain["half_width_95"]
+
+
+def test_the_advice_weighs_the_profile_interval_against_the_discretisation_allowance():
+    """An interval the data leave wide (the profile's) is not advised a finer mesh because the
+    linearised half-width is below the allowance (an audit: R [0.07, 1.5], allowance +-0.03)."""
+    from capfit.estimate.report import _advice
+
+    summ = {"statistical_half_width": {"R": 0.01}, "discretisation": {"half_width_95": {"R": 0.03}}}
+    assert "a finer mesh" in _advice("R", summ)
+    summ["profile_interval"] = {"R": [0.07, 1.5]}
+    advice = _advice("R", summ)
+    assert "a finer mesh" not in advice and "add data that determine it" in advice

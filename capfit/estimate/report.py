@@ -84,6 +84,11 @@ WHAT_DETERMINES = {
 def _advice(name, summ) -> str:
     """What would narrow the interval: the larger of its two shares decides."""
     stat = (summ.get("statistical_half_width") or {}).get(name)
+    prof = (summ.get("profile_interval") or {}).get(name)
+    if prof is not None and stat is not None:
+        # the data's share is the profile's where it is wider than the linearisation's (a valley that the
+        # map leaves open: an audit's R [0.07, 1.5] was advised a finer mesh for its +-0.03 allowance)
+        stat = max(stat, 0.5 * (prof[1] - prof[0]))
     disc = (summ.get("discretisation") or {}).get("half_width_95", {}).get(name)
     if disc is not None and stat is not None and disc > stat:
         return (f"the FE discretisation dominates (allowance ±{disc:.3g} against ±{stat:.3g} from the data): "
