@@ -61,6 +61,25 @@ def code_identity() -> dict:
     return {"solver_build": build(), "capfit_sources_sha256": sha256_of(sorted(root.rglob("*.py")), root)[:16]}
 
 
+def record_code(state: dict) -> None:
+    """Add this code's calibration-package hash to an optimiser state's ``made_by`` (in place)."""
+    here = code_identity()["capfit_sources_sha256"]
+    state["made_by"] = sorted(set(state.get("made_by", [])) | {here})
+
+
+def code_warnings(states, folders) -> list[str]:
+    """A warning when the optimiser ``states`` were made, step by step, by other code than this one's
+    (a chain kept from before an update and continued): the record then mixes their rules.
+    ``folders``: where the steps' states lie (removing them redoes the steps, not the FE runs)."""
+    here = code_identity()["capfit_sources_sha256"]
+    made = sorted({h for st in states for h in st.get("made_by", [])})
+    if not made or made == [here]:
+        return []
+    return [f"the optimiser's steps were made by calibration code {', '.join(made)}, this record by {here}: "
+            f"remove {' and '.join(str(f) for f in folders)} and run again to redo the steps with this code (the "
+            "FE runs are kept and reused)"]
+
+
 def map_warnings(path) -> list[str]:
     """The measurement's photo-quality warnings held by the measured map at ``path`` (none without it,
     or from a map written before it held them), each prefixed with what they are."""
@@ -164,6 +183,8 @@ def write_calibration(inputs, outputs, params) -> None:
         third_mesh = third_mesh_fields(opt, fine, finest)
     doc = calibration_document(opt, fine, params, rounds, inputs.checksums, lab_model, third_mesh,
                                int(finest is not None))
-    doc["warnings"] += why + map_warnings(getattr(inputs, "map", None))
+    searches = [(opt, inputs.state)] + ([(fine, fine_state)] if fine is not None else [])
+    doc["warnings"] += why + map_warnings(getattr(inputs, "map", None)) + code_warnings(
+        [o.state for o, _ in searches], [Path(f).parent for _, f in searches])
     write_text_atomic(outputs.calibration, yaml.safe_dump(to_builtins(doc, nonfinite_to_none=True), sort_keys=False))
     write_text_atomic(outputs.evaluations, evaluations_csv(opt, fine, [finest] if finest is not None else []))

@@ -89,3 +89,18 @@ def test_a_calibration_without_an_estimate_is_recorded_with_its_reason():
     doc = calibration_document(opt, None, params, 1, [])
     assert doc["parameters"]["a"]["value"] is None and "wall-clock limit" in doc["parameters"]["a"]["reason"]
     assert any("no estimate" in w for w in doc["warnings"])
+
+
+def test_steps_made_by_other_code_are_named_in_the_record():
+    """An optimiser chain kept from before an update and continued by this code: calibration.yaml
+    says so, with what to remove (an audit: a chain reused silently across a change of the search's
+    rules went from 9 + 8 + 1 to 9 + 11 + 1 FE runs with other estimates once one run was redone)."""
+    from capfit.calibration_record import code_identity, code_warnings, record_code
+
+    state = {}
+    record_code(state)
+    assert state["made_by"] == [code_identity()["capfit_sources_sha256"]]
+    assert code_warnings([state], ["results/c/calibration/steps"]) == []
+    state["made_by"].append("0123456789abcdef")
+    (w,) = code_warnings([state, {}], ["results/c/calibration/steps", "results/c/calibration/mesh_check"])
+    assert "0123456789abcdef" in w and "remove results/c/calibration/steps and results/c/calibration/mesh_check" in w

@@ -16,6 +16,7 @@ from capfit.served import serve_this_script, served  # noqa: E402
 
 serve_this_script(__real_file__, bool(snakemake.resources.fe_server))  # noqa: F821
 
+from capfit.calibration_record import record_code
 from capfit.compare import DamagedResult, measurement_matrix
 from capfit.extraction import correlate, extraction_file, read_plan_file
 from capfit.measure.densitymap import read_map
@@ -98,6 +99,8 @@ elif k > 0:
 # the FE results this step compared, as the workflow named them: a rerun checks these for damage
 # (with the config of then; today's fixed values or mesh would name other runs)
 opt.state["compared_results"] = list(sm.input.results) if "results" in sm.input.keys() else []
+# which code made the steps: a chain continued by another version says so in the record
+record_code(opt.state)
 with open(sm.log[0], "w") as log:
     log.write(f"step {k}: {opt.n_evaluations} evaluations, "
               f"{'done: ' + str(opt.stopping_reason) if opt.done else str(len(opt.ask())) + ' points pending'}\n")
