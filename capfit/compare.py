@@ -37,15 +37,18 @@ FLAT_REL = 1e-12
 
 
 def photo_footprints(map_ds: xr.Dataset) -> dict:
-    """Footprints of the photos used (not ``excluded``): index, r, z, width, height, each (n,)."""
+    """Footprints of the photos used (not ``excluded``): index, r, z, width, height, each (n,), width
+    and height along r and z: the map's section-frame extents dr, dz where it has them (a specimen
+    registered with ``swap: true`` has x along z), else its width and height."""
     for name in ("r", "z", "width", "height", "density"):
         if name not in map_ds.variables:
             raise ValueError(f"measured map lacks {name!r} (needs r, z, width, height, density on 'photo')")
     excl = np.asarray(map_ds["excluded"], dtype=bool) if "excluded" in map_ds else np.zeros(map_ds.sizes["photo"], bool)
     idx = np.flatnonzero(~excl)
     out = {"index": idx}
+    section = {"width": "dr", "height": "dz"} if {"dr", "dz"} <= set(map_ds.variables) else {}
     for name in ("r", "z", "width", "height"):
-        out[name] = np.asarray(map_ds[name], dtype=float)[idx]
+        out[name] = np.asarray(map_ds[section.get(name, name)], dtype=float)[idx]
     bad = np.flatnonzero((out["width"] <= 0) | (out["height"] <= 0) | ~np.isfinite(out["width"] * out["height"]))
     if bad.size:
         i = idx[bad[0]]

@@ -89,8 +89,9 @@ def plan_from_manifest(manifest, case_file, exclude=None, exclude_given_as="the 
     where = photo_positions(read_manifest(manifest, registration, check_images=False), registration)
     used = np.flatnonzero(~where["excluded"])
     ref = where["ref"]
-    plan = make_plan(used, where["r"][used], where["z"][used], ref["width"].to_numpy(float)[used],
-                     ref["height"].to_numpy(float)[used], **settings)
+    # the footprints along r and z (a specimen registered with swap: true has its width along z)
+    plan = make_plan(used, where["r"][used], where["z"][used], ref["dr"].to_numpy(float)[used],
+                     ref["dz"].to_numpy(float)[used], **settings)
     if part is not None:
         for i, section in outside_section(plan, part):
             row = ref.iloc[plan["photo"][i]]

@@ -133,3 +133,28 @@ def test_the_plan_of_a_manifest_is_the_measured_maps(tmp_path):
     assert before_photos == plan_of_map(mp, **settings)
     # 4 x 4 photos, one column next to r = 7 and r = 9 and one row at z = 3 excluded (z = 1 is symmetry)
     assert len(before_photos["photo"]) == 2 * 3
+
+
+def test_a_swapped_registration_gives_the_footprint_along_r_and_z(tmp_path):
+    """swap: true (the photos' x along z): the plan's footprint along r is the photo's height, along z
+    its width (the plan took width along r whatever the registration), as the measured map's dr, dz
+    and photo_footprints of that map give it."""
+    import xarray as xr
+    import yaml
+
+    from capfit.compare import photo_footprints
+    from capfit.extraction import plan_from_manifest
+
+    rows = ["image,specimen,x,y,width,height"] + [f"A_{k}.png,A,{x},0.4,0.5,0.8" for k, x in enumerate([0.25, 0.75])]
+    (tmp_path / "manifest.csv").write_text("\n".join(rows) + "\n")
+    (tmp_path / "case.yaml").write_text(yaml.safe_dump({"measurement": {
+        "theoretical_density": 7.85, "specimens": {"A": {"origin": [8.0, 16.0], "axes": [1, 1], "swap": True}}}}))
+    plan = plan_from_manifest(tmp_path / "manifest.csv", tmp_path / "case.yaml")
+    assert plan["width"] == [0.8, 0.8] and plan["height"] == [0.5, 0.5]
+    assert sorted(plan["z"]) == [16.25, 16.75] and plan["r"] == [8.4, 8.4]
+    mp = xr.Dataset({"density": ("photo", [6.5, 6.6])},
+                    coords={"r": ("photo", [8.4, 8.4]), "z": ("photo", [16.25, 16.75]),
+                            "width": ("photo", [0.5, 0.5]), "height": ("photo", [0.8, 0.8]),
+                            "dr": ("photo", [0.8, 0.8]), "dz": ("photo", [0.5, 0.5])})
+    fp = photo_footprints(mp)
+    assert fp["width"].tolist() == [0.8, 0.8] and fp["height"].tolist() == [0.5, 0.5]

@@ -135,8 +135,9 @@ def measure(manifest_path: str | Path, plan: Plan, settings: Settings = Settings
         "col": ("photo", col, {"long_name": "grid column in the section frame, 0 = smallest r"}),
         "width": ("photo", ref["width"].to_numpy(float), {**units, "long_name": "photo width (along x)"}),
         "height": ("photo", ref["height"].to_numpy(float), {**units, "long_name": "photo height (along y)"}),
-        "dr": ("photo", np.nanmean(dr, axis=0), {**units, "long_name": "photo extent along r"}),
-        "dz": ("photo", np.nanmean(dz, axis=0), {**units, "long_name": "photo extent along z"}),
+        # the first specimen's, as width and height: the footprint the FE results are averaged over
+        "dr": ("photo", ref["dr"].to_numpy(float), {**units, "long_name": "photo extent along r (first specimen)"}),
+        "dz": ("photo", ref["dz"].to_numpy(float), {**units, "long_name": "photo extent along z (first specimen)"}),
         "specimen": ("specimen", np.array(specimens, dtype=object)),
         "term": ("term", np.array(poly.term_labels(fit.order), dtype=object)),
         "order": ("order", np.array([c["order"] for c in comparison])),
