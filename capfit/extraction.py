@@ -67,13 +67,14 @@ def plan_of_map(map_ds: xr.Dataset, **settings) -> dict:
 
 
 def plan_from_manifest(manifest, case_file, exclude=None, exclude_given_as="the config's measurement.exclude",
-                       part=None, **settings) -> dict:
+                       part=None, order=None, **settings) -> dict:
     """The plan of a manifest's photos registered by a case file's ``measurement:`` (no image read):
     the footprints ``python -m capfit measure`` gives the map of those photos; ``exclude``: the
     edge exclusion where the case file gives none (:func:`.measure.manifest.with_exclusion`);
     ``part``: the FE case (solver.fe.case.Case) whose section the photos must lie on
     (:func:`outside_section`; a ManifestError naming the photo's line, before any FE run) and whose
-    card's theoretical density the plan's must be (to 0.1 %)."""
+    card's theoretical density the plan's must be (to 0.1 %); ``order``: the map's polynomial order,
+    which the photos used must determine (else a ManifestError before the measurement)."""
     from .measure.densitymap import photo_positions
     from .measure.manifest import ManifestError, read_manifest, read_plan, with_exclusion
 
@@ -100,6 +101,14 @@ def plan_from_manifest(manifest, case_file, exclude=None, exclude_given_as="the 
                 f"({plan['width'][i]:g} x {plan['height'][i]:g} mm): half of it or more lies outside the part's "
                 f"section in {part.source} ({section}); check the photo's x, y and the specimen's origin and axes in "
                 f"{case_file}, or exclude it")
+    if order is not None:
+        from .measure.densitymap_poly import OrderError, check_order
+
+        try:
+            check_order(plan["r"], plan["z"], int(order), registration.tolerance)
+        except OrderError as exc:
+            raise ManifestError(f"{manifest}: the photos used (edge photos excluded) cannot hold the map: {exc}; "
+                                "photograph more positions, exclude fewer or lower the measurement's order") from None
     return plan
 
 

@@ -179,19 +179,18 @@ def test_photos_outside_the_section_refused_at_start(tmp_path):
     wd = workdir(tmp_path / "wd")
     photos = wd / "photos"
     photos.mkdir()
-    rows = ["image,specimen,x,y,width,height"] + [f"A_{k}.png,A,{x},{0.4},0.77,0.775"
-                                                  for k, x in enumerate([0.385, 1.155, 40.0])]
+    rows = GRID_ROWS + ["A_4.png,A,40.0,0.4,0.77,0.775"]
     (photos / "manifest.csv").write_text("\n".join(rows) + "\n")
-    for k in range(3):
+    for k in range(5):
         (photos / f"A_{k}.png").write_bytes(b"not read before the measurement")
     (photos / "case.yaml").write_text(yaml.safe_dump({"measurement": {
         "theoretical_density": 7.85, "edges": {"r": [7.35, 11.2], "z": [15.5, 23.25]},
         "specimens": {"A": {"origin": [7.35, 23.25], "axes": [1, -1]}}}}))
     cfg = yaml.safe_load((wd / CONFIG).read_text())
-    cfg["calibration"]["measurement"] = {"manifest": "photos/manifest.csv", "plan": "photos/case.yaml"}
+    cfg["calibration"]["measurement"] = {"manifest": "photos/manifest.csv", "plan": "photos/case.yaml", "order": 1}
     (wd / "config/tests/bad.yaml").write_text(yaml.safe_dump(cfg))
     code, out = _dry_run(wd, config="config/tests/bad.yaml")
-    assert code != 0 and "calibration.measurement: photos/manifest.csv: line 4: photo centre r=47.35" in out, \
+    assert code != 0 and "calibration.measurement: photos/manifest.csv: line 6: photo centre r=47.35" in out, \
         out[-2000:]
     assert "Traceback" not in out
     assert not (wd / "results/coarse").exists()
@@ -200,27 +199,38 @@ def test_photos_outside_the_section_refused_at_start(tmp_path):
     (photos / "case.yaml").write_text(yaml.safe_dump({"measurement": {
         "theoretical_density": 7.85, "specimens": {"A": {"origin": [7.35, 23.25], "axes": [1, -1]}}}}))
     code, out = _dry_run(wd, config="config/tests/bad.yaml")
-    assert code != 0 and "photos/manifest.csv: line 4: photo at r=47.35, z=22.85 mm (0.77 x 0.775 mm): half of it " \
+    assert code != 0 and "photos/manifest.csv: line 6: photo at r=47.35, z=22.85 mm (0.77 x 0.775 mm): half of it " \
         "or more lies outside the part's section" in out, out[-2000:]
     assert "Traceback" not in out
-    rows[3] = "A_2.png,A,4.2,0.4,0.77,0.775"          # centre 0.35 mm past the die wall at r 11.2 mm
+    rows[5] = "A_4.png,A,4.2,0.4,0.77,0.775"          # centre 0.35 mm past the die wall at r 11.2 mm
     (photos / "manifest.csv").write_text("\n".join(rows) + "\n")
     code, out = _dry_run(wd, config="config/tests/bad.yaml")
-    assert code != 0 and "photos/manifest.csv: line 4: photo at r=11.55" in out, out[-2000:]
-    rows[3] = "A_2.png,A,3.5,0.4,0.77,0.775"          # within the section but for 0.035 mm of its 0.77
+    assert code != 0 and "photos/manifest.csv: line 6: photo at r=11.55" in out, out[-2000:]
+    rows[5] = "A_4.png,A,3.5,0.4,0.77,0.775"          # within the section but for 0.035 mm of its 0.77
     (photos / "manifest.csv").write_text("\n".join(rows) + "\n")
     code, out = _dry_run(wd, config="config/tests/bad.yaml")
     assert code == 0, out[-2000:]
+    # two photos in one row cannot hold a map of order 1: refused at start (it failed in the measure job)
+    (photos / "manifest.csv").write_text("\n".join(GRID_ROWS[:3]) + "\n")
+    code, out = _dry_run(wd, config="config/tests/bad.yaml")
+    assert code != 0 and "photos/manifest.csv: the photos used (edge photos excluded) cannot hold the map: a " \
+        "polynomial of order 1 (3 terms) needs at least 2 distinct positions along r and along z" in out, out[-2000:]
+    assert "Traceback" not in out
+
+
+#: a manifest of four photos of specimen A in the ring's upper corner, 2 x 2 (a map of order 1)
+GRID_ROWS = ["image,specimen,x,y,width,height"] + [
+    f"A_{k}.png,A,{x},{y},0.77,0.775" for k, (y, x) in enumerate([(0.4, 0.385), (0.4, 1.155), (1.175, 0.385),
+                                                                (1.175, 1.155)])]
 
 
 def _manifest_case(wd: Path, images: int) -> Path:
-    """Two photos of specimen A listed in photos/manifest.csv inside the ring's section, ``images`` of
-    them on disk; the calibration reading them (config/tests/photos.yaml, a case of its own)."""
+    """Four photos of specimen A listed in photos/manifest.csv inside the ring's section (GRID_ROWS),
+    the first ``images`` of them on disk; the calibration reading them with a map of order 1
+    (config/tests/photos.yaml, a case of its own)."""
     photos = wd / "photos"
     photos.mkdir(exist_ok=True)
-    rows = ["image,specimen,x,y,width,height"] + [f"A_{k}.png,A,{x},0.4,0.77,0.775"
-                                                  for k, x in enumerate([0.385, 1.155])]
-    (photos / "manifest.csv").write_text("\n".join(rows) + "\n")
+    (photos / "manifest.csv").write_text("\n".join(GRID_ROWS) + "\n")
     for k in range(images):
         (photos / f"A_{k}.png").write_bytes(b"not read before the measurement")
     (photos / "case.yaml").write_text(yaml.safe_dump({"measurement": {
@@ -228,7 +238,7 @@ def _manifest_case(wd: Path, images: int) -> Path:
         "specimens": {"A": {"origin": [7.35, 23.25], "axes": [1, -1]}}}}))
     cfg = yaml.safe_load((wd / CONFIG).read_text())
     cfg["case"] = "photos"
-    cfg["calibration"]["measurement"] = {"manifest": "photos/manifest.csv", "plan": "photos/case.yaml"}
+    cfg["calibration"]["measurement"] = {"manifest": "photos/manifest.csv", "plan": "photos/case.yaml", "order": 1}
     path = wd / "config/tests/photos.yaml"
     path.write_text(yaml.safe_dump(cfg))
     return path
@@ -243,7 +253,7 @@ def test_a_missing_image_is_the_manifests_error_and_a_new_case_plans_at_its_firs
     code, out = _dry_run(wd, config=str(config.relative_to(wd)))
     assert code != 0 and "photos/manifest.csv, line 3, column image: 'A_1.png' not found" in out, out[-2000:]
     assert "Traceback" not in out
-    _manifest_case(wd, images=2)
+    _manifest_case(wd, images=4)
     code, out = _dry_run(wd, "results/photos/calibration.yaml", config=str(config.relative_to(wd)))
     assert code == 0, out[-3000:]
     assert "rule measure:" in out and "calibration_step" in out
@@ -255,19 +265,19 @@ def test_the_checksum_of_a_commented_manifest_covers_its_images(tmp_path):
     comment, tracked the manifest alone, and a changed photo reran nothing; a comment between rows
     was refused as a missing image), and a missing image is named at the file's own line."""
     wd = workdir(tmp_path / "wd")
-    config = str(_manifest_case(wd, images=2).relative_to(wd))
+    config = str(_manifest_case(wd, images=4).relative_to(wd))
     manifest = wd / "photos/manifest.csv"
     header, *rows = manifest.read_text().splitlines()
     manifest.write_text("\n".join(["# photos of specimen A, 2026-12-25", header, rows[0], "# second column", "",
-                                   rows[1].replace("A_1.png", "A_2.png")]) + "\n")
+                                   rows[1].replace("A_1.png", "A_9.png"), *rows[2:]]) + "\n")
     code, out = _dry_run(wd, "results/photos/calibration.yaml", config=config)
-    assert code != 0 and "photos/manifest.csv, line 6, column image: 'A_2.png' not found" in out, out[-2000:]
-    (wd / "photos/A_2.png").write_bytes(b"another photo")
+    assert code != 0 and "photos/manifest.csv, line 6, column image: 'A_9.png' not found" in out, out[-2000:]
+    (wd / "photos/A_9.png").write_bytes(b"another photo")
     code, out = _dry_run(wd, "results/photos/calibration.yaml", config=config)
     assert code == 0, out[-3000:]
     checksum = wd / "results/photos/calibration/micrographs.sha256"
     before = checksum.read_text()
-    (wd / "photos/A_2.png").write_bytes(b"the same photo retouched")
+    (wd / "photos/A_9.png").write_bytes(b"the same photo retouched")
     code, out = _dry_run(wd, "results/photos/calibration.yaml", config=config)
     assert code == 0, out[-3000:]
     assert checksum.read_text() != before
@@ -277,7 +287,7 @@ def test_a_plan_whose_theoretical_density_is_not_the_cards_is_refused(tmp_path):
     """measurement.theoretical_density 7.60 against the ring card's 7.85 (an audit's plan): refused
     before any job, naming both (it was accepted, the map's densities on another scale)."""
     wd = workdir(tmp_path / "wd")
-    config = str(_manifest_case(wd, images=2).relative_to(wd))
+    config = str(_manifest_case(wd, images=4).relative_to(wd))
     plan = yaml.safe_load((wd / "photos/case.yaml").read_text())
     plan["measurement"]["theoretical_density"] = 7.60
     (wd / "photos/case.yaml").write_text(yaml.safe_dump(plan))
@@ -292,7 +302,7 @@ def test_a_failed_measurement_prints_its_error_on_the_console(tmp_path):
     console: a photo that is no image is named there with what the measurement reads (the console
     said only 'CalledProcessError ... check log'; imageio's text suggested installing video plugins)."""
     wd = workdir(tmp_path / "wd")
-    config = str(_manifest_case(wd, images=2).relative_to(wd))
+    config = str(_manifest_case(wd, images=4).relative_to(wd))
     proc = subprocess.run(snakemake_cmd("results/photos/calibration/map.nc", config=config), cwd=wd,
                           capture_output=True, text=True, timeout=300)
     out = proc.stdout + proc.stderr
@@ -306,9 +316,10 @@ def test_micrographs_over_the_default_virtual_experiment_are_said_to_be_used(tmp
     """An overlay giving a manifest over a config with a demo: the micrographs are measured, and the
     run says so (the manifest won without a word)."""
     wd = workdir(tmp_path / "wd")
-    _manifest_case(wd, images=2)
+    _manifest_case(wd, images=4)
     (wd / "over.yaml").write_text(yaml.safe_dump({"case": "mine", "calibration": {"measurement": {
-        "manifest": "photos/manifest.csv", "plan": "photos/case.yaml"}}}))
+        "manifest": "photos/manifest.csv", "plan": "photos/case.yaml", "order": 1,
+        "exclude": {"columns": 0, "rows": 0}}}}))
     proc = subprocess.run([sys.executable, "-m", "snakemake", "--cores", "2", "-n", "results/mine/calibration.yaml",
                            "--configfile", CONFIG, "over.yaml"], cwd=wd, capture_output=True, text=True, timeout=300)
     out = proc.stdout + proc.stderr

@@ -87,7 +87,8 @@ def supported_order(r, z, tol: float, max_order: int = 8) -> int:
     return best
 
 
-def _check(r, z, order: int, tol: float) -> None:
+def check_order(r, z, order: int, tol: float) -> None:
+    """OrderError unless the positions (n,) determine a polynomial map of ``order``."""
     r, z = np.asarray(r, float), np.asarray(z, float)
     n_r = int(cluster(r, tol).max()) + 1 if len(r) else 0
     n_z = int(cluster(z, tol).max()) + 1 if len(z) else 0
@@ -104,7 +105,7 @@ def _check(r, z, order: int, tol: float) -> None:
 def fit(r, z, values, order: int = 4, tol: float = 0.05) -> PolyFit:
     """Least-squares polynomial map of `values` (n,) at positions r, z (n,) mm."""
     r, z, values = (np.asarray(a, float) for a in (r, z, values))
-    _check(r, z, order, tol)
+    check_order(r, z, order, tol)
     centre, scale = frame(r, z)
     A = design_matrix(r, z, order, centre, scale)
     coef, *_ = np.linalg.lstsq(A, values, rcond=None)

@@ -317,7 +317,7 @@ def _measurement_plan(role, stamps):
         try:
             plan = plan_from_manifest(m["manifest"], m["plan"], exclude=manifest_exclusion(role),
                                       exclude_given_as=f"config {role}.measurement.exclude",
-                                      part=load_case(config[role]["fe_case"]), **settings)
+                                      part=load_case(config[role]["fe_case"]), order=m["order"], **settings)
         except (ManifestError, CaseError) as exc:      # before any job: the photos' positions are the plan
             refuse(f"{role}.measurement: {exc}")
     else:
