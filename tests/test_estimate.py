@@ -358,3 +358,18 @@ def test_the_advice_weighs_the_profile_interval_against_the_discretisation_allow
     summ["profile_interval"] = {"R": [0.07, 1.5]}
     advice = _advice("R", summ)
     assert "a finer mesh" not in advice and "add data that determine it" in advice
+
+
+def test_a_centre_two_steps_from_central_differences_keeps_their_secant_update():
+    """New central differences at the estimate are skipped where its centre is one step from them
+    with a gain below resolution, or two steps with the last promising less than one residual
+    variance; not after forward differences, nor three secant steps on."""
+    near = GaussNewton._near_central
+    assert near({"kind": "secant", "age": 1, "after": "central", "promised": 3.0, "gained": 0.4})
+    assert not near({"kind": "secant", "age": 1, "after": "central", "promised": 3.0, "gained": 1.2})
+    two = {"kind": "secant", "age": 2, "after": "secant", "from_central": True, "promised": 0.34, "gained": 0.16}
+    assert near(two)
+    assert not near({**two, "promised": 1.5})
+    assert not near({**two, "from_central": False})
+    assert not near({**two, "age": 3})
+    assert not near({**two, "kind": "forward"})

@@ -23,7 +23,8 @@ and gained less than one residual variance (below what the data and the FE map's
 resolve), or a rejected step had promised less than one.  Before that is
 believed, the sensitivities at the centre are recomputed by central differences
 (``central_at_estimate``: the k forward and k backward neighbours, reusing any already run),
-unless the centre is one step from central differences that promised less than one residual
+unless the centre is one step from central differences whose gain was below resolution
+(:func:`below_resolution`), or two steps with the second promising less than one residual
 variance (their secant update stands for new ones there);
 if the step they predict is still larger than chi2_tol it is taken as one last candidate,
 and the search stops CONVERGED with the covariance resting on central differences.  Otherwise: the trust region
@@ -68,6 +69,9 @@ ONE_STEP_MAX = 4.0
 SECOND_ORDER = ("central", "three-point")
 #: secant updates after which the sensitivities are measured again by forward differences
 MAX_SECANT_STEPS = 3
+#: secant steps from central differences after which their update still stands for new ones at an
+#: estimate whose last step promised less than one residual variance (:meth:`GaussNewton._near_central`)
+SECANT_NEAR_CENTRAL = 2
 
 
 def below_resolution(promised: float, gained: float, after_central: bool) -> bool:
@@ -712,9 +716,14 @@ class GaussNewton(ProfileChecks, StateOptimiser):
         cost 2k runs (on the virtual lab, new ones proposed steps promising 2.8 that gained 0.03, the
         FE outputs' roughness)."""
         promised = c.get("promised")
-        return (c["kind"] == "secant" and c.get("age") == 1 and c.get("after") == "central"
-                and promised is not None
-                and (promised < 1.0 or below_resolution(promised, c.get("gained", math.inf), True)))
+        if c["kind"] != "secant" or promised is None:
+            return False
+        if c.get("age") == 1 and c.get("after") == "central":
+            return promised < 1.0 or below_resolution(promised, c.get("gained", math.inf), True)
+        # two steps from central differences, the second promising less than one residual variance
+        # (a first one that gained a variance or more, then one below resolution): new central
+        # differences there promised 0.02 to 0.3 on the virtual labs (replicates 13 and 36)
+        return c.get("age") == SECANT_NEAR_CENTRAL and bool(c.get("from_central")) and promised < 1.0
 
     def _polish(self, reason: str) -> None:
         """After central differences at the estimate: stop, or when their Gauss-Newton step still
@@ -783,9 +792,11 @@ class GaussNewton(ProfileChecks, StateOptimiser):
         secant (Broyden) update; ``after``: their kind before, ``promised``: the chi2 decrease the step
         there promised (residual variances)."""
         s = self.state
-        s["centre"] = {"point": point, "sens": self._secant(s["centre"], np.array(point, float)),
-                       "kind": "secant", "age": age, "after": s["centre"]["kind"], "promised": promised,
-                       "gained": gained}
+        prev = s["centre"]
+        from_central = prev["kind"] == "central" or (prev["kind"] == "secant" and bool(prev.get("from_central")))
+        s["centre"] = {"point": point, "sens": self._secant(prev, np.array(point, float)),
+                       "kind": "secant", "age": age, "after": prev["kind"], "promised": promised,
+                       "gained": gained, "from_central": from_central}
         self._log(f"accepted {dict(zip(self.names, point))}{note}")
 
     def _three_point_centre(self, start: dict) -> None:
