@@ -67,11 +67,11 @@ def record_code(state: dict) -> None:
     state["made_by"] = sorted(set(state.get("made_by", [])) | {here})
 
 
-def code_warnings(states, folders) -> list[str]:
-    """A warning when the optimiser ``states`` were made, step by step, by other code than this one's
-    (a chain kept from before an update and continued): the record then mixes their rules.
-    ``folders``: where the steps' states lie (removing them redoes the steps, not the FE runs)."""
-    here = code_identity()["capfit_sources_sha256"]
+def code_warnings(states, folders, here: str) -> list[str]:
+    """A warning when the optimiser ``states`` were made, step by step, by other code than ``here``
+    (this code's calibration-package hash; a chain kept from before an update and continued): the
+    record then mixes their rules.  ``folders``: where the steps' states lie (removing them redoes the
+    steps, not the FE runs)."""
     made = sorted({h for st in states for h in st.get("made_by", [])})
     if not made or made == [here]:
         return []
@@ -185,6 +185,7 @@ def write_calibration(inputs, outputs, params) -> None:
                                int(finest is not None))
     searches = [(opt, inputs.state)] + ([(fine, fine_state)] if fine is not None else [])
     doc["warnings"] += why + map_warnings(getattr(inputs, "map", None)) + code_warnings(
-        [o.state for o, _ in searches], [Path(f).parent for _, f in searches])
+        [o.state for o, _ in searches], [Path(f).parent for _, f in searches],
+        doc["provenance"]["code"]["capfit_sources_sha256"])
     write_text_atomic(outputs.calibration, yaml.safe_dump(to_builtins(doc, nonfinite_to_none=True), sort_keys=False))
     write_text_atomic(outputs.evaluations, evaluations_csv(opt, fine, [finest] if finest is not None else []))

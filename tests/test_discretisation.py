@@ -100,7 +100,8 @@ def test_steps_made_by_other_code_are_named_in_the_record():
     state = {}
     record_code(state)
     assert state["made_by"] == [code_identity()["capfit_sources_sha256"]]
-    assert code_warnings([state], ["results/c/calibration/steps"]) == []
+    here = code_identity()["capfit_sources_sha256"]
+    assert code_warnings([state], ["results/c/calibration/steps"], here) == []
     state["made_by"].append("0123456789abcdef")
-    (w,) = code_warnings([state, {}], ["results/c/calibration/steps", "results/c/calibration/mesh_check"])
+    (w,) = code_warnings([state, {}], ["results/c/calibration/steps", "results/c/calibration/mesh_check"], here)
     assert "0123456789abcdef" in w and "remove results/c/calibration/steps and results/c/calibration/mesh_check" in w

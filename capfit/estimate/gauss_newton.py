@@ -702,8 +702,8 @@ class GaussNewton(ProfileChecks, StateOptimiser):
         c = self.state["centre"]
         if self.state["settings"]["central_at_estimate"] and c is not None and c["kind"] not in SECOND_ORDER:
             if self._near_central(c):
-                self._log(f"{reason}; one step of {c['promised']:.3g} residual variances from central "
-                          "differences: their secant update stands for new ones")
+                self._log(f"{reason}; {c['age']} step(s) from central differences, the last promising "
+                          f"{c['promised']:.3g} residual variances: their secant update stands for new ones")
                 return self._stop(reason)
             return self._jacobian(reason, central=True, then_stop=reason)
         self._stop(reason)
@@ -789,8 +789,9 @@ class GaussNewton(ProfileChecks, StateOptimiser):
 
     def _move_centre(self, point, age: int, note: str, promised=None, gained=None) -> None:
         """The run at point becomes the centre, with the old centre's sensitivities carried there by the
-        secant (Broyden) update; ``after``: their kind before, ``promised``: the chi2 decrease the step
-        there promised (residual variances)."""
+        secant (Broyden) update; ``after``: their kind before, ``promised`` and ``gained``: the chi2
+        decrease the step there promised and gained (residual variances); ``from_central``: the chain
+        of secant steps started at central differences (:meth:`_near_central`)."""
         s = self.state
         prev = s["centre"]
         from_central = prev["kind"] == "central" or (prev["kind"] == "secant" and bool(prev.get("from_central")))

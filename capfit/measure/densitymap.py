@@ -117,14 +117,15 @@ def edge_exclusion(r, z, plan: Plan, extent=None) -> np.ndarray:
         rank = cluster(values, plan.tolerance)
         lo, hi = plan.edges["r" if axis == 0 else "z"]
         size = None if extent is None else np.asarray(extent[axis], float)
-        for name, outer, edge, sign in ((lo_name, rank == 0, lo, -1.0), (hi_name, rank == rank.max(), hi, 1.0)):
+        for name, outer, at_edge in ((lo_name, rank == 0, rank < n), (hi_name, rank == rank.max(), rank > rank.max() - n)):
             if not plan.physical(name):
                 continue
             if size is not None:
-                reach = np.max(sign * (values[outer] + sign * 0.5 * size[outer]))    # outermost footprint side
-                if sign * edge - reach >= np.max(size[outer]) - plan.tolerance:
+                half = 0.5 * size[outer]
+                gap = (values[outer] - half).min() - lo if name == lo_name else hi - (values[outer] + half).max()
+                if gap >= size[outer].max() - plan.tolerance:
                     continue        # a photo or more of room between the set and the edge: none at it
-            out |= rank < n if sign < 0 else rank > rank.max() - n
+            out |= at_edge
     return out
 
 
